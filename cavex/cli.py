@@ -1,0 +1,144 @@
+"""The ``cavex`` command line: one front for planning, checking, running and simulating.
+
+User errors (bad files, infeasible problems, invalid plans) print a clear
+message and exit with the status of their :class:`~cavex.errors.CavexError`
+class; they never show a traceback.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import sys
+from enum import Enum
+from pathlib import Path
+from typing import Any, Callable, Optional
+
+import typer
+from rich.console import Console
+
+from cavex.errors import CavexError
+
+__all__ = ["app", "main"]
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    help="cavex: information-consistent planning and BPMN execution for cave-exploring robot teams.",
+)
+console = Console()
+err_console = Console(stderr=True)
+
+
+def user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Turn a :class:`CavexError` into a message on stderr and its exit status."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return fn(*args, **kwargs)
+        except CavexError as exc:
+            err_console.print(f"[bold red]error:[/] {exc}", highlight=False, markup=True, soft_wrap=True)
+            raise typer.Exit(exc.exit_code) from None
+
+    return wrapper
+
+
+class SchemaName(str, Enum):
+    problem = "problem"
+    plan = "plan"
+    world = "world"
+    state = "state"
+    cycle = "cycle"
+    scenario = "scenario"
+    mission = "mission"
+
+
+class SolverName(str, Enum):
+    highs = "highs"
+    cbc = "cbc"
+
+
+@app.command()
+@user_errors
+def schema(name: SchemaName = typer.Argument(..., help="Which file format.")) -> None:
+    """Print the JSON Schema of a cavex file format."""
+    from cavex.schemas import schema_for
+
+    print(json.dumps(schema_for(name.value), indent=2))
+
+
+@app.command()
+@user_errors
+def check(
+    problem: Path = typer.Argument(..., help="cavex-problem/1 file."),
+    plan: Path = typer.Argument(..., help="cavex-plan/1 file."),
+) -> None:
+    """Check a plan against every rule of spec section 3 (exit 0 valid, 1 invalid)."""
+    from planner import load_plan, load_problem
+    from planner.check import check_plan
+
+    report = check_plan(load_problem(problem), load_plan(plan))
+    if report.valid:
+        console.print(
+            f"valid: cost {report.cost.total:.6g} (mobility {report.cost.mobility:.6g}, "
+            f"communication {report.cost.communication:.6g}), reward {report.reward:.6g}, "
+            f"objective {report.objective:.6g}",
+            highlight=False,
+        )
+        return
+    for v in report.violations:
+        print(str(v))
+    raise typer.Exit(1)
+
+
+@app.command()
+@user_errors
+def plan(
+    problem: Path = typer.Argument(..., help="cavex-problem/1 file."),
+    output: Optional[Path] = typer.Option(None, "-o", "--output", help="Write the plan here (default: stdout)."),
+    solver: SolverName = typer.Option(SolverName.highs, help="MILP solver."),
+    time_limit: Optional[float] = typer.Option(None, help="Stop the solver after this many seconds."),
+    gap: Optional[float] = typer.Option(None, help="Relative MIP gap to stop at (default: prove optimality)."),
+    png: Optional[Path] = typer.Option(None, help="Draw the network and trajectories to this PNG."),
+    gif: Optional[Path] = typer.Option(None, help="Animate the plan step by step into this GIF."),
+) -> None:
+    """Find an optimal information-consistent plan with the MILP."""
+    from planner import dump_model, load_problem, write_json
+    from planner.milp import solve
+
+    prob = load_problem(problem)
+    result = solve(prob, solver=solver.value, time_limit=time_limit, gap=gap)
+    if output is None:
+        print(json.dumps(dump_model(result), indent=1))
+    else:
+        write_json(output, result)
+    s = result.solver
+    err_console.print(
+        f"plan: horizon {result.horizon}, objective {result.objective:.6g} "
+        f"({s.status if s else '?'}, gap {s.gap if s and s.gap is not None else '-'}, "
+        f"{s.seconds if s else 0:.2f} s with {s.name if s else '?'})",
+        highlight=False,
+    )
+    _pictures(prob, result, png, gif)
+
+
+def _pictures(prob: Any, result: Any, png: Optional[Path], gif: Optional[Path]) -> None:
+    if png is not None or gif is not None:
+        from planner import draw
+
+        if png is not None:
+            draw.plan_png(prob, result, png)
+            err_console.print(f"picture: {png}")
+        if gif is not None:
+            draw.plan_gif(prob, result, gif)
+            err_console.print(f"animation: {gif}")
+
+
+def main() -> None:
+    """Entry point for ``python -m cavex``."""
+    app()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,151 @@
+"""The one exception tree of cavex.
+
+Every error cavex raises on purpose derives from :class:`CavexError`, so a
+caller can catch them all, and the command line can turn each into a clear
+message and an exit status instead of a traceback::
+
+    CavexError
+    ├── InvalidInput ............ a file or value breaks its format (exit 2)
+    │   └── UnknownRobot ........ a robot id that the mission does not know
+    ├── InvalidPlan ............. a plan breaks a rule of spec section 3 (exit 1)
+    ├── InfeasibleProblem ....... no valid plan exists for the horizon tried (exit 3)
+    ├── SolverError ............. the MILP solver failed or found no plan in time (exit 4)
+    ├── ExecutiveError .......... a robot's engine cannot run its mission
+    │   └── UnknownOperation .... a diagram names a service task nobody registered
+    └── TransportError .......... a message could not be sent or understood
+        └── DecodeError ......... bytes on the wire are not a valid message
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+__all__ = [
+    "CavexError",
+    "InvalidInput",
+    "FieldError",
+    "UnknownRobot",
+    "InvalidPlan",
+    "Violation",
+    "InfeasibleProblem",
+    "SolverError",
+    "ExecutiveError",
+    "UnknownOperation",
+    "TransportError",
+    "DecodeError",
+]
+
+
+class CavexError(Exception):
+    """Base class of every error cavex raises on purpose."""
+
+    exit_code: int = 1
+
+
+@dataclass(frozen=True)
+class FieldError:
+    """One thing wrong with an input: where (``robots[2].start``) and what."""
+
+    path: str
+    message: str
+
+    def __str__(self) -> str:
+        return f"{self.path}: {self.message}" if self.path else self.message
+
+
+class InvalidInput(CavexError):
+    """A file or value breaks its format; lists every field that is wrong."""
+
+    exit_code = 2
+
+    def __init__(self, source: str, errors: Sequence[FieldError] | str) -> None:
+        if isinstance(errors, str):
+            errors = [FieldError("", errors)]
+        self.source = source
+        self.errors = list(errors)
+        lines = "\n".join(f"  {e}" for e in self.errors)
+        super().__init__(f"{source}: invalid input\n{lines}")
+
+
+class UnknownRobot(InvalidInput):
+    """A robot id that the problem, plan or mission does not know."""
+
+    def __init__(self, robot: str, known: Iterable[str], source: str = "robot") -> None:
+        self.robot = robot
+        known = sorted(known)
+        super().__init__(source, [FieldError("id", f"unknown robot {robot!r}; known robots: {', '.join(known)}")])
+
+
+@dataclass(frozen=True)
+class Violation:
+    """One broken rule of spec section 3, with where and who."""
+
+    rule: int
+    message: str
+    t: int | None = None
+    robots: tuple[str, ...] = ()
+    locations: tuple[str, ...] = ()
+
+    def __str__(self) -> str:
+        parts = [f"rule {self.rule}"]
+        if self.t is not None:
+            parts.append(f"t={self.t}")
+        if self.robots:
+            parts.append("robots " + ",".join(self.robots))
+        if self.locations:
+            parts.append("locations " + ",".join(self.locations))
+        return f"{' '.join(parts)}: {self.message}"
+
+
+class InvalidPlan(CavexError):
+    """A plan breaks one or more rules of spec section 3."""
+
+    exit_code = 1
+
+    def __init__(self, violations: Sequence[Violation]) -> None:
+        self.violations = list(violations)
+        super().__init__("invalid plan:\n" + "\n".join(f"  {v}" for v in self.violations))
+
+
+class InfeasibleProblem(CavexError):
+    """No valid plan exists for the problem at the horizon(s) tried."""
+
+    exit_code = 3
+
+    def __init__(self, problem: str, horizon: int | str, reason: str = "") -> None:
+        self.problem = problem
+        self.horizon = horizon
+        msg = f"problem {problem!r} is infeasible at horizon {horizon}"
+        super().__init__(msg + (f": {reason}" if reason else ""))
+
+
+class SolverError(CavexError):
+    """The MILP solver failed, or stopped at its time limit without any plan."""
+
+    exit_code = 4
+
+
+class ExecutiveError(CavexError):
+    """A robot's mission executive cannot run."""
+
+
+class UnknownOperation(ExecutiveError):
+    """A BPMN service task names an operation that no handler is registered for."""
+
+    def __init__(self, operation: str, element: str, known: Iterable[str]) -> None:
+        self.operation = operation
+        self.element = element
+        self.known = sorted(known)
+        super().__init__(
+            f"service task {element!r} names unknown operation {operation!r}; "
+            f"known operations: {', '.join(self.known)}"
+        )
+
+
+class TransportError(CavexError):
+    """A message could not be sent, received or understood."""
+
+
+class DecodeError(TransportError):
+    """Bytes received on the wire are not a valid cavex message."""

@@ -1,0 +1,124 @@
+"""The mobility-communication network: locations, mobility edges, communication edges."""
+
+from __future__ import annotations
+
+from functools import cached_property
+
+import networkx as nx
+from pydantic import Field, model_validator
+
+from cavex.errors import FieldError
+from planner.validation import ID_PATTERN, Strict, raise_if
+
+__all__ = ["Location", "MobilityEdge", "CommunicationEdge", "Network"]
+
+
+class Location(Strict):
+    """A place a robot can stand; ``xy`` in metres is for drawing and simulation only."""
+
+    id: str = Field(pattern=ID_PATTERN)
+    xy: tuple[float, float] | None = None
+
+
+class _Edge(Strict):
+    u: str = Field(pattern=ID_PATTERN)
+    v: str = Field(pattern=ID_PATTERN)
+    oneway: bool = False
+
+    def arcs(self) -> list[tuple[str, str]]:
+        """The directed arcs this edge allows."""
+        return [(self.u, self.v)] if self.oneway else [(self.u, self.v), (self.v, self.u)]
+
+
+class MobilityEdge(_Edge):
+    """A robot can drive from ``u`` to ``v`` (and back unless ``oneway``) in one step."""
+
+    cost: float = Field(default=1.0, ge=0)
+
+
+class CommunicationEdge(_Edge):
+    """Robots at ``u`` and ``v`` can talk (both ways unless ``oneway``)."""
+
+    cost: float = Field(default=0.01, ge=0)
+
+
+def _edge_errors(name: str, edges: list[_Edge], known: set[str]) -> list[FieldError]:
+    errors: list[FieldError] = []
+    seen: dict[tuple[str, str], int] = {}
+    for i, e in enumerate(edges):
+        for end in ("u", "v"):
+            if getattr(e, end) not in known:
+                errors.append(FieldError(f"{name}[{i}].{end}", f"unknown location {getattr(e, end)!r}"))
+        if e.u == e.v:
+            errors.append(FieldError(f"{name}[{i}]", f"self-loop at location {e.u!r}"))
+            continue
+        for arc in e.arcs():
+            if arc in seen:
+                errors.append(
+                    FieldError(f"{name}[{i}]", f"duplicate edge {arc[0]!r}->{arc[1]!r} (also {name}[{seen[arc]}])")
+                )
+                break
+        for arc in e.arcs():
+            seen.setdefault(arc, i)
+    return errors
+
+
+class Network(Strict):
+    """Locations plus the two edge sets of spec section 1."""
+
+    locations: list[Location]
+    mobility_edges: list[MobilityEdge]
+    communication_edges: list[CommunicationEdge] = Field(default_factory=list)
+
+    @model_validator(mode="after")
+    def _check(self) -> "Network":
+        errors: list[FieldError] = []
+        known: set[str] = set()
+        for i, loc in enumerate(self.locations):
+            if loc.id in known:
+                errors.append(FieldError(f"locations[{i}].id", f"duplicate location id {loc.id!r}"))
+            known.add(loc.id)
+        errors += _edge_errors("mobility_edges", self.mobility_edges, known)
+        errors += _edge_errors("communication_edges", self.communication_edges, known)
+        raise_if(errors)
+        return self
+
+    @cached_property
+    def ids(self) -> list[str]:
+        """Location ids in file order."""
+        return [loc.id for loc in self.locations]
+
+    @cached_property
+    def mobility(self) -> nx.DiGraph:
+        """Directed graph of allowed moves, arcs carry ``cost``."""
+        g = nx.DiGraph()
+        g.add_nodes_from(self.ids)
+        for e in self.mobility_edges:
+            for a, b in e.arcs():
+                g.add_edge(a, b, cost=e.cost)
+        return g
+
+    @cached_property
+    def communication(self) -> nx.DiGraph:
+        """Directed graph of allowed cross-location messages, arcs carry ``cost``."""
+        g = nx.DiGraph()
+        g.add_nodes_from(self.ids)
+        for e in self.communication_edges:
+            for a, b in e.arcs():
+                g.add_edge(a, b, cost=e.cost)
+        return g
+
+    @cached_property
+    def hops(self) -> dict[str, dict[str, int]]:
+        """Fewest moves from each location to each reachable one."""
+        return {s: d for s, d in nx.all_pairs_shortest_path_length(self.mobility)}
+
+    def positions(self) -> dict[str, tuple[float, float]]:
+        """Drawing coordinates: given ``xy`` where known, a layout otherwise."""
+        given = {loc.id: loc.xy for loc in self.locations if loc.xy is not None}
+        if len(given) == len(self.locations):
+            return given  # type: ignore[return-value]
+        und = nx.Graph(self.mobility)
+        und.add_edges_from(self.communication.edges)
+        layout = nx.kamada_kawai_layout(und) if len(und) > 1 else {n: (0.0, 0.0) for n in und}
+        return {n: tuple(map(float, given.get(n) or layout[n])) for n in self.ids}  # type: ignore[misc]

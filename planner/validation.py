@@ -1,0 +1,104 @@
+"""Helpers that turn semantic checks and pydantic errors into path-named field errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any, TypeVar
+
+from pydantic import BaseModel, ConfigDict, ValidationError
+
+from cavex.errors import FieldError, InvalidInput
+
+__all__ = ["Strict", "FieldProblem", "ID_PATTERN", "format_loc", "parse_model", "load_model", "raise_if"]
+
+ID_PATTERN = r"^[A-Za-z0-9_.:-]{1,64}$"
+
+M = TypeVar("M", bound=BaseModel)
+
+
+class Strict(BaseModel):
+    """Base of every file model: unknown keys are errors, models are immutable once built."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+
+
+class FieldProblem(ValueError):
+    """Raised by semantic validators; carries field errors relative to the validated model."""
+
+    def __init__(self, errors: list[FieldError]) -> None:
+        self.errors = errors
+        super().__init__("; ".join(str(e) for e in errors))
+
+
+def raise_if(errors: list[FieldError]) -> None:
+    """Raise :class:`FieldProblem` when a semantic check found anything."""
+    if errors:
+        raise FieldProblem(errors)
+
+
+def format_loc(loc: tuple[Any, ...]) -> str:
+    """``('robots', 2, 'start')`` -> ``robots[2].start``."""
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += ("." if out else "") + str(part)
+    return out
+
+
+def _join(prefix: str, path: str) -> str:
+    if not prefix:
+        return path
+    if not path:
+        return prefix
+    return prefix + (path if path.startswith("[") else "." + path)
+
+
+def field_errors(exc: ValidationError) -> list[FieldError]:
+    """Flatten a pydantic error into path-named field errors (semantic ones keep their own paths)."""
+    out: list[FieldError] = []
+    for err in exc.errors():
+        loc = tuple(p for p in err["loc"] if p not in ("function-after",))
+        prefix = format_loc(loc)
+        ctx_err = (err.get("ctx") or {}).get("error")
+        if isinstance(ctx_err, FieldProblem):
+            out.extend(FieldError(_join(prefix, e.path), e.message) for e in ctx_err.errors)
+            continue
+        msg = err["msg"]
+        if err["type"] == "extra_forbidden":
+            msg = "unknown key"
+        elif err["type"] == "missing":
+            msg = "required field is missing"
+        if "input" in err and err["type"] not in ("missing", "extra_forbidden") and not isinstance(
+            err["input"], (dict, list)
+        ):
+            msg += f" (got {err['input']!r})"
+        out.append(FieldError(prefix, msg))
+    return out
+
+
+def parse_model(cls: type[M], data: Any, source: str) -> M:
+    """Validate ``data`` as ``cls``; raise :class:`InvalidInput` naming every bad field."""
+    try:
+        return cls.model_validate(data)
+    except ValidationError as exc:
+        raise InvalidInput(source, field_errors(exc)) from None
+
+
+def load_model(cls: type[M], path: str | Path) -> M:
+    """Read a JSON file and validate it as ``cls``; errors name the file and the fields."""
+    path = Path(path)
+    source = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InvalidInput(source, "file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InvalidInput(source, f"cannot read file: {exc}") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InvalidInput(source, [FieldError(f"line {exc.lineno} column {exc.colno}", f"not JSON: {exc.msg}")]) from None
+    return parse_model(cls, data, source)
