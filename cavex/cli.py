@@ -16,6 +16,7 @@ from typing import Any, Callable, Optional
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 from cavex.errors import CavexError
 
@@ -38,7 +39,7 @@ def user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
         try:
             return fn(*args, **kwargs)
         except CavexError as exc:
-            err_console.print(f"[bold red]error:[/] {exc}", highlight=False, markup=True, soft_wrap=True)
+            err_console.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False, markup=True, soft_wrap=True)
             raise typer.Exit(exc.exit_code) from None
 
     return wrapper
@@ -85,6 +86,7 @@ def check(
             f"communication {report.cost.communication:.6g}), reward {report.reward:.6g}, "
             f"objective {report.objective:.6g}",
             highlight=False,
+            soft_wrap=True,
         )
         return
     for v in report.violations:
@@ -133,6 +135,42 @@ def _pictures(prob: Any, result: Any, png: Optional[Path], gif: Optional[Path]) 
         if gif is not None:
             draw.plan_gif(prob, result, gif)
             err_console.print(f"animation: {gif}")
+
+
+@app.command()
+@user_errors
+def cave(
+    output: Path = typer.Option(..., "-o", "--output", help="Write the cavex-world/1 file here."),
+    locations: int = typer.Option(100, help="Number of locations; location 0 is the base at the entrance."),
+    seed: int = typer.Option(0, help="Random seed: the same arguments give the same cave."),
+    spacing: float = typer.Option(50.0, help="Metres between neighbouring locations along a tunnel."),
+    radio_range: Optional[float] = typer.Option(
+        None, help="Radio range in metres along straight tunnel stretches (default: neighbours only)."
+    ),
+    png: Optional[Path] = typer.Option(None, help="Draw the cave to this PNG."),
+    name: Optional[str] = typer.Option(None, help="World name (default cave<N>-s<seed>)."),
+) -> None:
+    """Generate a tunnel-like cave world: a main tunnel from the base with forking side branches."""
+    from planner import write_json
+    from sim.cave import cave_depth, generate_cave, tunnel_frontiers
+
+    world = generate_cave(locations, seed=seed, spacing=spacing, radio_range=radio_range, name=name)
+    write_json(output, world)
+    net = world.network
+    tips = tunnel_frontiers(world)
+    console.print(
+        f"{world.name}: {len(net.locations)} locations, {len(net.mobility_edges)} mobility edges, "
+        f"{len(net.communication_edges)} communication edges, depth {cave_depth(world):.0f} m, "
+        f"{len(tips)} branch tips -> {output}",
+        highlight=False,
+        soft_wrap=True,
+    )
+    if png is not None:
+        from planner.draw import network_png
+
+        marks = {tip: "orange" for tip in tips} | {world.base: "red"}
+        network_png(net, png, title=f"{world.name} (base red, branch tips orange)", highlight=marks)
+        console.print(f"picture: {png}", highlight=False)
 
 
 def main() -> None:
