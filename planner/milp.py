@@ -279,6 +279,7 @@ class PlanningModel:
                         self._add(g <= self.G[(MASTER, v, t)])
                 if arcs:
                     # acyclic relay chains: flow from locations that had b before the step
+                    # a source may feed every receiver: its net outflow may reach big (hence big + 1 below)
                     big = max(1, len({w for _, w in arcs}))
                     flow: dict[tuple[str, str], pulp.LpVariable] = {}
                     for (u, w) in arcs:
@@ -292,7 +293,7 @@ class PlanningModel:
                         src = s_var.get(v)
                         if src is None:
                             src = pulp.lpSum(support[v]) if support[v] else 0
-                        self._add(inflow - outflow >= self.G[(b, v, t)] - big * src)
+                        self._add(inflow - outflow >= self.G[(b, v, t)] - (big + 1) * src)
 
         # information consistency: leave a location only where m is ------------
         if consistent:
