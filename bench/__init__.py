@@ -1,0 +1,1 @@
+"""Benchmarks of cavex (run as scripts, e.g. ``python bench/planner.py``); ``bench.cases`` builds their problems."""

@@ -1,0 +1,90 @@
+"""The executive: what runs on each robot (and the base station) during a mission.
+
+Communication layer (below the BPMN engine, above the radio)
+------------------------------------------------------------
+executive.messages
+    the wire messages (``cavex-msg/1``): models, ``encode``, ``decode``.
+executive.transport
+    the ``Transport`` interface and an in-memory network with seeded faults for tests.
+executive.store
+    ``InformationStore``: the labels a robot holds; map fragments and their merge.
+executive.protocol
+    ``StepExchange`` / ``Courier``: the communications of a plan step, dependency-driven,
+    re-sent until acknowledged, applied once; phase and leader helpers.
+
+Each module's public names are re-exported below, one block per module; a new
+module adds its import block and extends ``__all__`` the same way.
+"""
+
+from executive.messages import (
+    BROADCAST,
+    MESSAGE_FORMAT,
+    AckMessage,
+    HeartbeatMessage,
+    InfoMessage,
+    Message,
+    MessageFactory,
+    MessageRef,
+    PlanMessage,
+    PositionMessage,
+    decode,
+    encode,
+)
+from executive.protocol import (
+    PHASES,
+    Courier,
+    ExchangeStats,
+    Ledger,
+    Phase,
+    StepExchange,
+    leaders,
+    phase_of,
+    plan_leaders,
+    plan_positions,
+)
+from executive.store import InformationStore, MapFragment, MergedMap, NotHeld, merge_fragments
+from executive.transport import (
+    Faults,
+    InMemoryNetwork,
+    InMemoryTransport,
+    Transport,
+    VirtualClock,
+)
+
+__all__: list[str] = []
+
+# executive.messages
+__all__ += [
+    "BROADCAST",
+    "MESSAGE_FORMAT",
+    "AckMessage",
+    "HeartbeatMessage",
+    "InfoMessage",
+    "Message",
+    "MessageFactory",
+    "MessageRef",
+    "PlanMessage",
+    "PositionMessage",
+    "decode",
+    "encode",
+]
+
+# executive.transport
+__all__ += ["Faults", "InMemoryNetwork", "InMemoryTransport", "Transport", "VirtualClock"]
+
+# executive.store
+__all__ += ["InformationStore", "MapFragment", "MergedMap", "NotHeld", "merge_fragments"]
+
+# executive.protocol
+__all__ += [
+    "PHASES",
+    "Courier",
+    "ExchangeStats",
+    "Ledger",
+    "Phase",
+    "StepExchange",
+    "leaders",
+    "phase_of",
+    "plan_leaders",
+    "plan_positions",
+]

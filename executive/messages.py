@@ -1,0 +1,350 @@
+"""Wire messages between robots (``cavex-msg/1``): pydantic models, JSON encoding, strict decoding.
+
+Every message is one JSON object with a common envelope (``format``, ``mission``,
+``kind``, ``sender``, ``receiver``, ``seq``, ``sent_at``, ``step``, ``sig``) and a
+body that depends on ``kind``:
+
+``plan``
+    the cycle plan (a JSON object); it is the information labelled ``m``.
+``info``
+    one information label and its payload (for example a map fragment).
+``ack``
+    acknowledges the message ``(acked.sender, acked.seq)``.
+``position``
+    where the sender is, at plan step ``step``.
+``heartbeat``
+    "I am alive"; no body.
+
+``seq`` is the sender's own message counter: ``(sender, seq)`` names a message
+uniquely within a mission, which is what acknowledgements and duplicate detection
+rely on, so a robot must never reuse a sequence number (persist the counter of
+:class:`MessageFactory` with the robot's checkpoint).
+
+:func:`encode` writes compact JSON with sorted keys, so equal messages encode to
+equal bytes; a later HMAC in ``sig`` can be computed over the encoding of the
+message with ``sig`` set to ``None``. :func:`decode` turns any bytes into a message
+or raises :class:`~cavex.errors.DecodeError` with the reason, never anything else.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+from collections.abc import Callable
+from typing import Annotated, Any, Literal, TypeAlias, TypeVar
+
+from pydantic import BaseModel, ConfigDict, Field, JsonValue, ValidationError, field_validator
+
+from cavex.errors import DecodeError, TransportError
+from planner.problem import MASTER
+from planner.validation import ID_PATTERN, field_errors
+
+__all__ = [
+    "MESSAGE_FORMAT",
+    "MAX_MESSAGE_BYTES",
+    "BROADCAST",
+    "MessageRef",
+    "PlanMessage",
+    "InfoMessage",
+    "AckMessage",
+    "PositionMessage",
+    "HeartbeatMessage",
+    "Message",
+    "MESSAGE_KINDS",
+    "MessageFactory",
+    "encode",
+    "decode",
+    "json_value",
+]
+
+MESSAGE_FORMAT = "cavex-msg/1"
+"""The ``format`` every message carries; a receiver rejects any other version."""
+
+MAX_MESSAGE_BYTES = 16 * 1024 * 1024
+"""Largest message :func:`decode` accepts, so a corrupt length cannot exhaust memory."""
+
+BROADCAST = "*"
+"""The ``receiver`` of a message meant for every robot in range."""
+
+RECEIVER_PATTERN = r"^(\*|[A-Za-z0-9_.:-]{1,64})$"
+
+_M = TypeVar("_M", bound="_Envelope")
+
+
+class _Wire(BaseModel):
+    """Base of the wire models: unknown keys are errors, messages are immutable."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
+
+
+class MessageRef(_Wire):
+    """Names one message: its sender and the sender's sequence number."""
+
+    sender: str = Field(pattern=ID_PATTERN)
+    seq: int = Field(ge=0)
+
+
+class _Envelope(_Wire):
+    """The fields every message has."""
+
+    format: Literal["cavex-msg/1"] = MESSAGE_FORMAT
+    mission: str = Field(pattern=ID_PATTERN)
+    sender: str = Field(pattern=ID_PATTERN)
+    receiver: str = Field(pattern=RECEIVER_PATTERN)
+    seq: int = Field(ge=0)
+    sent_at: float = Field(allow_inf_nan=False)
+    step: int | None = Field(default=None, ge=0)
+    sig: str | None = None
+
+    @property
+    def ref(self) -> MessageRef:
+        """``(sender, seq)``: what an acknowledgement of this message names."""
+        return MessageRef(sender=self.sender, seq=self.seq)
+
+
+class PlanMessage(_Envelope):
+    """Carries the cycle plan, i.e. the information labelled ``m``."""
+
+    kind: Literal["plan"] = "plan"
+    plan: dict[str, JsonValue]
+
+    @property
+    def label(self) -> str:
+        """The label this message delivers: always ``m``."""
+        return MASTER
+
+    @property
+    def payload(self) -> dict[str, JsonValue]:
+        """The plan, under the name every information-carrying message uses."""
+        return self.plan
+
+
+class InfoMessage(_Envelope):
+    """Carries one information label (a robot id) and its payload."""
+
+    kind: Literal["info"] = "info"
+    label: str = Field(pattern=ID_PATTERN)
+    payload: JsonValue = None
+
+    @field_validator("label")
+    @classmethod
+    def _not_master(cls, v: str) -> str:
+        if v == MASTER:
+            raise ValueError(f"label {MASTER!r} is the plan and travels in a 'plan' message")
+        return v
+
+
+class AckMessage(_Envelope):
+    """Acknowledges the receipt of one message."""
+
+    kind: Literal["ack"] = "ack"
+    acked: MessageRef
+
+
+class PositionMessage(_Envelope):
+    """Where the sender stands (at plan step ``step``)."""
+
+    kind: Literal["position"] = "position"
+    location: str = Field(pattern=ID_PATTERN)
+
+
+class HeartbeatMessage(_Envelope):
+    """The sender is alive."""
+
+    kind: Literal["heartbeat"] = "heartbeat"
+
+
+Message: TypeAlias = Annotated[
+    PlanMessage | InfoMessage | AckMessage | PositionMessage | HeartbeatMessage,
+    Field(discriminator="kind"),
+]
+"""Any wire message; pydantic picks the model by ``kind``."""
+
+MESSAGE_KINDS: dict[str, type[_Envelope]] = {
+    "plan": PlanMessage,
+    "info": InfoMessage,
+    "ack": AckMessage,
+    "position": PositionMessage,
+    "heartbeat": HeartbeatMessage,
+}
+"""Model of each ``kind``."""
+
+
+def encode(msg: _Envelope) -> bytes:
+    """The message as compact UTF-8 JSON with sorted keys.
+
+    Raises
+    ------
+    TransportError
+        if a payload holds something JSON cannot carry (NaN, infinity).
+    """
+    try:
+        text = json.dumps(msg.model_dump(mode="json"), separators=(",", ":"), sort_keys=True, allow_nan=False)
+    except ValueError as exc:
+        raise TransportError(f"cannot encode {msg.kind} message {msg.sender}#{msg.seq}: {exc}") from None
+    return text.encode("utf-8")
+
+
+def json_value(value: Any) -> Any:
+    """``value`` as plain JSON data (a fresh copy): models are dumped, tuples become lists.
+
+    Raises
+    ------
+    TransportError
+        if ``value`` holds something JSON cannot carry (NaN, infinity, sets, objects).
+    """
+    if isinstance(value, BaseModel):
+        value = value.model_dump(mode="json", by_alias=True, exclude_none=True)
+    try:
+        return json.loads(json.dumps(value, allow_nan=False))
+    except (TypeError, ValueError, RecursionError) as exc:
+        raise TransportError(f"payload is not JSON data: {exc}") from None
+
+
+def _short(value: Any, limit: int = 60) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _reject_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not a JSON number")
+
+
+def _finite_float(text: str) -> float:
+    value = float(text)
+    if math.isinf(value):
+        raise ValueError(f"number {_short(text, 30)} is out of range")
+    return value
+
+
+def _fail(reason: str) -> DecodeError:
+    return DecodeError(f"cannot decode message: {reason}")
+
+
+def decode(data: bytes) -> Message:
+    """Parse bytes from the wire into a message.
+
+    Parameters
+    ----------
+    data
+        the bytes received (``bytes``, ``bytearray`` or ``memoryview``).
+
+    Raises
+    ------
+    DecodeError
+        for any input that is not a valid ``cavex-msg/1`` message, with the reason:
+        not UTF-8 JSON, not an object, missing or wrong ``format``, unknown ``kind``,
+        or the path of every bad field. No other exception escapes.
+    """
+    if not isinstance(data, (bytes, bytearray, memoryview)):
+        raise _fail(f"expected bytes, got {type(data).__name__}")
+    if len(data) > MAX_MESSAGE_BYTES:
+        raise _fail(f"{len(data)} bytes is more than the limit of {MAX_MESSAGE_BYTES}")
+    try:
+        obj = json.loads(bytes(data).decode("utf-8"), parse_constant=_reject_constant, parse_float=_finite_float)
+    except UnicodeDecodeError as exc:
+        raise _fail(f"not UTF-8 text (byte {exc.start})") from None
+    except json.JSONDecodeError as exc:
+        raise _fail(f"not JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
+    except RecursionError:
+        raise _fail("not JSON: nested too deeply") from None
+    except ValueError as exc:  # NaN/Infinity, a float out of range, an integer too long to convert
+        raise _fail(f"not JSON: {exc}") from None
+    if not isinstance(obj, dict):
+        raise _fail(f"not a JSON object (got {type(obj).__name__})")
+    if "format" not in obj:
+        raise _fail("field 'format': required field is missing")
+    if obj["format"] != MESSAGE_FORMAT:
+        raise _fail(f"field 'format': wrong format version {_short(obj['format'])} (expected {MESSAGE_FORMAT!r})")
+    if "kind" not in obj:
+        raise _fail("field 'kind': required field is missing")
+    kind = obj["kind"]
+    model = MESSAGE_KINDS.get(kind) if isinstance(kind, str) else None
+    if model is None:
+        raise _fail(f"field 'kind': unknown kind {_short(kind)} (known: {', '.join(sorted(MESSAGE_KINDS))})")
+    try:
+        return model.model_validate(obj)  # type: ignore[return-value]
+    except ValidationError as exc:
+        problems = field_errors(exc)
+        shown = "; ".join(f"field {_short(e.path, 80)}: {e.message[:160]}" for e in problems[:5])
+        more = f" (and {len(problems) - 5} more)" if len(problems) > 5 else ""
+        raise _fail(f"bad {kind} message: {shown}{more}") from None
+    except RecursionError:
+        raise _fail(f"bad {kind} message: nested too deeply") from None
+
+
+class MessageFactory:
+    """Builds one robot's outgoing messages: fills the envelope and numbers them.
+
+    Parameters
+    ----------
+    mission
+        the mission id every message carries.
+    sender
+        this robot's id.
+    clock
+        seconds for ``sent_at`` (default: wall clock).
+    first_seq
+        the first sequence number; pass the saved counter after a restart so that
+        ``(sender, seq)`` stays unique (receivers drop a repeated one as a duplicate).
+    """
+
+    def __init__(self, mission: str, sender: str, clock: Callable[[], float] = time.time, first_seq: int = 0) -> None:
+        if first_seq < 0:
+            raise ValueError(f"first_seq must be >= 0, got {first_seq}")
+        self.mission = mission
+        self.sender = sender
+        self.clock = clock
+        self._next = first_seq
+        self._lock = threading.Lock()
+
+    @property
+    def next_seq(self) -> int:
+        """The sequence number the next message will get (save it in checkpoints)."""
+        return self._next
+
+    def _envelope(self, receiver: str, step: int | None) -> dict[str, Any]:
+        with self._lock:
+            seq = self._next
+            self._next += 1
+        return {
+            "mission": self.mission,
+            "sender": self.sender,
+            "receiver": receiver,
+            "seq": seq,
+            "sent_at": float(self.clock()),
+            "step": step,
+        }
+
+    def _build(self, model: type[_M], receiver: str, step: int | None, **body: Any) -> _M:
+        try:
+            return model(**body, **self._envelope(receiver, step))
+        except ValidationError as exc:
+            shown = "; ".join(str(e) for e in field_errors(exc))
+            raise TransportError(f"{self.sender} cannot build a {model.__name__}: {shown}") from None
+
+    def plan(self, receiver: str, plan: BaseModel | dict[str, Any], step: int | None) -> PlanMessage:
+        """A message delivering the plan (label ``m``) to ``receiver``."""
+        return self._build(PlanMessage, receiver, step, plan=json_value(plan))
+
+    def info(self, receiver: str, label: str, payload: Any, step: int | None) -> InfoMessage:
+        """A message delivering information ``label`` with ``payload`` to ``receiver``.
+
+        ``payload`` may be a pydantic model (sent as its JSON form) or any value
+        ``json.dumps`` accepts (tuples become lists).
+        """
+        return self._build(InfoMessage, receiver, step, label=label, payload=json_value(payload))
+
+    def ack(self, msg: _Envelope) -> AckMessage:
+        """The acknowledgement of ``msg``, addressed to its sender."""
+        return self._build(AckMessage, msg.sender, msg.step, acked=msg.ref)
+
+    def position(self, location: str, step: int | None, receiver: str = BROADCAST) -> PositionMessage:
+        """A message telling ``receiver`` (default everyone) where this robot is."""
+        return self._build(PositionMessage, receiver, step, location=location)
+
+    def heartbeat(self, receiver: str = BROADCAST, step: int | None = None) -> HeartbeatMessage:
+        """A message telling ``receiver`` (default everyone) that this robot is alive."""
+        return self._build(HeartbeatMessage, receiver, step)
