@@ -173,6 +173,142 @@ def cave(
         console.print(f"picture: {png}", highlight=False)
 
 
+@app.command("plan-cycle")
+@user_errors
+def plan_cycle_cmd(
+    state: Path = typer.Argument(..., help="cavex-state/1 file: the base station's map, frontiers and robots."),
+    output: Path = typer.Option(..., "-o", "--output", help="Write the cavex-cycle/1 plan here."),
+    solver: SolverName = typer.Option(SolverName.highs, help="MILP solver."),
+    time_limit: float = typer.Option(30.0, help="Seconds per solver call (the best plan found is kept)."),
+    clusters: str = typer.Option("auto", help="auto, off, or a number of clusters."),
+    png: Optional[Path] = typer.Option(None, help="Draw both phases' trajectories to this PNG."),
+) -> None:
+    """Plan one mission cycle: pre-exploration, exploration assignment, post-exploration."""
+    from planner import write_json
+    from planner.cycle import check_cycle, load_state, plan_cycle
+
+    if clusters not in ("auto", "off") and not clusters.isdigit():
+        from cavex.errors import InvalidInput
+
+        raise InvalidInput("--clusters", f"expected auto, off or a whole number, got {clusters!r}")
+    mode: Any = int(clusters) if clusters.isdigit() else clusters
+    cyc = plan_cycle(load_state(str(state)), solver=solver.value, time_limit=time_limit, clusters=mode)
+    problems = check_cycle(cyc)
+    if problems:  # pragma: no cover - the planner verifies its plans
+        from cavex.errors import InvalidPlan, Violation
+
+        raise InvalidPlan([Violation(0, p) for p in problems])
+    write_json(output, cyc)
+    t = cyc.timing
+    err_console.print(
+        f"cycle {cyc.cycle}: pre 0..{t.pre_end}, explore {t.exploration_start}..{t.exploration_end} "
+        f"({len(cyc.exploration)} explorers), post {t.post_start}..{t.post_end}; "
+        f"{cyc.clusters} cluster(s), planned in {cyc.planning_seconds:.2f} s -> {output}",
+        highlight=False,
+    )
+    if png is not None:
+        from planner import draw
+
+        draw.cycle_png(cyc, png)
+        err_console.print(f"picture: {png}")
+
+
+def _wait_for_signal() -> None:
+    """Block the main thread until SIGINT or SIGTERM (see :func:`executive.zenoh_transport.install_signal_handlers`)."""
+    import threading
+
+    from executive.zenoh_transport import install_signal_handlers
+
+    stop = threading.Event()
+    restore = install_signal_handlers(stop.set)
+    try:
+        while not stop.wait(0.5):
+            pass
+    finally:
+        restore()
+
+
+@app.command("world")
+@user_errors
+def world_cmd(
+    world_file: Path = typer.Argument(..., help="cavex-world/1 file: the ground truth."),
+    mission: str = typer.Option(..., "--mission", help="Mission id: the prefix of every key (cavex/<mission>/...)."),
+    connect: list[str] = typer.Option(..., "--connect", help="Hub endpoint, e.g. tcp/127.0.0.1:7447 (repeatable)."),
+    time_scale: float = typer.Option(1.0, help="Wall seconds per simulated second (0: moves are instant)."),
+    faults: Optional[Path] = typer.Option(None, help="Radio fault injection file (RadioFaults JSON)."),
+    log_dir: Optional[Path] = typer.Option(None, help="Write the radio's decision log (radio.jsonl) here."),
+    robot: Optional[list[str]] = typer.Option(None, "--robot", help="Place this robot at the base now (repeatable)."),
+    zenoh_file: Optional[Path] = typer.Option(None, "--zenoh-config", help="JSON5 Zenoh config to start from."),
+) -> None:
+    """Run the simulated world and its radio medium until Ctrl-C / SIGTERM.
+
+    The radio lives inside this process, so positions have one authority and
+    each message is judged at the step it was sent.
+    """
+    from executive.zenoh_config import open_session, zenoh_config
+    from sim.radio import load_faults
+    from sim.world import load_world
+    from sim.world_service import WorldService
+
+    world = load_world(world_file)
+    fault_model = load_faults(faults) if faults is not None else None
+    if time_scale < 0:
+        raise CavexError(f"--time-scale must be >= 0, got {time_scale}")
+    session = open_session(zenoh_config("client", connect=connect, config_file=zenoh_file), "world session")
+    try:
+        service = WorldService(
+            session, world, mission, time_scale=time_scale, faults=fault_model, log_dir=log_dir, robots=robot or ()
+        )
+        try:
+            where = f", radio log {service.log_path}" if service.log_path else ""
+            console.print(
+                f"world {world.name or world_file.name} for mission {mission} on {', '.join(connect)} "
+                f"(move {service.move_seconds:g} s{where}); Ctrl-C to stop",
+                highlight=False,
+                soft_wrap=True,
+            )
+            _wait_for_signal()
+        finally:
+            service.close()
+            s = service.radio.stats
+            err_console.print(
+                f"world stopped: radio received {s.received}, forwarded {s.forwarded}, dropped {s.dropped} "
+                f"{dict(s.reasons)}",
+                highlight=False,
+                soft_wrap=True,
+            )
+    finally:
+        session.close()
+
+
+@app.command("radio")
+def radio_cmd() -> None:
+    """The radio medium runs inside the world process: use `cavex world`."""
+    console.print(
+        "the radio medium runs inside the world process (one authority for positions): "
+        "start it with `cavex world WORLD.json --mission ID --connect ENDPOINT [--faults FILE] [--log-dir DIR]`",
+        highlight=False,
+        soft_wrap=True,
+    )
+
+
+@app.command("hub")
+@user_errors
+def hub_cmd(
+    port: Optional[int] = typer.Option(None, help="TCP port on 127.0.0.1 (default: a free one)."),
+) -> None:
+    """Run the Zenoh router every cavex process connects to, until Ctrl-C / SIGTERM; prints its endpoint."""
+    from sim.hub import start_router
+
+    session, endpoint = start_router(port)
+    try:
+        print(endpoint, flush=True)
+        _wait_for_signal()
+    finally:
+        session.close()
+    err_console.print(f"hub {endpoint} stopped", highlight=False)
+
+
 def main() -> None:
     """Entry point for ``python -m cavex``."""
     app()

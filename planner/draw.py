@@ -11,6 +11,7 @@ import math
 from collections import defaultdict
 from collections.abc import Iterable, Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 from statistics import median
 
 import numpy as np
@@ -27,9 +28,12 @@ from cavex.errors import FieldError, InvalidInput
 from planner.check import holdings
 from planner.network import Network
 from planner.plan import Plan
+
+if TYPE_CHECKING:
+    from planner.cycle import CyclePlan
 from planner.problem import MASTER, Problem
 
-__all__ = ["plan_png", "plan_gif", "network_png"]
+__all__ = ["cycle_png", "plan_png", "plan_gif", "network_png"]
 
 XY = tuple[float, float]
 
@@ -503,3 +507,22 @@ def _save(fig: Figure, path: str | Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, format="png", dpi=fig.dpi, bbox_inches="tight")
     return path
+
+
+def cycle_png(cycle: "CyclePlan", path: str | Path) -> Path:
+    """Both phases of a cycle plan, pre-exploration above post-exploration, in one PNG."""
+    import tempfile
+
+    phases = [p for p in (cycle.pre, cycle.post) if p.plan is not None]
+    with tempfile.TemporaryDirectory() as tmp:
+        parts = [Image.open(plan_png(p.problem, p.plan, Path(tmp) / f"{i}.png")).convert("RGB") for i, p in enumerate(phases)]
+        width = max(im.width for im in parts)
+        sheet = Image.new("RGB", (width, sum(im.height for im in parts)), "white")
+        y = 0
+        for im in parts:
+            sheet.paste(im, (0, y))
+            y += im.height
+        out = Path(path)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        sheet.save(out)
+    return out

@@ -92,6 +92,23 @@ def _cbc(**options: Any) -> Any:
     return engine
 
 
+class _HiGHSWithStart(pulp.HiGHS):  # type: ignore[misc, valid-type]
+    """pulp's HiGHS interface, plus a (partial) starting solution handed over before the run."""
+
+    def __init__(self, start: dict[pulp.LpVariable, float], **options: Any) -> None:
+        super().__init__(**options)
+        self._start = start
+
+    def callSolver(self, lp: pulp.LpProblem) -> None:
+        if self._start:
+            import numpy as np
+
+            idx = np.array([v.index for v in self._start], dtype=np.int32)
+            val = np.array(list(self._start.values()), dtype=np.float64)
+            lp.solverModel.setSolution(len(idx), idx, val)
+        super().callSolver(lp)
+
+
 @dataclass
 class NodeSolution:
     """The solver's answer in the model's terms, before robot-level messages are made."""
@@ -119,13 +136,16 @@ class PlanningModel:
     194.0
     """
 
-    def __init__(self, problem: Problem, horizon: int | None = None) -> None:
+    def __init__(self, problem: Problem, horizon: int | None = None, homeward: str | None = None) -> None:
         T = problem.horizon if horizon is None else horizon
         if not isinstance(T, int):
             raise ValueError("PlanningModel needs a fixed horizon; use solve() for 'auto'")
         self.problem = problem.with_horizon(T) if problem.horizon != T else problem
         self.T = T
         self.reach: Reach = reach(self.problem, T)
+        self.homeward: dict[str, int] | None = None
+        if homeward is not None:
+            self._restrict_homeward(homeward)
         self.lp = pulp.LpProblem("cavex", pulp.LpMaximize)
         self._count = 0
         self.x: dict[tuple[str, str, str, int], pulp.LpVariable] = {}
@@ -135,6 +155,21 @@ class PlanningModel:
         self.d: dict[tuple[str, str, str, int], pulp.LpVariable] = {}
         self._objective: list[tuple[pulp.LpVariable, float]] = []
         self._build()
+
+    def _restrict_homeward(self, home: str) -> None:
+        """Only moves that bring a robot closer to ``home``: a restriction (no longer exact) that
+        makes data-muling problems small; used by the cycle planner for post-exploration."""
+        import networkx as nx
+
+        mob = self.problem.network.mobility
+        dh = nx.single_source_shortest_path_length(mob.reverse(copy=False), home)
+        self.homeward = dh
+        for r in self.problem.robots:
+            if r.static or r.start not in dh:
+                continue
+            ds = nx.single_source_shortest_path_length(mob, r.start)
+            on_way = {v for v, d in ds.items() if v in dh and d + dh[v] == dh[r.start]}
+            self.reach.positions[r.id] = [s & on_way or {r.start} for s in self.reach.positions[r.id]]
 
     # ------------------------------------------------------------------ helpers
     def _var(self, prefix: str, cat: str = "Binary", ub: float | None = 1.0) -> pulp.LpVariable:
@@ -180,6 +215,8 @@ class PlanningModel:
                 here, there = R.positions[r.id][t], R.positions[r.id][t + 1]
                 for u in here:
                     for w in [u, *mob.successors(u)]:
+                        if self.homeward is not None and w != u and self.homeward.get(w, -1) != self.homeward[u] - 1:
+                            continue
                         if w in there:
                             v = self._var("x")
                             self.x[(r.id, u, w, t)] = v
@@ -278,22 +315,10 @@ class PlanningModel:
                     if consistent and b != MASTER:
                         self._add(g <= self.G[(MASTER, v, t)])
                 if arcs:
-                    # acyclic relay chains: flow from locations that had b before the step
-                    # a source may feed every receiver: its net outflow may reach big (hence big + 1 below)
-                    big = max(1, len({w for _, w in arcs}))
-                    flow: dict[tuple[str, str], pulp.LpVariable] = {}
-                    for (u, w) in arcs:
-                        f = self._var("f", cat="Continuous", ub=big)
-                        flow[(u, w)] = f
-                        self._add(f <= big * self.y[(b, u, w, t)])
-                    nodes = {u for u, _ in arcs} | {w for _, w in arcs}
-                    for v in nodes:
-                        inflow = pulp.lpSum(flow[a] for a in arcs if a[1] == v)
-                        outflow = pulp.lpSum(flow[a] for a in arcs if a[0] == v)
-                        src = s_var.get(v)
-                        if src is None:
-                            src = pulp.lpSum(support[v]) if support[v] else 0
-                        self._add(inflow - outflow >= self.G[(b, v, t)] - (big + 1) * src)
+                    self._acyclic(b, t, arcs, s_var, support)
+
+        if p.same_location_comm_cost == 0:
+            self._visit_cuts()
 
         # information consistency: leave a location only where m is ------------
         if consistent:
@@ -344,6 +369,10 @@ class PlanningModel:
                                 raise InfeasibleProblem(p.name, T, f"robot {k!r} cannot receive label {b!r} by T")
                             continue
                         self._add(zk <= g)
+
+        for k, labels in sorted(p.required_labels.items()):
+            for b in sorted(labels):
+                self._custody_flow(k, b, z)
 
         # frontier rewards ------------------------------------------------------------
         explorers = [r for r in p.robots if r.explores]
@@ -434,6 +463,163 @@ class PlanningModel:
 
         self.lp.setObjective(pulp.LpAffineExpression(self._objective) if self._objective else pulp.LpAffineExpression())
 
+    def _acyclic(
+        self,
+        b: str,
+        t: int,
+        arcs: list[tuple[str, str]],
+        s_var: dict[str, Any],
+        support: dict[str, list[Any]],
+    ) -> None:
+        """Relay chains of one label within one step start where the label was before the step.
+
+        Hop-indexed: the use of arc ``(u, w)`` is split by the hop k it is in its
+        chain; a first hop needs the label at ``u`` before the step, a k-th hop
+        needs a (k-1)-th hop into ``u``.  A chain has at most one hop per robot
+        but one.  Unlike a big-M flow this keeps self-supporting cycles out of
+        the LP relaxation as well, which keeps its bound honest.
+        """
+        depth = max(1, min(len(self.problem.robots) - 1, len({x for a in arcs for x in a}) - 1))
+        into: dict[str, list[tuple[str, str]]] = defaultdict(list)
+        for a in arcs:
+            into[a[1]].append(a)
+        hop: dict[tuple[str, str, int], pulp.LpVariable] = {}
+        for (u, w) in arcs:
+            for k in range(1, depth + 1):
+                hop[(u, w, k)] = self._var("h", cat="Continuous")
+            self._add(pulp.lpSum(hop[(u, w, k)] for k in range(1, depth + 1)) == self.y[(b, u, w, t)])
+        for (u, w) in arcs:
+            src = s_var.get(u)
+            if src is None:
+                src = pulp.lpSum(support[u]) if support[u] else 0
+            self._add(hop[(u, w, 1)] <= src)
+            for k in range(2, depth + 1):
+                self._add(hop[(u, w, k)] <= pulp.lpSum(hop[(a0, u, k - 1)] for (a0, _) in into[u]))
+
+    def _entries(self) -> dict[tuple[str, str], Any]:
+        """(robot, location) -> how many times the robot enters it (there at t = 0 counts as one)."""
+        if getattr(self, "_entry_cache", None) is None:
+            entries: dict[tuple[str, str], list[Any]] = defaultdict(list)
+            for r in self.problem.robots:
+                entries[(r.id, self.fixed.get(r.id, r.start))].append(1)
+            for (rid, u, w, _t), xv in self.x.items():
+                if u != w:
+                    entries[(rid, w)].append(xv)
+            self._entry_cache = {key: pulp.lpSum(terms) for key, terms in entries.items()}
+        return self._entry_cache
+
+    def _custody_flow(self, k: str, b: str, z: Callable[[str, str, int], Any]) -> None:
+        """One unit of flow from ``b``'s source to sink ``k``: the chain of custody of one copy.
+
+        Every copy of a label that reaches a sink came along a path of carries
+        (``q``) and relays (``y``) from its source; the flow may use each arc
+        at most as much as the label is carried or relayed there.  Information
+        can be copied, flow cannot, so in the LP relaxation a fraction of a
+        robot can no longer bring a whole label home by small installments.
+        """
+        T = self.T
+        out_of: dict[tuple[str, int], list[pulp.LpVariable]] = defaultdict(list)
+        into: dict[tuple[str, int], list[pulp.LpVariable]] = defaultdict(list)
+        nodes: set[tuple[str, int]] = set()
+        for (bb, u, w, t), qv in self.q.items():
+            if bb != b:
+                continue
+            f = self._var("c", cat="Continuous")
+            self._add(f <= qv)
+            out_of[(u, t - 1)].append(f)
+            into[(w, t)].append(f)
+            nodes |= {(u, t - 1), (w, t)}
+        handed: dict[str, list[pulp.LpVariable]] = defaultdict(list)
+        for (bb, u, w, t), yv in self.y.items():
+            if bb != b:
+                continue
+            f = self._var("c", cat="Continuous")
+            self._add(f <= yv)
+            out_of[(u, t)].append(f)
+            into[(w, t)].append(f)
+            handed[w].append(f)
+            nodes |= {(u, t), (w, t)}
+        # Holdings only grow, so the copy's path can be shortcut until every robot takes custody
+        # at most once: handovers at w are at most the visits to w by robots other than the source.
+        entries = self._entries()
+        for w, fs in handed.items():
+            visitors = [e for (rid, loc), e in entries.items() if loc == w and rid != b]
+            self._add(pulp.lpSum(fs) <= pulp.lpSum(visitors))
+        absorbed: list[Any] = []
+        for (kk, bb, u, t), dv in self.d.items():
+            if kk == k and bb == b:
+                f = self._var("c", cat="Continuous")
+                self._add(f <= dv)
+                out_of[(u, t)].append(f)
+                absorbed.append(f)
+                nodes.add((u, t))
+        # the source robot always holds its label: the copy may also simply ride with it
+        src = self.problem.by_id[b]
+        if b in self.fixed:
+            for t in range(1, T + 1):
+                f = self._var("c", cat="Continuous")
+                out_of[(src.start, t - 1)].append(f)
+                into[(src.start, t)].append(f)
+                nodes |= {(src.start, t - 1), (src.start, t)}
+        else:
+            for (rid, u, w, t), xv in self.x.items():
+                if rid == b:
+                    f = self._var("c", cat="Continuous")
+                    self._add(f <= xv)
+                    out_of[(u, t)].append(f)
+                    into[(w, t + 1)].append(f)
+                    nodes |= {(u, t), (w, t + 1)}
+        sink_take: dict[str, Any] = {}
+        for v in self.reach.positions[k][T]:
+            if (v, T) in nodes or (v, T) == (src.start, 0):
+                a = self._var("c", cat="Continuous")
+                zk = z(k, v, T)
+                self._add(a <= zk)
+                sink_take[v] = a
+                absorbed.append(a)
+                nodes.add((v, T))
+        source = (src.start, 0)
+        nodes.add(source)
+        if not absorbed:
+            self._add(pulp.lpSum([]) >= 1)  # no copy can reach the sink: infeasible
+            return
+        self._add(pulp.lpSum(absorbed) == 1)
+        for (v, t) in nodes:
+            take = sink_take.get(v, 0) if t == T else 0
+            supply = 1 if (v, t) == source else 0
+            self._add(supply + pulp.lpSum(into[(v, t)]) == pulp.lpSum(out_of[(v, t)]) + take)
+
+    def _visit_cuts(self) -> None:
+        """Tie the number of messages to the robots that could receive or send them.
+
+        Some optimal plan sends nothing redundant, so every message of label b
+        into location u makes a robot that never held b hold it there: over the
+        whole plan, messages of b into u are at most the robots (other than b's
+        own holders) that ever visit u.  A static robot keeps what it gets, so
+        its location needs b once, from a neighbour some robot visits.  Without
+        these cuts the LP relaxation lets a sliver of a robot parked near a
+        sink hand over a sliver of the label at every step.
+        """
+        p = self.problem
+        visit = self._entries()
+        into: dict[tuple[str, str], list[pulp.LpVariable]] = defaultdict(list)
+        from_to: dict[tuple[str, str, str], list[pulp.LpVariable]] = defaultdict(list)
+        for (b, u, w, t), yv in self.y.items():
+            into[(b, w)].append(yv)
+            from_to[(b, u, w)].append(yv)
+        masters = set(p.masters)
+        static_sites = {r.start for r in p.robots if r.static}
+        for (b, w), ys in into.items():
+            holders = masters if b == MASTER else {b}
+            visitors = [visit[(r.id, w)] for r in p.robots if r.id not in holders and (r.id, w) in visit]
+            self._add(pulp.lpSum(ys) <= pulp.lpSum(visitors))
+            if w in static_sites:
+                self._add(pulp.lpSum(ys) <= 1)
+        for (b, u, w), ys in from_to.items():
+            if w in static_sites and len(ys) > 1:
+                senders = [visit[(r.id, u)] for r in p.robots if (r.id, u) in visit]
+                self._add(pulp.lpSum(ys) <= pulp.lpSum(senders))
+
     # ------------------------------------------------------------------ solving
     def solve(
         self,
@@ -442,8 +628,12 @@ class PlanningModel:
         gap: float | None = None,
         threads: int | None = None,
         msg: bool = False,
+        start: Plan | None = None,
     ) -> Plan:
         """Solve and return a verified plan.
+
+        ``start`` is a valid plan of the same problem (for example a heuristic
+        one); its trajectories are handed to HiGHS as a starting solution.
 
         Raises
         ------
@@ -455,17 +645,19 @@ class PlanningModel:
         if solver not in SOLVERS:
             raise SolverError(f"unknown solver {solver!r}; choose one of {', '.join(SOLVERS)}")
         rel = 0.0 if gap is None else gap
-        start = time.perf_counter()
+        began = time.perf_counter()
         if solver == "highs":
             _silence_highs_banner()
-            engine = pulp.HiGHS(msg=msg, timeLimit=time_limit, gapRel=rel, gapAbs=_ABS_GAP, threads=threads)
+            engine = _HiGHSWithStart(
+                self._start_values(start), msg=msg, timeLimit=time_limit, gapRel=rel, gapAbs=_ABS_GAP, threads=threads
+            )
         else:
             engine = _cbc(msg=msg, timeLimit=time_limit, gapRel=rel, gapAbs=_ABS_GAP, threads=threads)
         try:
             self.lp.solve(engine)
         except pulp.PulpSolverError as exc:
             raise SolverError(f"{solver} failed on problem {self.problem.name!r}: {exc}") from None
-        seconds = time.perf_counter() - start
+        seconds = time.perf_counter() - began
         status, mip_gap = self._status(solver)
         if status == "infeasible":
             raise InfeasibleProblem(self.problem.name, self.T)
@@ -481,6 +673,22 @@ class PlanningModel:
             status = "feasible"  # the model does not count same-location messages
         info = SolverInfo(name=solver, status=status, seconds=round(seconds, 4), gap=mip_gap)
         return to_plan(self.problem, node, info)
+
+    def fix_trajectories(self, trajectories: dict[str, list[str]]) -> None:
+        """Pin every robot to the given trajectories, leaving only the messages to choose."""
+        for (rid, u, w, t), v in self.x.items():
+            path = trajectories[rid]
+            self._add(v == (1 if path[t] == u and path[t + 1] == w else 0))
+
+    def _start_values(self, start: Plan | None) -> dict[pulp.LpVariable, float]:
+        """Move variables set from a plan's trajectories (HiGHS completes the rest)."""
+        if start is None:
+            return {}
+        values: dict[pulp.LpVariable, float] = {}
+        for (rid, u, w, t), v in self.x.items():
+            path = start.trajectories.get(rid)
+            values[v] = 1.0 if path is not None and path[t] == u and path[t + 1] == w else 0.0
+        return values
 
     def _status(self, solver: str) -> tuple[str, float | None]:
         if solver == "highs":
@@ -554,9 +762,13 @@ class PlanningModel:
         return node
 
 
-def build_model(problem: Problem, horizon: int | None = None) -> PlanningModel:
-    """Build (but do not solve) the MILP of ``problem`` at a fixed horizon."""
-    return PlanningModel(problem, horizon)
+def build_model(problem: Problem, horizon: int | None = None, homeward: str | None = None) -> PlanningModel:
+    """Build (but do not solve) the MILP of ``problem`` at a fixed horizon.
+
+    ``homeward`` (a location) restricts every robot to moves that bring it closer
+    to that location: no longer exact, but much smaller for data-muling problems.
+    """
+    return PlanningModel(problem, horizon, homeward)
 
 
 def _horizon_floor(problem: Problem) -> int:

@@ -1,0 +1,87 @@
+"""Quick trajectories, used as MIP starts and as the fallback when the solver runs out of time.
+
+They are simple on purpose: trajectories that certainly admit a valid plan,
+found in milliseconds, so a mission never stalls waiting for the solver.  The
+messages for them are then chosen optimally by the MILP with the moves fixed
+(:meth:`planner.milp.PlanningModel.fix_trajectories`), which is fast.
+"""
+
+from __future__ import annotations
+
+import networkx as nx
+
+from planner.problem import MASTER, Problem
+
+__all__ = ["mule_trajectories"]
+
+
+def _spread(problem: Problem, pos: dict[str, str], held: dict[str, set[str]]) -> None:
+    """Hand every label on along relay chains among the robots' current locations (in place)."""
+    comm = problem.network.communication
+    at: dict[str, list[str]] = {}
+    for r, v in pos.items():
+        at.setdefault(v, []).append(r)
+    consistent = problem.consistent
+    changed = True
+    while changed:
+        changed = False
+        for v, robots in at.items():
+            senders = [r for r in robots if not consistent or MASTER in held[r]]
+            pool = set().union(*(held[r] for r in senders)) if senders else set()
+            if not pool:
+                continue
+            receivers = list(robots) + [q for w in comm.successors(v) for q in at.get(w, [])]
+            for q in receivers:
+                new = pool - held[q]
+                if new:
+                    held[q] |= new
+                    changed = True
+
+
+def mule_trajectories(problem: Problem) -> dict[str, list[str]] | None:
+    """Trajectories that bring every needed label to its static sink, as data mules would.
+
+    Every robot that holds a label its sink still lacks (and may move) drives
+    one step along a shortest path toward that sink; labels are relayed
+    whenever robots are in range; a robot stops once the sink holds all it
+    carries.  Returns None when the problem is not of that shape (a moving
+    sink, final positions, collision sets) or the horizon is too short.
+    """
+    T = problem.horizon
+    if not isinstance(T, int) or problem.collision is not None or problem.final_positions:
+        return None
+    need = problem.required_labels
+    sinks = {problem.by_id[k].start for k in need}
+    if not need or any(not problem.by_id[k].static for k in need) or len(sinks) != 1:
+        return None
+    home = next(iter(sinks))
+    mob = problem.network.mobility
+    try:
+        toward = nx.single_target_shortest_path(mob, home) if hasattr(nx, "single_target_shortest_path") else None
+    except nx.NetworkXError:
+        toward = None
+    if toward is None:
+        toward = {v: list(reversed(p)) for v, p in nx.single_source_shortest_path(mob.reverse(copy=False), home).items()}
+    masters = set(problem.masters)
+    pos = {r.id: r.start for r in problem.robots}
+    held = {r.id: {r.id} | ({MASTER} if r.id in masters else set()) for r in problem.robots}
+    sink_ids = sorted(need)
+    wanted = set().union(*need.values())
+    traj = {r: [v] for r, v in pos.items()}
+    for _t in range(T):
+        _spread(problem, pos, held)
+        at_home = set().union(*(held[k] for k in sink_ids))
+        for r in problem.robots:
+            cargo = (held[r.id] & wanted) - at_home
+            can_move = not r.static and (not problem.consistent or MASTER in held[r.id])
+            if cargo and can_move and pos[r.id] != home:
+                path = toward.get(pos[r.id])
+                if path is None or len(path) < 2:
+                    return None
+                pos[r.id] = path[1]
+            traj[r.id].append(pos[r.id])
+    _spread(problem, pos, held)
+    for k in sink_ids:
+        if not need[k] <= held[k]:
+            return None
+    return traj
