@@ -12,10 +12,10 @@ import networkx as nx
 
 from planner.problem import MASTER, Problem
 
-__all__ = ["mule_trajectories"]
+__all__ = ["mule_trajectories", "spread_labels"]
 
 
-def _spread(problem: Problem, pos: dict[str, str], held: dict[str, set[str]]) -> None:
+def spread_labels(problem: Problem, pos: dict[str, str], held: dict[str, set[str]]) -> None:
     """Hand every label on along relay chains among the robots' current locations (in place)."""
     comm = problem.network.communication
     at: dict[str, list[str]] = {}
@@ -69,7 +69,7 @@ def mule_trajectories(problem: Problem) -> dict[str, list[str]] | None:
     wanted = set().union(*need.values())
     traj = {r: [v] for r, v in pos.items()}
     for _t in range(T):
-        _spread(problem, pos, held)
+        spread_labels(problem, pos, held)
         at_home = set().union(*(held[k] for k in sink_ids))
         for r in problem.robots:
             cargo = (held[r.id] & wanted) - at_home
@@ -80,7 +80,7 @@ def mule_trajectories(problem: Problem) -> dict[str, list[str]] | None:
                     return None
                 pos[r.id] = path[1]
             traj[r.id].append(pos[r.id])
-    _spread(problem, pos, held)
+    spread_labels(problem, pos, held)
     for k in sink_ids:
         if not need[k] <= held[k]:
             return None

@@ -1,0 +1,94 @@
+"""How a robot moves and senses: the interface the executive drives, and a simulated one.
+
+The executive never moves a robot itself: the Transition Action, the
+Exploration Action and Transit to Return Node call a :class:`Motion`.  In
+tests and in the in-process demo that is :class:`SimulatedMotion`, over the
+ground-truth world; in a multi-process mission it is the world service's client;
+on a real robot it would wrap the robot's driver.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Protocol
+
+from cavex.errors import ExecutiveError
+from executive.store import MapFragment
+from planner.network import CommunicationEdge, Location, MobilityEdge, Network
+
+__all__ = ["Motion", "SimulatedMotion", "sighting"]
+
+
+class Motion(Protocol):
+    """Moves one robot and tells what it sees."""
+
+    def position(self) -> str:
+        """The location the robot stands at."""
+
+    def move(self, to: str) -> None:
+        """Drive along one mobility edge to ``to``; blocks until there (raises ExecutiveError if impossible)."""
+
+    def sense(self) -> MapFragment:
+        """What the robot sees where it stands: the location, its neighbours and the edges at it."""
+
+
+def sighting(network: Network, at: str, robot: str | None = None) -> MapFragment:
+    """The view from ``at`` in ``network``: ``at`` is explored, its unseen neighbours are frontiers."""
+    locs = {loc.id: loc for loc in network.locations}
+    mob = [e for e in network.mobility_edges if at in (e.u, e.v)]
+    com = [e for e in network.communication_edges if at in (e.u, e.v)]
+    near = sorted({x for e in mob + com for x in (e.u, e.v)} - {at})
+    return MapFragment(
+        robot=robot,
+        locations=[Location(id=at, xy=locs[at].xy)] + [Location(id=n, xy=locs[n].xy) for n in near],
+        mobility_edges=[MobilityEdge(u=e.u, v=e.v, cost=e.cost, oneway=e.oneway) for e in mob],
+        communication_edges=[CommunicationEdge(u=e.u, v=e.v, cost=e.cost, oneway=e.oneway) for e in com],
+        frontiers=[n for n in near if any(n in (e.u, e.v) for e in mob)],
+        explored=[at],
+    )
+
+
+class SimulatedMotion:
+    """A robot in a simulated world: moves take ``step_seconds`` of wall time along real edges.
+
+    Robots of one world share a :class:`threading.Lock`-protected position table
+    (``positions``), which tests read to see where everyone is.
+    """
+
+    def __init__(
+        self,
+        network: Network,
+        robot: str,
+        start: str,
+        step_seconds: float = 0.0,
+        positions: dict[str, str] | None = None,
+        lock: threading.Lock | None = None,
+    ) -> None:
+        self.network = network
+        self.robot = robot
+        self.step_seconds = step_seconds
+        self.positions = positions if positions is not None else {}
+        self.lock = lock or threading.Lock()
+        with self.lock:
+            self.positions[robot] = start
+        self.moves = 0
+
+    def position(self) -> str:
+        with self.lock:
+            return self.positions[self.robot]
+
+    def move(self, to: str) -> None:
+        here = self.position()
+        if to == here:
+            return
+        if not self.network.mobility.has_edge(here, to):
+            raise ExecutiveError(f"robot {self.robot!r} cannot drive from {here!r} to {to!r}: no mobility edge")
+        if self.step_seconds > 0:
+            time.sleep(self.step_seconds)
+        with self.lock:
+            self.positions[self.robot] = to
+        self.moves += 1
+
+    def sense(self) -> MapFragment:
+        return sighting(self.network, self.position(), self.robot)

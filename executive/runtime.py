@@ -1,0 +1,605 @@
+"""One robot's mission: the operations of ``bpmn/robot.bpmn`` and the loop that drives them.
+
+:class:`RobotRuntime` is the context every handler receives: who the robot
+is, its transport and motion, what it holds, and where it is in the current
+cycle plan.  :data:`OPERATIONS` binds the diagram's service tasks to handlers:
+
+=====================  ===================================================================
+``is_leader``          the base station plans (OK); every other robot waits (EBE)
+``plan_cycle``         COPS: merge the map, plan the next cycle (or bring everyone home)
+``wait_for_plan``      Pending until the cycle's plan (``m``) arrives; join at that step
+``should_explore``     OK at the step after a robot reached its frontier, else EBE
+``communicate``        Pending until the step's messages are sent, acknowledged, received
+``transition``         Pending while the robot drives this step's mobility edge
+``plan_finished``      OK after the cycle's last step, else EBE (next step)
+``explore``            Pending: Algorithm 1 beyond the frontier, until the timer or budget
+``return_to_frontier`` Pending: drive back to the frontier over known locations
+``store_information``  Pending for the whole mission (the background information store)
+=====================  ===================================================================
+
+:class:`RobotHost` runs the engine: it pumps the workflow, completes pending
+tasks when their condition holds, feeds received messages to the courier, and
+writes a JSON-lines event log.
+
+Steps on the wire are mission-wide: cycle c covers global steps
+``start_c .. start_c + L_c`` and the next cycle starts one step later, so a
+message names its cycle by its step.  A message for a later cycle than the one
+a robot is in is not acknowledged (its sender re-sends); one for an earlier
+cycle is acknowledged again by that cycle's courier.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, TextIO
+
+import networkx as nx
+
+from cavex.errors import CavexError, ExecutiveError
+from executive.engine import MISSION_OPERATIONS, RobotEngine
+from executive.messages import Message
+from executive.motion import Motion
+from executive.protocol import Courier, plan_leaders, plan_positions
+from executive.registry import BpmnError, Pending, Registry
+from executive.store import InformationStore, MapFragment, merge_fragments
+from executive.transport import Transport
+from planner.cycle import CyclePlan, MissionState, StateFrontier, StateRobot, plan_cycle
+from planner.network import Network
+from planner.plan import Communication
+from planner.problem import MASTER, Robot
+
+__all__ = ["RobotConfig", "RobotRuntime", "RobotHost", "OPERATIONS", "Schedule", "combine_sightings"]
+
+log = logging.getLogger("cavex.robot")
+
+
+@dataclass
+class RobotConfig:
+    """Settings of one robot's executive (the same for every robot of a mission)."""
+
+    robot: str
+    base_robot: str = "base"
+    mission: str = "mission"
+    step_seconds: float = 0.05
+    """Least duration of a plan step (the Action Timer)."""
+    resend_interval: float = 0.2
+    exploration_steps: int = 6
+    solver: str = "highs"
+    time_limit: float = 10.0
+    max_cycles: int = 50
+    poll_seconds: float = 0.005
+
+
+def combine_sightings(robot: str, sightings: list[MapFragment]) -> MapFragment:
+    """One fragment of everything a robot saw (frontiers it later explored are dropped)."""
+    merged = merge_fragments(sightings)
+    explored = sorted({x for s in sightings for x in s.explored})
+    return MapFragment(
+        robot=robot,
+        locations=merged.network.locations,
+        mobility_edges=merged.network.mobility_edges,
+        communication_edges=merged.network.communication_edges,
+        frontiers=[f for f in merged.frontiers if f not in explored],
+        explored=explored,
+    )
+
+
+class Schedule:
+    """One robot's view of a cycle plan: messages and moves per cycle step k."""
+
+    def __init__(self, cycle: CyclePlan, start: int, final: bool = False) -> None:
+        self.cycle = cycle
+        self.start = start
+        self.final = final
+        t = cycle.timing
+        self.pre_end = t.pre_end
+        self.post_start = t.post_start
+        self.last = t.post_end if cycle.post.plan is not None else t.pre_end
+
+    def global_step(self, k: int) -> int:
+        return self.start + k
+
+    def cycle_step(self, step: int) -> int:
+        return step - self.start
+
+    @property
+    def end(self) -> int:
+        """The last global step of this cycle."""
+        return self.start + self.last
+
+    def communications(self, k: int) -> tuple[list[Communication], dict[str, str], dict[str, str]]:
+        """The messages of cycle step k (retimed to k), with the positions and leaders they assume."""
+        comms: list[Communication] = []
+        positions: dict[str, str] = {}
+        leaders: dict[str, str] = {}
+        phases = [(self.cycle.pre.plan, k)]
+        if self.cycle.post.plan is not None:
+            phases.append((self.cycle.post.plan, k - self.post_start))
+        for plan, t in phases:
+            if plan is None or not 0 <= t <= plan.horizon:
+                continue
+            comms += [c.model_copy(update={"t": k}) for c in plan.communications if c.t == t]
+            positions = plan_positions(plan, t)
+            leaders = plan_leaders(plan, t)
+        return comms, positions, leaders
+
+    def position(self, robot: str, k: int) -> str:
+        pre = self.cycle.pre.plan
+        post = self.cycle.post.plan
+        if post is not None and k >= self.post_start:
+            return post.trajectories[robot][min(k - self.post_start, post.horizon)]
+        return pre.trajectories[robot][min(k, pre.horizon)]
+
+    def move(self, robot: str, k: int) -> str | None:
+        """Where the robot must drive between k and k + 1 (None: it stays)."""
+        if k >= self.last:
+            return None
+        here, there = self.position(robot, k), self.position(robot, k + 1)
+        return there if there != here else None
+
+
+class _Explorer:
+    """Algorithm 1: at a fork with c unexplored choices take choice ``i mod c``, then ``i = i div c``."""
+
+    def __init__(self, robot: str, frontier: str, index: int, moves: int, known: set[str]) -> None:
+        self.robot = robot
+        self.frontier = frontier
+        self.index = index
+        self.moves_left = moves
+        self.known = set(known)
+        self.visited: set[str] = set()
+        self.sightings: list[MapFragment] = []
+        self.done = False
+
+    def next(self, here: str, seen: MapFragment) -> str | None:
+        """Record the sighting at ``here``; return where to drive next (None: exploring is over)."""
+        self.sightings.append(seen)
+        self.visited.add(here)
+        if self.done or self.moves_left <= 0:
+            self.done = True
+            return None
+        neighbours = sorted(
+            {e.v if e.u == here else e.u for e in seen.mobility_edges if here in (e.u, e.v)}
+            - self.known
+            - self.visited
+        )
+        self.known |= {loc.id for loc in seen.locations if loc.id != here} - set(neighbours)
+        if not neighbours:
+            self.done = True
+            return None
+        c = len(neighbours)
+        choice = neighbours[self.index % c]
+        self.index //= c
+        self.moves_left -= 1
+        self.known.add(choice)
+        return choice
+
+
+@dataclass
+class _Move:
+    to: str
+    thread: threading.Thread
+    error: BaseException | None = None
+    done: bool = False
+
+
+class RobotRuntime:
+    """The context of one robot's handlers: identity, transport, motion, knowledge, plan position."""
+
+    def __init__(
+        self,
+        config: RobotConfig,
+        transport: Transport,
+        motion: Motion,
+        clock: Callable[[], float] = time.monotonic,
+        log_file: TextIO | None = None,
+    ) -> None:
+        self.config = config
+        self.robot = config.robot
+        self.is_base = config.robot == config.base_robot
+        self.transport = transport
+        self.motion = motion
+        self.clock = clock
+        self.log_file = log_file
+        self.lock = threading.RLock()
+        self.cycle = 0
+        self.next_start = 0  # global step at which the next cycle starts
+        self.schedule: Schedule | None = None
+        self.k = 0
+        self.store: InformationStore | None = None
+        self.courier: Courier | None = None
+        self.old_couriers: list[tuple[int, int, Courier]] = []  # (start, end, courier)
+        self.seq = 0
+        self.received_plan_at: int | None = None
+        self.mission_over = False
+        self.explorer: _Explorer | None = None
+        self.move_job: _Move | None = None
+        self.trace: list[dict[str, Any]] = []
+        self.sent: list[dict[str, Any]] = []
+        # the base station's knowledge
+        self.fragments: list[MapFragment] = []
+        self.positions: dict[str, str] = {}
+        self.team: list[str] = []
+        self.cycles: list[CyclePlan] = []
+        self.planning_seconds = 0.0
+
+    # ----------------------------------------------------------------- logging
+    def event(self, kind: str, **fields: Any) -> None:
+        if self.log_file is None:
+            return
+        record = {"time": round(time.time(), 4), "robot": self.robot, "kind": kind, **fields}
+        self.log_file.write(json.dumps(record, default=str) + "\n")
+        self.log_file.flush()
+
+    # ----------------------------------------------------------------- cycles
+    def new_cycle(self, cycle: int, start: int) -> None:
+        """Fresh store and courier for ``cycle``, which starts at global step ``start``."""
+        if self.courier is not None and self.schedule is not None:
+            self.seq = self.courier.factory.next_seq
+            self.old_couriers.append((self.schedule.start, self.schedule.end, self.courier))
+            self.old_couriers = self.old_couriers[-2:]
+        self.cycle = cycle
+        self.store = InformationStore(self.robot)
+        self.store.add(self.robot, MapFragment(robot=self.robot).model_dump(mode="json"), source=self.robot)
+        self.courier = Courier(
+            self.robot,
+            self.store,
+            self.transport,
+            mission=self.config.mission,
+            require_master=True,
+            clock=self.clock,
+            resend_interval=self.config.resend_interval,
+            first_seq=self.seq,
+        )
+        self.schedule = None
+        self.next_start = start
+
+    def adopt(self, payload: dict[str, Any]) -> None:
+        """Take the plan ``m`` of the current cycle (a robot's own copy, or one received)."""
+        cyc = CyclePlan.model_validate(payload["plan"])
+        self.schedule = Schedule(cyc, int(payload["start"]), bool(payload.get("final")))
+        self.mission_over = self.schedule.final
+
+    def on_message(self, msg: Message) -> None:
+        """Route a received message to the courier of the cycle its step belongs to."""
+        with self.lock:
+            step = msg.step if msg.step is not None else self.next_start
+            for start, end, courier in self.old_couriers:
+                if start <= step <= end:
+                    courier.on_message(msg)
+                    return
+            if self.courier is None or step < self.next_start:
+                return
+            if self.schedule is not None and step > self.schedule.end:
+                return  # a later cycle: not acknowledged, its sender re-sends
+            self.courier.on_message(msg)
+            if self.schedule is None and self.store is not None and self.store.holds(MASTER):
+                self.adopt(self.store.get(MASTER))
+                self.received_plan_at = self.schedule.cycle_step(step) if self.schedule else 0
+
+    # ----------------------------------------------------------------- moves
+    def start_move(self, to: str) -> None:
+        job = _Move(to=to, thread=threading.Thread(target=lambda: None))
+
+        def run() -> None:
+            try:
+                self.motion.move(to)
+            except BaseException as exc:  # reported by the host loop
+                job.error = exc
+            job.done = True
+
+        job.thread = threading.Thread(target=run, name=f"{self.robot}-move", daemon=True)
+        self.move_job = job
+        self.event("move_started", to=to, step=self.global_step())
+        job.thread.start()
+
+    def move_finished(self) -> bool:
+        job = self.move_job
+        if job is None:
+            return True
+        if not job.done:
+            return False
+        self.move_job = None
+        if job.error is not None:
+            raise ExecutiveError(f"robot {self.robot!r} could not move to {job.to!r}: {job.error}")
+        self.event("move_finished", at=job.to, step=self.global_step())
+        return True
+
+    def global_step(self) -> int:
+        return self.schedule.global_step(self.k) if self.schedule else self.next_start
+
+    def record_position(self) -> None:
+        if self.schedule is not None:
+            self.trace.append({"cycle": self.cycle, "k": self.k, "at": self.motion.position()})
+
+    # ----------------------------------------------------------------- base station
+    def initial_knowledge(self, team: list[str]) -> None:
+        """The base station's start: it knows only what it sees from where it stands."""
+        here = self.motion.position()
+        self.fragments = [self.motion.sense()]
+        self.team = team
+        self.positions = {r: here for r in team}
+
+    def state(self) -> tuple[MissionState, Network, list[str]]:
+        merged = merge_fragments(self.fragments)
+        explored = {x for f in self.fragments for x in f.explored}
+        frontiers = [f for f in merged.frontiers if f not in explored]
+        robots = [StateRobot(id=r, at=self.positions[r], static=r == self.robot, explorer=r != self.robot) for r in self.team]
+        state = MissionState(
+            name=self.config.mission,
+            cycle=self.cycle,
+            network=merged.network,
+            base_robot=self.robot,
+            robots=robots,
+            frontiers=[StateFrontier(location=f) for f in frontiers],
+            exploration_steps=self.config.exploration_steps,
+        )
+        return state, merged.network, frontiers
+
+    def plan(self) -> dict[str, Any]:
+        """COPS: the next cycle's plan, or the homing plan once no frontier is left."""
+        from planner.cycle import Phase, Timing
+        from planner.homing import homing_plan
+
+        began = time.perf_counter()
+        state, network, frontiers = self.state()
+        final = not frontiers or self.cycle > self.config.max_cycles
+        if final:
+            robots = [Robot(id=r.id, start=r.at, static=r.static, explorer=False) for r in state.robots]
+            problem, plan = homing_plan(network, robots, self.robot, solver=self.config.solver, time_limit=self.config.time_limit)
+            cyc = CyclePlan(
+                name=state.name,
+                cycle=self.cycle,
+                base_robot=self.robot,
+                pre=Phase(problem=problem, plan=plan),
+                exploration=[],
+                post=Phase(problem=problem, plan=None),
+                timing=Timing(pre_end=plan.horizon, exploration_start=plan.horizon, exploration_end=plan.horizon,
+                              post_start=plan.horizon, post_end=plan.horizon),
+            )
+        else:
+            cyc = plan_cycle(state, solver=self.config.solver, time_limit=self.config.time_limit)
+        self.planning_seconds += time.perf_counter() - began
+        self.cycles.append(cyc)
+        self.event("planned", cycle=self.cycle, final=final, seconds=round(time.perf_counter() - began, 3),
+                   explorers=[a.robot for a in cyc.exploration])
+        return {"plan": cyc.model_dump(mode="json", by_alias=True), "start": self.next_start, "final": final}
+
+    def absorb(self) -> None:
+        """End of a cycle at the base station: merge the fragments received, note where robots are."""
+        assert self.store is not None and self.schedule is not None
+        for label in sorted(self.store.labels()):
+            if label in (MASTER, self.robot):
+                continue
+            frag = self.store.fragment(label)
+            if frag is not None:
+                self.fragments.append(frag)
+                self.event("information", label=label, locations=len(frag.locations))
+        for r in self.team:
+            self.positions[r] = self.schedule.position(r, self.schedule.last)
+
+
+# --------------------------------------------------------------------- operations
+OPERATIONS = Registry()
+
+
+@OPERATIONS.operation()
+def store_information(ctx: RobotRuntime) -> Pending:
+    """The background information store: runs beside the whole mission."""
+    return Pending(kind="storage")
+
+
+@OPERATIONS.operation()
+def is_leader(ctx: RobotRuntime, cycle: int) -> dict[str, Any]:
+    """The base station leads (plans); every other robot returns EBE and waits for the plan."""
+    with ctx.lock:
+        ctx.new_cycle(cycle + 1, ctx.next_start)
+    if not ctx.is_base:
+        raise BpmnError("NOT_LEADER", f"{ctx.robot} waits for the plan of cycle {cycle + 1}")
+    return {"cycle": cycle + 1}
+
+
+@OPERATIONS.operation("plan_cycle")
+def cops(ctx: RobotRuntime, cycle: int) -> dict[str, Any]:
+    """COPS: plan the cycle at the base station; the base station holds m from now on."""
+    payload = ctx.plan()
+    with ctx.lock:
+        assert ctx.store is not None
+        ctx.store.add(MASTER, payload, source=ctx.robot, step=ctx.next_start)
+        ctx.adopt(payload)
+        ctx.k = 0
+    return {"cycle": cycle, "step": 0, "mission_over": ctx.mission_over}
+
+
+@OPERATIONS.operation()
+def wait_for_plan(ctx: RobotRuntime, cycle: int) -> Pending:
+    """A robot without m stays idle (and keeps answering) until the plan reaches it."""
+    return Pending(kind="plan", cycle=cycle)
+
+
+@OPERATIONS.operation()
+def should_explore(ctx: RobotRuntime, step: int) -> dict[str, Any]:
+    """OK (explore) at the step after the robot reached its frontier; EBE otherwise."""
+    sch = ctx.schedule
+    a = sch.cycle.explorer(ctx.robot) if sch is not None else None
+    if a is None or a.steps <= 0 or ctx.k != a.start + 1 or ctx.explorer is not None:
+        raise BpmnError("NOT_EXPLORING", f"{ctx.robot} follows the plan at step {ctx.k}")
+    out = max(0, a.steps // 2)
+    assert sch is not None
+    known = {loc.id for loc in sch.cycle.pre.problem.network.locations}
+    ctx.explorer = _Explorer(ctx.robot, a.frontier, a.index, out, known)
+    seconds = max(out, 1) * ctx.config.step_seconds * 1.5
+    return {"exploration_timer": f"PT{seconds:.3f}S", "step": ctx.k}
+
+
+@OPERATIONS.operation()
+def explore(ctx: RobotRuntime, step: int) -> Pending:
+    """Algorithm 1 beyond the frontier, until the Exploration Timer or the budget ends it."""
+    return Pending(kind="explore")
+
+
+@OPERATIONS.operation()
+def return_to_frontier(ctx: RobotRuntime, step: int) -> Pending:
+    """Transit to Return Node: drive back to the frontier over known locations."""
+    return Pending(kind="return")
+
+
+@OPERATIONS.operation()
+def communicate(ctx: RobotRuntime, step: int) -> Pending:
+    """Communication Action: this step's messages, PreIntCom, ExtCom, PostIntCom, until all are done."""
+    with ctx.lock:
+        sch = ctx.schedule
+        assert sch is not None and ctx.courier is not None
+        ctx.record_position()
+        comms, positions, leaders = sch.communications(ctx.k)
+        ctx.courier.begin(ctx.k, comms, positions=positions, leaders=leaders, step=sch.global_step(ctx.k), abandon=True)
+    return Pending(kind="comm", k=ctx.k)
+
+
+@OPERATIONS.operation()
+def transition(ctx: RobotRuntime, step: int) -> dict[str, Any] | Pending:
+    """Transition Action: drive this step's mobility edge (the Action Timer runs beside it)."""
+    sch = ctx.schedule
+    assert sch is not None
+    to = sch.move(ctx.robot, ctx.k)
+    if to is None:
+        return {}
+    ctx.start_move(to)
+    return Pending(kind="move", to=to)
+
+
+@OPERATIONS.operation()
+def plan_finished(ctx: RobotRuntime, step: int) -> dict[str, Any]:
+    """OK after the cycle's last step; EBE (go on with the next step) before it."""
+    sch = ctx.schedule
+    assert sch is not None
+    if ctx.k >= sch.last:
+        if ctx.is_base:
+            ctx.absorb()
+        with ctx.lock:
+            ctx.next_start = sch.end + 1
+        return {"step": ctx.k, "mission_over": ctx.mission_over}
+    ctx.k += 1
+    raise BpmnError("PLAN_NOT_FINISHED", f"step {ctx.k} of {sch.last}", step=ctx.k)
+
+
+# --------------------------------------------------------------------- host
+class RobotHost:
+    """Drives one robot's engine on the real diagram: pump, complete pending tasks, handle messages."""
+
+    def __init__(self, runtime: RobotRuntime, diagram: str | Path | None = None, registry: Registry | None = None) -> None:
+        self.runtime = runtime
+        self.engine = RobotEngine(
+            registry or OPERATIONS,
+            runtime,
+            diagram=diagram,
+            required=MISSION_OPERATIONS,
+            on_event=lambda e: runtime.event("task", **{("task_event" if k == "kind" else k): v for k, v in e.items()}),
+        )
+        self.stop = threading.Event()
+        runtime.transport.on_receive(runtime.on_message)
+
+    def start(self) -> None:
+        cfg = self.runtime.config
+        self.engine.start({"action_timer": f"PT{cfg.step_seconds:.3f}S", "exploration_timer": "PT0S"})
+
+    def run(self, timeout: float | None = None) -> bool:
+        """Run until the mission ends (True) or ``timeout`` seconds pass (False)."""
+        if not self.engine.started:
+            self.start()
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while not self.engine.is_completed():
+            if self.stop.is_set() or (deadline is not None and time.monotonic() > deadline):
+                return False
+            self.step()
+            time.sleep(self.runtime.config.poll_seconds)
+        return True
+
+    def step(self) -> None:
+        rt = self.runtime
+        self.engine.pump()
+        with rt.lock:
+            if rt.courier is not None:
+                rt.courier.poll()
+        for task in self.engine.pending():
+            kind = task.info.get("kind")
+            if kind == "plan":
+                with rt.lock:
+                    ready = rt.schedule is not None
+                    if ready:
+                        rt.k = rt.received_plan_at or 0
+                        data = {"cycle": rt.cycle, "step": rt.k, "mission_over": rt.mission_over}
+                if ready:
+                    rt.event("plan_received", cycle=rt.cycle, k=rt.k)
+                    self.engine.complete(task.task_id, data)
+            elif kind == "comm":
+                with rt.lock:
+                    done = rt.courier is not None and rt.courier.done
+                    if done and rt.courier.current is not None:
+                        for o in rt.courier.current.outgoing:
+                            rt.sent.append({"cycle": rt.cycle, "k": rt.k, "to": o[0], "info": o[1]})
+                if done:
+                    self.engine.complete(task.task_id, {"step": rt.k})
+            elif kind == "move":
+                if rt.move_finished():
+                    self.engine.complete(task.task_id, {"step": rt.k})
+            elif kind == "explore":
+                self._explore(task.task_id)
+            elif kind == "return":
+                self._return(task.task_id)
+
+    def _explore(self, task_id: str) -> None:
+        rt = self.runtime
+        if not rt.move_finished():
+            return
+        ex = rt.explorer
+        assert ex is not None
+        here = rt.motion.position()
+        nxt = ex.next(here, rt.motion.sense())
+        if nxt is None:
+            self.engine.complete(task_id, {"step": rt.k})
+            return
+        rt.start_move(nxt)
+
+    def _return(self, task_id: str) -> None:
+        rt = self.runtime
+        if not rt.move_finished():
+            return
+        ex = rt.explorer
+        assert ex is not None and rt.schedule is not None
+        here = rt.motion.position()
+        if here not in ex.visited:
+            ex.sightings.append(rt.motion.sense())
+            ex.visited.add(here)
+        if here == ex.frontier:
+            fragment = combine_sightings(rt.robot, ex.sightings)
+            with rt.lock:
+                assert rt.store is not None
+                rt.store.replace(rt.robot, fragment.model_dump(mode="json"), source=rt.robot)
+                rt.k = rt.schedule.post_start
+                rt.explorer = None
+            rt.event("information", label=rt.robot, locations=len(fragment.locations))
+            self.engine.complete(task_id, {"step": rt.k})
+            return
+        known = combine_sightings(rt.robot, ex.sightings)
+        g = nx.Graph()
+        g.add_edges_from((e.u, e.v) for e in known.mobility_edges)
+        g.add_edges_from((e.u, e.v) for e in rt.schedule.cycle.pre.problem.network.mobility_edges)
+        path = nx.shortest_path(g, here, ex.frontier)
+        rt.start_move(path[1])
+
+
+def run_robot(host: RobotHost, timeout: float | None = None) -> bool:
+    """Run a host, turning engine failures into a clear error."""
+    try:
+        return host.run(timeout)
+    except CavexError:
+        raise
+    except Exception as exc:  # pragma: no cover - defensive
+        raise ExecutiveError(f"robot {host.runtime.robot!r} failed: {exc}") from exc
+

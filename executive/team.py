@@ -1,0 +1,83 @@
+"""A whole team in one process: the base station and robots, each on its own thread.
+
+For unit tests and quick demos only: robots talk over the in-memory transport
+and move in a :class:`~executive.motion.SimulatedMotion` world.  Real missions
+run one OS process per robot (``cavex run``).
+"""
+
+from __future__ import annotations
+
+import io
+import threading
+from dataclasses import dataclass, field
+
+from cavex.errors import ExecutiveError
+from executive.motion import SimulatedMotion
+from executive.runtime import RobotConfig, RobotHost, RobotRuntime
+from executive.transport import Faults, InMemoryNetwork
+from planner.network import Network
+
+__all__ = ["Team", "run_team"]
+
+
+@dataclass
+class Team:
+    """The robots of an in-process mission, after it ran."""
+
+    hosts: dict[str, RobotHost]
+    positions: dict[str, str]
+    network: InMemoryNetwork
+    logs: dict[str, io.StringIO] = field(default_factory=dict)
+    errors: dict[str, BaseException] = field(default_factory=dict)
+
+    @property
+    def base(self) -> RobotRuntime:
+        return next(h.runtime for h in self.hosts.values() if h.runtime.is_base)
+
+
+def run_team(
+    world: Network,
+    base_location: str,
+    robots: int,
+    *,
+    mission: str = "team",
+    step_seconds: float = 0.02,
+    faults: Faults | None = None,
+    seed: int = 0,
+    timeout: float = 120.0,
+    **config: object,
+) -> Team:
+    """Run a mission with ``robots`` robots and a base station until it ends or ``timeout`` passes."""
+    net = InMemoryNetwork(faults=faults, seed=seed)
+    positions: dict[str, str] = {}
+    lock = threading.Lock()
+    ids = ["base"] + [f"r{i}" for i in range(1, robots + 1)]
+    hosts: dict[str, RobotHost] = {}
+    logs: dict[str, io.StringIO] = {}
+    for rid in ids:
+        motion = SimulatedMotion(world, rid, base_location, step_seconds=step_seconds, positions=positions, lock=lock)
+        cfg = RobotConfig(robot=rid, base_robot="base", mission=mission, step_seconds=step_seconds, **config)  # type: ignore[arg-type]
+        logs[rid] = io.StringIO()
+        rt = RobotRuntime(cfg, net.attach(rid, mission), motion, log_file=logs[rid])
+        if rid == "base":
+            rt.initial_knowledge(ids)
+        hosts[rid] = RobotHost(rt)
+    net.start()
+    team = Team(hosts, positions, net, logs)
+
+    def run(rid: str) -> None:
+        try:
+            if not hosts[rid].run(timeout):
+                raise ExecutiveError(f"robot {rid!r} did not finish within {timeout} s")
+        except BaseException as exc:  # collected for the caller
+            team.errors[rid] = exc
+            for h in hosts.values():
+                h.stop.set()
+
+    threads = [threading.Thread(target=run, args=(rid,), name=f"robot-{rid}", daemon=True) for rid in ids]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join(timeout + 5)
+    net.close()
+    return team

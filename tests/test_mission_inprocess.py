@@ -1,0 +1,85 @@
+"""A whole mission in one process on the real diagram: base station + 3 robots, in-memory radio."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from executive.team import run_team
+from executive.trace import executed_phases
+from executive.transport import Faults
+from planner.check import check_plan
+from sim.cave import generate_cave
+
+
+def _records(team):
+    return [(rid, h.runtime.trace, h.runtime.sent) for rid, h in team.hosts.items()]
+
+
+def _known(team) -> set[str]:
+    return {loc.id for f in team.base.fragments for loc in f.locations}
+
+
+@pytest.fixture(scope="module")
+def calm():
+    world = generate_cave(locations=12, seed=3)
+    return world, run_team(world.network, world.base, 3, timeout=90, time_limit=5)
+
+
+def test_mission_completes_and_base_knows_the_cave(calm) -> None:
+    world, team = calm
+    assert not team.errors, team.errors
+    assert _known(team) == set(world.network.ids)
+    assert all(v == world.base for v in team.positions.values()), "everyone is home"
+    assert all(h.engine.is_completed() for h in team.hosts.values())
+
+
+def test_executed_trace_is_valid_and_equals_the_plan(calm) -> None:
+    _world, team = calm
+    records = _records(team)
+    assert team.base.cycles
+    for cyc in team.base.cycles:
+        pre, post = executed_phases(cyc, records)
+        for phase, executed in ((cyc.pre, pre), (cyc.post, post)):
+            if phase.plan is None:
+                continue
+            report = check_plan(phase.problem, executed)
+            assert report.valid, report.violations
+            assert executed.trajectories == phase.plan.trajectories
+            planned = sorted((c.t, c.sender, c.receiver, c.info) for c in phase.plan.communications)
+            done = sorted((c.t, c.sender, c.receiver, c.info) for c in executed.communications)
+            assert done == planned
+
+
+def test_base_ends_with_every_explorer_label(calm) -> None:
+    _world, team = calm
+    explorers = {a.robot for c in team.base.cycles for a in c.exploration}
+    assert explorers, "someone explored"
+    reported = {f.robot for f in team.base.fragments if f.robot}
+    assert explorers <= reported
+
+
+def test_event_log_is_json_lines_with_tasks_messages_and_moves(calm) -> None:
+    _world, team = calm
+    lines = [json.loads(x) for x in team.logs["r1"].getvalue().splitlines()]
+    kinds = {x["kind"] for x in lines}
+    assert {"task", "move_started", "move_finished", "plan_received"} <= kinds
+    assert any(x.get("element") == "Task_communicate" for x in lines if x["kind"] == "task")
+
+
+@pytest.mark.slow
+def test_delays_and_loss_change_only_the_speed(calm) -> None:
+    world, team = calm
+    faulty = run_team(
+        world.network, world.base, 3, timeout=150, time_limit=5, faults=Faults(delay_min=0.0, delay_max=0.3, loss=0.2), seed=4
+    )
+    assert not faulty.errors, faulty.errors
+    assert _known(faulty) == _known(team)
+    assert all(v == world.base for v in faulty.positions.values())
+    records = _records(faulty)
+    for cyc in faulty.base.cycles:
+        for phase, executed in zip((cyc.pre, cyc.post), executed_phases(cyc, records)):
+            if phase.plan is not None:
+                assert check_plan(phase.problem, executed).valid
+                assert executed.trajectories == phase.plan.trajectories
