@@ -22,7 +22,7 @@ VENV = ROOT / ".venv"
 BIN = VENV / ("Scripts" if os.name == "nt" else "bin")
 STAMP = VENV / ".cavex-installed"
 TOOLS = ROOT / ".tools"
-NPM_PACKAGES = ["bpmn-moddle@10", "bpmnlint@11"]
+NPM_PACKAGES = ["bpmn-moddle@10", "bpmnlint@11", "bpmn-js@18"]
 
 
 def _run(*cmd: str | Path, **kw) -> None:
@@ -57,7 +57,7 @@ def _node_tools() -> None:
     TOOLS.mkdir(exist_ok=True)
     if not (TOOLS / "package.json").exists():
         (TOOLS / "package.json").write_text('{"name": "cavex-tools", "private": true}\n')
-    print("cavex: installing bpmn-moddle and bpmnlint with npm", flush=True)
+    print("cavex: installing bpmn-moddle, bpmnlint and bpmn-js with npm", flush=True)
     rc = subprocess.call(["npm", "install", "--no-audit", "--no-fund", "--silent", *NPM_PACKAGES], cwd=TOOLS)
     if rc == 0:
         marker.write_text(want)

@@ -1,0 +1,444 @@
+"""Benchmark of the Zenoh transport stack: hub, world process with the radio medium, N robot processes.
+
+Usage (from the repository root)::
+
+    .venv/bin/python bench/transport.py [--quick] [--robots 5,10,20] [--json bench/results/transport.json]
+
+For each team size N it starts a world process (``cavex world``, which hosts
+the radio medium) and N robot processes (``python -m bench.transport_robot``),
+all clients of one hub (a router session inside this process), every robot at
+the base so that all are in range. It then measures:
+
+discovery
+    from the launch of the first robot process until every robot sees every
+    other robot's liveliness token (and, separately, from the slowest robot's
+    session open until then, i.e. without Python start-up).
+idle CPU and memory
+    per robot process while nothing is sent: CPU % over a window, RSS and PSS.
+latency
+    one-way, sender to receiver through the radio (median, p99): one pair at
+    500 Hz; every robot sending to the next one at 20 Hz, staggered over the
+    period; and the same aligned, so that all N messages of a period reach
+    the radio in the same instant (a plan step's burst: this measures queueing).
+throughput
+    messages per second one robot gets through the radio to another when
+    sending as fast as it can (BLOCK congestion control: nothing dropped).
+
+Targets (for 20 robots): median < 1 ms and p99 < 5 ms through the radio
+(judged on the pair and the staggered streams), an idle robot < 1 % CPU and
+< 60 MiB RSS, discovery < 2 s from launch. Every process started is
+stopped at the end, also on an error or Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+# Run as ``python bench/transport.py`` the script's folder comes first on sys.path: use the root instead.
+_ROOT = Path(__file__).resolve().parent.parent
+if sys.path and Path(sys.path[0] or ".").resolve() == Path(__file__).resolve().parent:
+    sys.path[0] = str(_ROOT)
+
+import argparse  # noqa: E402
+import datetime as _dt  # noqa: E402
+import json  # noqa: E402
+import os  # noqa: E402
+import platform  # noqa: E402
+import signal  # noqa: E402
+import statistics  # noqa: E402
+import subprocess  # noqa: E402
+import tempfile  # noqa: E402
+import threading  # noqa: E402
+import time  # noqa: E402
+from importlib.metadata import version  # noqa: E402
+from typing import Any  # noqa: E402
+
+import zenoh  # noqa: E402
+from rich.console import Console  # noqa: E402
+from rich.table import Table  # noqa: E402
+
+from bench.transport_robot import bench_key  # noqa: E402
+from executive.zenoh_config import open_session, zenoh_config  # noqa: E402
+from planner.files import write_json  # noqa: E402
+from sim.cave import generate_cave  # noqa: E402
+from sim.hub import start_router  # noqa: E402
+from sim.world_service import wait_for_world  # noqa: E402
+
+console = Console(width=max(150, Console().width))
+
+TARGETS = {"p50_us": 1000.0, "p99_us": 5000.0, "idle_cpu_pct": 1.0, "rss_mib": 60.0, "discovery_s": 2.0}
+"""The issue's targets, checked for the largest team."""
+
+
+class Reports:
+    """Collects the robots' reports from ``cavex/<m>/bench/report/*``."""
+
+    def __init__(self, session: zenoh.Session, mission: str) -> None:
+        self._cond = threading.Condition()
+        self._got: dict[tuple[str, str], list[dict[str, Any]]] = {}
+        self._sub = session.declare_subscriber(bench_key(mission, "report", "*"), self._on_report)
+
+    def _on_report(self, sample: zenoh.Sample) -> None:
+        body = json.loads(sample.payload.to_bytes())
+        with self._cond:
+            self._got.setdefault((body["kind"], body["robot"]), []).append(body)
+            self._cond.notify_all()
+
+    def wait(self, kind: str, robots: list[str], timeout: float, ident: int | None = None) -> dict[str, dict[str, Any]]:
+        """The latest ``kind`` report (with ``id`` = ``ident`` if given) of each robot; raises on timeout."""
+        deadline = time.monotonic() + timeout
+
+        def find() -> dict[str, dict[str, Any]]:
+            out = {}
+            for r in robots:
+                hits = [b for b in self._got.get((kind, r), []) if ident is None or b.get("id") == ident]
+                if hits:
+                    out[r] = hits[-1]
+            return out
+
+        with self._cond:
+            while True:
+                out = find()
+                if len(out) == len(robots):
+                    return out
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    missing = sorted(set(robots) - set(out))
+                    raise RuntimeError(f"no {kind!r} report from {', '.join(missing)} within {timeout:g} s")
+                self._cond.wait(left)
+
+    def close(self) -> None:
+        self._sub.undeclare()
+
+
+def _cpu_seconds(pid: int) -> float:
+    """CPU time of every live thread of ``pid`` (from ``schedstat``, nanoseconds; ``stat`` ticks are 10 ms)."""
+    total = 0
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        try:
+            with open(f"/proc/{pid}/task/{tid}/schedstat") as f:
+                total += int(f.read().split()[0])
+        except (OSError, ValueError, IndexError):
+            pass  # the thread ended meanwhile
+    return total / 1e9
+
+
+def _memory_mib(pid: int) -> tuple[float, float | None]:
+    rss = pss = None
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                rss = int(line.split()[1]) / 1024
+    try:
+        with open(f"/proc/{pid}/smaps_rollup") as f:
+            for line in f:
+                if line.startswith("Pss:"):
+                    pss = int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return float(rss or 0.0), pss
+
+
+def _pct(values: list[float], q: float) -> float:
+    if not values:
+        return float("nan")
+    s = sorted(values)
+    return s[min(len(s) - 1, max(0, round(q * (len(s) - 1))))]
+
+
+def _lat_summary(values: list[float], expected: int) -> dict[str, Any]:
+    return {
+        "n": len(values),
+        "expected": expected,
+        "p50_us": round(statistics.median(values), 1) if values else None,
+        "p99_us": round(_pct(values, 0.99), 1) if values else None,
+        "max_us": round(max(values), 1) if values else None,
+    }
+
+
+def _stop(procs: list[subprocess.Popen[bytes]], sig: int, grace: float) -> None:
+    """Signal every live process, wait up to ``grace`` s, then SIGKILL the rest."""
+    for p in procs:
+        if p.poll() is None:
+            try:
+                p.send_signal(sig)
+            except ProcessLookupError:
+                pass
+    deadline = time.monotonic() + grace
+    for p in procs:
+        try:
+            p.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
+class Case:
+    """One team size: its world process, its robots, its measurements."""
+
+    def __init__(self, n: int, endpoint: str, world_file: Path, tmp: Path, quick: bool) -> None:
+        self.n = n
+        self.endpoint = endpoint
+        self.world_file = world_file
+        self.tmp = tmp / f"n{n}"
+        self.tmp.mkdir(parents=True, exist_ok=True)
+        self.quick = quick
+        self.mission = f"bench{n}-{os.getpid()}"
+        self.team = [f"r{i:02d}" for i in range(n)]
+        self.procs: list[subprocess.Popen[bytes]] = []
+        self.world: subprocess.Popen[bytes] | None = None
+        self.session: zenoh.Session | None = None
+        self._ids = iter(range(1, 10**6))
+
+    def _spawn(self, args: list[str], name: str) -> subprocess.Popen[bytes]:
+        log = open(self.tmp / f"{name}.log", "wb")
+        try:
+            return subprocess.Popen([sys.executable, *args], cwd=_ROOT, stdout=log, stderr=subprocess.STDOUT)
+        finally:
+            log.close()
+
+    def ctl(self, robot: str, **cmd: Any) -> int:
+        ident = next(self._ids)
+        assert self.session is not None
+        self.session.put(
+            bench_key(self.mission, "ctl", robot),
+            json.dumps({**cmd, "id": ident}),
+            congestion_control=zenoh.CongestionControl.BLOCK,
+        )
+        return ident
+
+    def collect(self, reports: Reports, robots: list[str]) -> dict[str, dict[str, Any]]:
+        ident = next(self._ids)
+        assert self.session is not None
+        for r in robots:
+            self.session.put(bench_key(self.mission, "ctl", r), json.dumps({"cmd": "collect", "id": ident}))
+        return reports.wait("samples", robots, 10.0, ident)
+
+    def run(self) -> dict[str, Any]:
+        idle = 3.0 if self.quick else 10.0
+        stream = 1.0 if self.quick else 2.0
+        self.world = self._spawn(
+            ["-m", "cavex", "world", str(self.world_file), "--mission", self.mission, "--connect", self.endpoint,
+             "--time-scale", "0", "--log-dir", str(self.tmp)],
+            "world",
+        )
+        self.session = open_session(zenoh_config("client", connect=[self.endpoint]), "bench controller")
+        reports = Reports(self.session, self.mission)
+        try:
+            wait_for_world(self.session, self.mission, timeout=15.0)
+            team = ",".join(self.team)
+            launched = time.monotonic()
+            for r in self.team:
+                self.procs.append(self._spawn(
+                    ["-m", "bench.transport_robot", "--connect", self.endpoint, "--mission", self.mission,
+                     "--robot", r, "--team", team], r,
+                ))
+            found = reports.wait("discovered", self.team, 60.0)
+            ready = reports.wait("ready", self.team, 5.0)
+            if not all(b["ok"] for b in found.values()):
+                raise RuntimeError("some robots did not see every other robot")
+            all_seen = max(b["at"] for b in found.values())
+            discovery = {
+                "launch_to_all_seen_s": round(all_seen - launched, 3),
+                "last_open_to_all_seen_s": round(all_seen - max(b["opened"] for b in ready.values()), 3),
+                "slowest_start_to_open_s": round(max(b["opened"] - b["started"] for b in ready.values()), 3),
+            }
+
+            time.sleep(1.0)  # let start-up work settle before the idle window
+            pids = {r: p.pid for r, p in zip(self.team, self.procs)}
+            assert self.world is not None
+            before = {r: _cpu_seconds(pid) for r, pid in pids.items()}
+            world_before = _cpu_seconds(self.world.pid)
+            t0 = time.monotonic()
+            time.sleep(idle)
+            elapsed = time.monotonic() - t0
+            cpu = {r: 100.0 * (_cpu_seconds(pid) - before[r]) / elapsed for r, pid in pids.items()}
+            world_cpu = 100.0 * (_cpu_seconds(self.world.pid) - world_before) / elapsed
+            mem = {r: _memory_mib(pid) for r, pid in pids.items()}
+            world_mem = _memory_mib(self.world.pid)
+            threads = max(len(os.listdir(f"/proc/{pid}/task")) for pid in pids.values())
+
+            a, b = self.team[0], self.team[1]
+            self.collect(reports, self.team)  # forget anything from the start-up
+            rate = 500
+            ident = self.ctl(a, cmd="stream", to=b, rate=rate, seconds=stream)
+            sent_pair = reports.wait("sent", [a], stream + 10.0, ident)[a]["sent"]
+            time.sleep(0.2)
+            pair = self.collect(reports, [b])[b]["lat_us"]
+
+            ring: dict[str, list[float]] = {}
+            sent_ring: dict[str, int] = {}
+            for mode in ("aligned", "staggered"):
+                period = 1.0 / 20
+                idents = {
+                    r: self.ctl(r, cmd="stream", to=self.team[(i + 1) % self.n], rate=20, seconds=stream,
+                                offset=(i * period / self.n if mode == "staggered" else 0.0))
+                    for i, r in enumerate(self.team)
+                }
+                sent_ring[mode] = sum(
+                    reports.wait("sent", [r], stream + 10.0, idents[r])[r]["sent"] for r in self.team
+                )
+                time.sleep(0.2)
+                ring_reports = self.collect(reports, self.team)
+                ring[mode] = [x for body in ring_reports.values() for x in body["lat_us"]]
+
+            blast = 1.0
+            ident = self.ctl(a, cmd="blast", to=b, seconds=blast)
+            sent_blast = reports.wait("sent", [a], blast + 20.0, ident)[a]["sent"]
+            time.sleep(0.3)
+            got = self.collect(reports, [b])[b]
+            count = len(got["lat_us"])
+            span = (got["last"] - got["first"]) if count > 1 else float("nan")
+            decode_errors = sum(body["decode_errors"] for body in ring_reports.values())
+            return {
+                "robots": self.n,
+                "discovery": discovery,
+                "idle": {
+                    "seconds": round(elapsed, 2),
+                    "cpu_pct_mean": round(statistics.mean(cpu.values()), 3),
+                    "cpu_pct_max": round(max(cpu.values()), 3),
+                    "rss_mib_max": round(max(m[0] for m in mem.values()), 1),
+                    "rss_mib_mean": round(statistics.mean(m[0] for m in mem.values()), 1),
+                    "pss_mib_mean": (round(statistics.mean(m[1] for m in mem.values()), 1)
+                                     if all(m[1] is not None for m in mem.values()) else None),
+                    "threads_max": threads,
+                    "world_cpu_pct": round(world_cpu, 3),
+                    "world_rss_mib": round(world_mem[0], 1),
+                },
+                "latency_pair_500hz": _lat_summary(pair, sent_pair),
+                "latency_all_20hz": _lat_summary(ring["aligned"], sent_ring["aligned"]),
+                "latency_all_20hz_staggered": _lat_summary(ring["staggered"], sent_ring["staggered"]),
+                "throughput": {
+                    "sent": sent_blast,
+                    "received": count,
+                    "msgs_per_s": round(count / span, 0) if count > 1 and span > 0 else None,
+                },
+                "decode_errors": decode_errors,
+            }
+        finally:
+            try:
+                for r in self.team:
+                    self.ctl(r, cmd="quit")
+            except zenoh.ZError:
+                pass
+            _stop(self.procs, signal.SIGTERM, 3.0)
+            if self.world is not None:
+                _stop([self.world], signal.SIGINT, 3.0)
+            reports.close()
+            self.session.close()
+
+
+_BASELINE = "import time, executive.zenoh_transport, executive.messages; print('up', flush=True); time.sleep(60)"
+
+
+def baseline_memory() -> dict[str, float | None]:
+    """RSS / PSS of a process that only imports what a robot imports, without any Zenoh session."""
+    proc = subprocess.Popen([sys.executable, "-c", _BASELINE], cwd=_ROOT, stdout=subprocess.PIPE)
+    try:
+        assert proc.stdout is not None
+        proc.stdout.readline()
+        time.sleep(0.3)
+        rss, pss = _memory_mib(proc.pid)
+        return {"rss_mib": round(rss, 1), "pss_mib": round(pss, 1) if pss is not None else None}
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+def _check(result: dict[str, Any]) -> dict[str, bool]:
+    """Which targets ``result`` meets; latency is judged on the pair and the staggered team streams.
+
+    The aligned streams (every robot sends in the same instant, as at a plan
+    step) measure the queueing of a burst of N messages and are reported apart.
+    """
+    lat = [result["latency_pair_500hz"], result["latency_all_20hz_staggered"]]
+    return {
+        "p50_us": all(x["p50_us"] is not None and x["p50_us"] < TARGETS["p50_us"] for x in lat),
+        "p99_us": all(x["p99_us"] is not None and x["p99_us"] < TARGETS["p99_us"] for x in lat),
+        "idle_cpu_pct": result["idle"]["cpu_pct_max"] < TARGETS["idle_cpu_pct"],
+        "rss_mib": result["idle"]["rss_mib_max"] < TARGETS["rss_mib"],
+        "discovery_s": result["discovery"]["launch_to_all_seen_s"] < TARGETS["discovery_s"],
+    }
+
+
+def _table(results: list[dict[str, Any]]) -> Table:
+    t = Table(title="cavex transport: hub + world/radio process + N robot processes (loopback)")
+    for col in ("robots", "discovery s\nlaunch / open", "idle CPU %\nmean / max", "RSS / PSS MiB\nmax / mean",
+                "pair 500 Hz µs\np50 / p99", "all 20 Hz µs\nstaggered", "all 20 Hz µs\naligned burst",
+                "delivered\npair / all", "msg/s\n1 pair", "targets"):
+        t.add_column(col, justify="right")
+    for r in results:
+        d, i, th = r["discovery"], r["idle"], r["throughput"]
+        p, a, st = r["latency_pair_500hz"], r["latency_all_20hz"], r["latency_all_20hz_staggered"]
+        ok = r["targets"]
+        t.add_row(
+            str(r["robots"]),
+            f"{d['launch_to_all_seen_s']:.2f} / {d['last_open_to_all_seen_s']:.2f}",
+            f"{i['cpu_pct_mean']:.2f} / {i['cpu_pct_max']:.2f}",
+            f"{i['rss_mib_max']:.0f} / {i['pss_mib_mean'] if i['pss_mib_mean'] is not None else '-'}",
+            f"{p['p50_us']:.0f} / {p['p99_us']:.0f}",
+            f"{st['p50_us']:.0f} / {st['p99_us']:.0f}",
+            f"{a['p50_us']:.0f} / {a['p99_us']:.0f}",
+            f"{p['n']}/{p['expected']} / {a['n'] + st['n']}/{a['expected'] + st['expected']}",
+            f"{th['msgs_per_s']:.0f}" if th["msgs_per_s"] else "-",
+            " ".join(f"[green]{k.split('_')[0]}+[/]" if v else f"[red]{k.split('_')[0]}-[/]" for k, v in ok.items()),
+        )
+    return t
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description="Benchmark the Zenoh transport, the radio medium and robot processes.")
+    p.add_argument("--robots", default="5,10,20", help="team sizes, comma-separated")
+    p.add_argument("--quick", action="store_true", help="3 s idle window and 1 s streams (default 10 s and 2 s)")
+    p.add_argument("--json", type=Path, help="also write the results here")
+    args = p.parse_args(argv)
+    sizes = [int(x) for x in args.robots.split(",")]
+    if min(sizes) < 2:
+        p.error("every team needs at least 2 robots")
+    results: list[dict[str, Any]] = []
+    baseline = baseline_memory()
+    hub, endpoint = start_router()
+    try:
+        with tempfile.TemporaryDirectory(prefix="cavex-bench-") as tmp:
+            world_file = Path(tmp) / "world.json"
+            write_json(world_file, generate_cave(10, seed=0))
+            for n in sizes:
+                console.print(f"[bold]{n} robots[/] ...", highlight=False)
+                result = Case(n, endpoint, world_file, Path(tmp), args.quick).run()
+                result["targets"] = _check(result)
+                results.append(result)
+    finally:
+        hub.close()
+    console.print(_table(results))
+    console.print(
+        f"for scale: a process that only imports the robot's modules (no session) has RSS {baseline['rss_mib']} MiB, "
+        f"PSS {baseline['pss_mib']} MiB",
+        highlight=False,
+    )
+    largest = max(results, key=lambda r: r["robots"])
+    console.print(
+        f"targets at {largest['robots']} robots: "
+        + ", ".join(f"{k} {'met' if v else 'MISSED'}" for k, v in largest["targets"].items()),
+        highlight=False,
+    )
+    if args.json is not None:
+        out = {
+            "benchmark": "transport",
+            "when": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            "machine": {"python": platform.python_version(), "cpus": os.cpu_count(), "platform": platform.platform()},
+            "zenoh": version("eclipse-zenoh"),
+            "quick": args.quick,
+            "targets": TARGETS,
+            "baseline_imports_only": baseline,
+            "load_average_at_end": os.getloadavg(),
+            "results": results,
+        }
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(out, indent=1) + "\n")
+        console.print(f"results: {args.json}", highlight=False)
+    return 0 if all(largest["targets"].values()) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,512 @@
+"""The simulated radio medium: forwards a message only between robots in range at the step it was sent.
+
+Every robot transport publishes on ``cavex/<m>/tx/<sender>/<receiver>``; the
+:class:`Radio` subscribes to ``cavex/<m>/tx/**``, decodes each message and, for
+each receiver (every other known robot for a broadcast), decides:
+
+1. ``undecodable``: the bytes are not a ``cavex-msg/1`` message, or its
+   envelope contradicts its key (sender, receiver, mission): dropped.
+2. ``unknown_robot``: the sender or the receiver has no recorded position.
+3. ``out_of_range``: at the message's ``step`` the two robots are neither at
+   the same location nor joined by a communication arc of the world from the
+   sender's location to the receiver's (a ``oneway`` edge carries only u -> v).
+4. ``outage``: a scheduled outage of the sender, the receiver or their link covers it.
+5. ``loss``: the seeded RNG drew a loss for this copy (after duplication).
+6. ``in_range``: forwarded on ``cavex/<m>/rx/<receiver>`` (after the drawn delay).
+
+Positions come from a :class:`~sim.positions.PositionHistory` (step ->
+location per robot). When the radio runs inside the world process (the normal
+case, :class:`sim.world_service.WorldService`) it reads the world's own history
+under the world's lock, so there is one authority for positions. A standalone
+radio follows the world's ``cavex/<m>/pos/*`` reports instead.
+
+**The step rule.** A message is judged at the positions of the step it carries
+(``step``), for both ends: a message stamped with the step before a move is
+judged at the old location even when it reaches the radio after the move. The
+world records a move when it starts, so the step-indexed history never
+depends on how long moves take. If the receiver has no record for that step
+yet, it is judged at its most recent recorded step not after it (see
+:mod:`sim.positions`). A message without a ``step`` is judged at the latest
+positions.
+
+Each decision is written as one JSON line (``log_path``) with its reason, and
+counted in :attr:`Radio.stats`.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import random
+import threading
+import time
+from collections import Counter, deque
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import IO, Any, Literal
+
+import zenoh
+from pydantic import Field, model_validator
+
+from cavex.errors import DecodeError, FieldError
+from executive.messages import BROADCAST, decode
+from executive.zenoh_transport import MissionKeys
+from executive.zenoh_config import zenoh_message
+from planner.network import Network
+from planner.validation import Strict, load_model, raise_if
+from sim.positions import PositionHistory, PositionReport
+from sim.timers import Timers
+
+__all__ = [
+    "REASONS",
+    "LinkFaults",
+    "LinkRule",
+    "Outage",
+    "RadioFaults",
+    "load_faults",
+    "Decision",
+    "RadioStats",
+    "Radio",
+    "in_range",
+]
+
+log = logging.getLogger(__name__)
+
+REASONS = ("in_range", "out_of_range", "loss", "outage", "unknown_robot", "undecodable")
+"""Every reason a decision can give; only ``in_range`` forwards."""
+
+_Probability = Field(default=0.0, ge=0.0, le=1.0)
+
+
+class LinkFaults(Strict):
+    """What the radio does to each message copy on a link.
+
+    ``delay`` is added to every copy, plus a uniform random ``[0, jitter]``;
+    a ``reorder`` fraction of copies is held ``reorder_delay`` seconds longer,
+    so that later messages overtake them; ``duplicate`` carries a message twice
+    (each copy with its own delay and loss draw); ``loss`` loses a copy.
+    """
+
+    delay: float = Field(default=0.0, ge=0.0)
+    jitter: float = Field(default=0.0, ge=0.0)
+    loss: float = _Probability
+    duplicate: float = _Probability
+    reorder: float = _Probability
+    reorder_delay: float = Field(default=0.05, ge=0.0)
+
+    @property
+    def perfect(self) -> bool:
+        """Whether this link neither delays, loses, duplicates nor reorders."""
+        return not (self.delay or self.jitter or self.loss or self.duplicate or self.reorder)
+
+
+_FAULT_FIELDS = tuple(LinkFaults.model_fields)
+
+
+class LinkRule(LinkFaults):
+    """Faults of the link ``sender -> receiver`` (and back unless ``oneway``); ``"*"`` matches any robot.
+
+    Only the fields a rule sets override: rules are applied in file order on
+    top of :attr:`RadioFaults.default`.
+    """
+
+    sender: str = "*"
+    receiver: str = "*"
+    oneway: bool = False
+
+    def matches(self, sender: str, receiver: str) -> bool:
+        """Whether this rule covers a copy from ``sender`` to ``receiver``."""
+
+        def one(a: str, b: str) -> bool:
+            return self.sender in ("*", a) and self.receiver in ("*", b)
+
+        return one(sender, receiver) or (not self.oneway and one(receiver, sender))
+
+
+class Outage(Strict):
+    """A time window in which a robot (everything it sends or receives) or a link (both ways) is silent.
+
+    ``start`` <= t < ``end``, where t is seconds since the radio started
+    (``unit: "seconds"``, judged when the message reaches the radio) or the
+    message's step (``unit: "steps"``; a message without a step is never in a
+    step window).
+    """
+
+    robot: str | None = None
+    link: tuple[str, str] | None = None
+    start: float = Field(ge=0.0)
+    end: float
+    unit: Literal["seconds", "steps"] = "seconds"
+
+    @model_validator(mode="after")
+    def _check(self) -> "Outage":
+        errors = []
+        if (self.robot is None) == (self.link is None):
+            errors.append(FieldError("", "give exactly one of 'robot' and 'link'"))
+        if not self.end > self.start:
+            errors.append(FieldError("end", f"must be after start ({self.start}), got {self.end}"))
+        raise_if(errors)
+        return self
+
+    def covers(self, sender: str, receiver: str, seconds: float, step: int | None) -> bool:
+        """Whether this outage silences a copy from ``sender`` to ``receiver`` now."""
+        if self.robot is not None:
+            if self.robot not in (sender, receiver):
+                return False
+        elif self.link is not None and set(self.link) != {sender, receiver}:
+            return False
+        if self.unit == "seconds":
+            return self.start <= seconds < self.end
+        return step is not None and self.start <= step < self.end
+
+
+class RadioFaults(Strict):
+    """Fault injection of one mission's radio (a JSON file given to ``cavex world --faults``).
+
+    ``default`` applies to every link, ``links`` override it per link and
+    ``outages`` silence robots or links for a while; ``seed`` seeds the RNG, so
+    the same messages in the same order meet the same faults. For example::
+
+        {"seed": 7,
+         "default": {"delay": 0.002, "jitter": 0.003, "loss": 0.05},
+         "links": [{"sender": "r1", "receiver": "base", "oneway": true, "loss": 0.5},
+                   {"sender": "r2", "duplicate": 0.1, "reorder": 0.2, "reorder_delay": 0.05}],
+         "outages": [{"robot": "r3", "start": 10, "end": 20, "unit": "steps"},
+                     {"link": ["r1", "r2"], "start": 5.0, "end": 8.0}]}
+    """
+
+    format: Literal["cavex-faults/1"] = "cavex-faults/1"
+    seed: int = 0
+    default: LinkFaults = LinkFaults()
+    links: list[LinkRule] = Field(default_factory=list)
+    outages: list[Outage] = Field(default_factory=list)
+
+    def for_link(self, sender: str, receiver: str) -> LinkFaults:
+        """The faults of a copy from ``sender`` to ``receiver``: the default with every matching rule on top."""
+        values = self.default.model_dump()
+        for rule in self.links:
+            if rule.matches(sender, receiver):
+                values.update({k: getattr(rule, k) for k in rule.model_fields_set if k in _FAULT_FIELDS})
+        return LinkFaults(**values)
+
+    def outage(self, sender: str, receiver: str, seconds: float, step: int | None) -> Outage | None:
+        """The first outage that silences this copy, if any."""
+        return next((o for o in self.outages if o.covers(sender, receiver, seconds, step)), None)
+
+
+def load_faults(path: str | Path) -> RadioFaults:
+    """Read a ``RadioFaults`` JSON file; :class:`~cavex.errors.InvalidInput` names the file and each bad field."""
+    return load_model(RadioFaults, path)
+
+
+def in_range(network: Network, sender_at: str, receiver_at: str) -> bool:
+    """Whether a robot at ``sender_at`` reaches one at ``receiver_at``: same place or a communication arc."""
+    return sender_at == receiver_at or network.communication.has_edge(sender_at, receiver_at)
+
+
+@dataclass
+class Decision:
+    """What the radio did with one copy of one message (one line of its log)."""
+
+    t: float
+    decision: Literal["forward", "drop"]
+    reason: str
+    sender: str | None
+    receiver: str | None
+    seq: int | None = None
+    kind: str | None = None
+    step: int | None = None
+    sender_at: str | None = None
+    receiver_at: str | None = None
+    delay: float = 0.0
+    copy: int = 1
+    detail: str = ""
+
+    def to_json(self) -> str:
+        """The decision as one compact JSON line (without the newline)."""
+        return json.dumps({k: v for k, v in vars(self).items() if v is not None and v != ""}, separators=(",", ":"))
+
+
+@dataclass
+class RadioStats:
+    """Counters of the radio medium."""
+
+    received: int = 0
+    forwarded: int = 0
+    dropped: int = 0
+    duplicated: int = 0
+    delayed: int = 0
+    reasons: Counter[str] = field(default_factory=Counter)
+    publish_errors: int = 0
+    dropped_at_close: int = 0
+
+    def snapshot(self) -> dict[str, object]:
+        """A plain-data copy (for printing or JSON)."""
+        out = asdict(self)
+        out["reasons"] = dict(self.reasons)
+        return out
+
+
+class Radio:
+    """The radio medium of one mission, on a Zenoh session (usually the world process's).
+
+    Parameters
+    ----------
+    session
+        an open Zenoh session (a client of the hub); the radio never closes it.
+    mission
+        the mission id (key prefix).
+    network
+        the world's network: its communication arcs decide who reaches whom.
+    positions
+        the step-indexed positions to judge against; pass the world's history
+        to read the one authority directly. Default: a new history that
+        follows the world's ``pos`` reports.
+    faults
+        fault injection (default: a perfect radio).
+    log_path
+        a JSON-lines file to append every decision to (default: no file).
+    follow_positions
+        subscribe to ``cavex/<m>/pos/*`` and record the reports (default: only
+        when no ``positions`` are given).
+    publish_events
+        also publish each decision on ``cavex/<m>/events/radio``.
+    clock
+        seconds on a monotonic scale, for delays and outage windows.
+    keep
+        how many recent decisions :attr:`recent` keeps in memory.
+    express
+        put each forwarded copy on the wire at once instead of letting Zenoh
+        batch it. Off by default: on loopback an idle link sends a batch at
+        once anyway (same latency, about 126 µs per hop either way), while an
+        express put costs 20-50 µs of CPU against about 2 µs, which matters
+        when a whole team sends in the same instant.
+    """
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        mission: str,
+        network: Network,
+        *,
+        positions: PositionHistory | None = None,
+        faults: RadioFaults | None = None,
+        log_path: str | Path | None = None,
+        follow_positions: bool | None = None,
+        publish_events: bool = False,
+        clock: Callable[[], float] = time.monotonic,
+        keep: int = 10_000,
+        express: bool = False,
+    ) -> None:
+        self.session = session
+        self.mission = mission
+        self.keys = MissionKeys(mission)
+        self.network = network
+        self.positions = positions if positions is not None else PositionHistory()
+        self.faults = faults if faults is not None else RadioFaults()
+        self.publish_events = publish_events
+        self.express = express
+        self.clock = clock
+        self.stats = RadioStats()
+        self.recent: deque[Decision] = deque(maxlen=keep)
+        self._rng = random.Random(self.faults.seed)
+        self._link_cache: dict[tuple[str, str], LinkFaults] = {}
+        self._lock = threading.Lock()
+        self._timers = Timers(f"radio-delays-{mission}", clock)
+        self._closed = False
+        self._log: IO[str] | None = None
+        if log_path is not None:
+            path = Path(log_path)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            self._log = path.open("a", encoding="utf-8", buffering=1)
+        self._t0 = clock()
+        self._pos_sub: zenoh.Subscriber | None = None
+        self._tx_sub: zenoh.Subscriber | None = None
+        try:
+            if follow_positions if follow_positions is not None else positions is None:
+                self._pos_sub = session.declare_subscriber(self.keys.pos("*"), self._on_position)
+            self._tx_sub = session.declare_subscriber(self.keys.tx_all, self._on_tx)
+        except BaseException:
+            self.close()
+            raise
+
+    # --------------------------------------------------------- Zenoh threads
+    def _on_position(self, sample: zenoh.Sample) -> None:
+        try:
+            report = PositionReport.model_validate_json(sample.payload.to_bytes())
+            self.positions.apply(report)
+        except ValueError as exc:  # a malformed or stale report: positions only move forward
+            log.warning("radio ignored a position report on %s: %s", sample.key_expr, exc)
+
+    def _on_tx(self, sample: zenoh.Sample) -> None:
+        if self._closed or sample.kind != zenoh.SampleKind.PUT:
+            return
+        try:
+            self.handle(str(sample.key_expr), sample.payload.to_bytes())
+        except Exception:  # never let one message take the medium down
+            log.exception("radio failed on a message on %s", sample.key_expr)
+
+    # -------------------------------------------------------------- judging
+    def handle(self, key: str, data: bytes) -> list[Decision]:
+        """Judge one message published on ``key`` and forward or drop each copy; returns the decisions."""
+        now = self.clock()
+        seconds = now - self._t0
+        decisions: list[Decision] = []
+        with self._lock:
+            self.stats.received += 1
+        parsed = self.keys.parse_tx(key)
+        key_sender, key_receiver = parsed if parsed is not None else (None, None)
+        try:
+            if parsed is None:
+                raise DecodeError(f"key {key!r} is not a tx key of mission {self.mission!r}")
+            msg = decode(data)
+            problems = [
+                f"{name} {got!r} but the key says {want!r}"
+                for name, got, want in (
+                    ("sender", msg.sender, key_sender),
+                    ("receiver", msg.receiver, key_receiver),
+                    ("mission", msg.mission, self.mission),
+                )
+                if got != want
+            ]
+            if problems:
+                raise DecodeError("message envelope disagrees with its key: " + "; ".join(problems))
+        except DecodeError as exc:
+            decisions.append(Decision(seconds, "drop", "undecodable", key_sender, key_receiver, detail=str(exc)))
+            self._finish(decisions, [])
+            return decisions
+
+        forwards: list[tuple[float, str]] = []
+
+        def note(verdict: Literal["forward", "drop"], reason: str, receiver: str, **extra: Any) -> None:
+            decisions.append(
+                Decision(seconds, verdict, reason, msg.sender, receiver, msg.seq, msg.kind, msg.step, **extra)
+            )
+
+        with self.positions.lock:
+            sender_at = self.positions.at(msg.sender, msg.step)
+            if msg.receiver == BROADCAST:
+                targets = [r for r in self.positions.robots() if r != msg.sender]
+            else:
+                targets = [msg.receiver]
+            located = [(r, self.positions.at(r, msg.step)) for r in targets]
+        if sender_at is None:
+            note("drop", "unknown_robot", msg.receiver, detail=f"sender {msg.sender!r} has no position")
+            located = []
+        for receiver, receiver_at in located:
+            where = {"sender_at": sender_at, "receiver_at": receiver_at}
+            if receiver_at is None:
+                note("drop", "unknown_robot", receiver, **where, detail=f"receiver {receiver!r} has no position")
+            elif not in_range(self.network, sender_at, receiver_at):  # type: ignore[arg-type]
+                note("drop", "out_of_range", receiver, **where)
+            elif (outage := self.faults.outage(msg.sender, receiver, seconds, msg.step)) is not None:
+                what = f"robot {outage.robot}" if outage.robot else "link " + "-".join(outage.link or ())
+                window = f"{outage.start:g}-{outage.end:g} {outage.unit}"
+                note("drop", "outage", receiver, **where, detail=f"{what} out {window}")
+            else:
+                self._copies(msg.sender, receiver, where, note, forwards)
+        self._finish(decisions, forwards, data)
+        return decisions
+
+    def _link(self, sender: str, receiver: str) -> LinkFaults:
+        link = self._link_cache.get((sender, receiver))
+        if link is None:
+            link = self._link_cache[(sender, receiver)] = self.faults.for_link(sender, receiver)
+        return link
+
+    def _copies(
+        self,
+        sender: str,
+        receiver: str,
+        where: dict[str, Any],
+        note: Callable[..., None],
+        forwards: list[tuple[float, str]],
+    ) -> None:
+        """Draw duplication, loss and delay for the copies of one in-range message (in this order)."""
+        f = self._link(sender, receiver)
+        if f.perfect:
+            note("forward", "in_range", receiver, **where)
+            forwards.append((0.0, receiver))
+            return
+        with self._lock:
+            copies = 2 if f.duplicate and self._rng.random() < f.duplicate else 1
+            if copies == 2:
+                self.stats.duplicated += 1
+            for copy in range(1, copies + 1):
+                if f.loss and self._rng.random() < f.loss:
+                    note("drop", "loss", receiver, **where, copy=copy)
+                    continue
+                delay = f.delay + (self._rng.uniform(0.0, f.jitter) if f.jitter else 0.0)
+                if f.reorder and self._rng.random() < f.reorder:
+                    delay += f.reorder_delay
+                note("forward", "in_range", receiver, **where, delay=round(delay, 6), copy=copy)
+                forwards.append((delay, receiver))
+
+    def _finish(self, decisions: list[Decision], forwards: list[tuple[float, str]], data: bytes = b"") -> None:
+        """Count and log the decisions, then put (or schedule) the forwarded copies."""
+        with self._lock:
+            for d in decisions:
+                self.stats.reasons[d.reason] += 1
+                if d.decision == "forward":
+                    self.stats.forwarded += 1
+                else:
+                    self.stats.dropped += 1
+                self.recent.append(d)
+                if self._log is not None:
+                    self._log.write(d.to_json() + "\n")
+        if self.publish_events:
+            for d in decisions:
+                self._put(self.keys.events("radio"), d.to_json().encode("utf-8"))
+        for delay, receiver in forwards:
+            key = self.keys.rx(receiver)
+            if delay <= 0:
+                self._put(key, data)
+            else:
+                self._schedule(delay, key, data)
+
+    # ------------------------------------------------------------ delivery
+    def _put(self, key: str, data: bytes) -> None:
+        try:
+            self.session.put(key, data, congestion_control=zenoh.CongestionControl.BLOCK, express=self.express)
+        except zenoh.ZError as exc:
+            with self._lock:
+                self.stats.publish_errors += 1
+            if not self._closed:
+                log.warning("radio could not put on %s: %s", key, zenoh_message(exc))
+
+    def _schedule(self, delay: float, key: str, data: bytes) -> None:
+        if self._timers.call_later(delay, lambda: self._put(key, data)):
+            with self._lock:
+                self.stats.delayed += 1
+
+    @property
+    def in_flight(self) -> int:
+        """Delayed copies not yet put."""
+        return len(self._timers)
+
+    # ------------------------------------------------------------ lifetime
+    def close(self) -> None:
+        """Stop listening, drop the delayed copies, close the log; idempotent. The session stays open."""
+        if self._closed:
+            return
+        self._closed = True
+        for sub in (self._tx_sub, self._pos_sub):
+            if sub is not None:
+                try:
+                    sub.undeclare()
+                except zenoh.ZError:
+                    pass
+        self._tx_sub = self._pos_sub = None
+        dropped = self._timers.close()
+        with self._lock:
+            self.stats.dropped_at_close += dropped
+            if self._log is not None:
+                self._log.close()
+                self._log = None
+
+    def __enter__(self) -> "Radio":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
