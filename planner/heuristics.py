@@ -85,3 +85,55 @@ def mule_trajectories(problem: Problem) -> dict[str, list[str]] | None:
         if not need[k] <= held[k]:
             return None
     return traj
+
+
+def frontier_trajectories(problem: Problem) -> dict[str, list[str]] | None:
+    """Trajectories that send explorers to frontiers, carrying ``m`` out as they go.
+
+    Frontiers are taken greedily: each explorer that can get ``m`` heads for the
+    reachable frontier whose next explorer would earn the most, minus the
+    distance; robots without ``m`` wait until a chain or a carrier reaches them.
+    A good, valid starting point for the pre-exploration MILP, found in
+    milliseconds.  None when the problem has no frontiers or hard requirements
+    (connectivity, final positions, collision sets) this does not honour.
+    """
+    T = problem.horizon
+    if (
+        not isinstance(T, int)
+        or not problem.frontiers
+        or problem.required_labels
+        or problem.final_positions
+        or problem.collision is not None
+    ):
+        return None
+    mob = problem.network.mobility
+    dist = dict(nx.all_pairs_shortest_path_length(mob))
+    masters = set(problem.masters)
+    pos = {r.id: r.start for r in problem.robots}
+    held = {r.id: {r.id} | ({MASTER} if r.id in masters else set()) for r in problem.robots}
+    movers = [r for r in problem.robots if r.explores and not r.static]
+    count: dict[str, int] = {f.location: 0 for f in problem.frontiers}
+    goal: dict[str, str] = {}
+    for r in sorted(movers, key=lambda r: r.id):
+        best, best_gain = None, 0.0
+        for f in problem.frontiers:
+            d = dist[r.start].get(f.location)
+            if d is None or d > T:
+                continue
+            gain = f.reward * f.decay ** count[f.location] - d
+            if gain > best_gain:
+                best, best_gain = f.location, gain
+        if best is not None:
+            goal[r.id] = best
+            count[best] += 1
+    traj = {r: [v] for r, v in pos.items()}
+    for t in range(T):
+        spread_labels(problem, pos, held)
+        for r in problem.robots:
+            g = goal.get(r.id)
+            can_move = not r.static and (not problem.consistent or MASTER in held[r.id])
+            if g is not None and can_move and pos[r.id] != g and dist[pos[r.id]].get(g, T + 1) <= T - t:
+                path = nx.shortest_path(mob, pos[r.id], g)
+                pos[r.id] = path[1]
+            traj[r.id].append(pos[r.id])
+    return traj

@@ -47,7 +47,7 @@ from typing import Any
 
 import pulp
 
-from cavex.errors import InfeasibleProblem, SolverError
+from cavex.errors import CavexError, InfeasibleProblem, SolverError
 from planner.plan import Plan, SolverInfo
 from planner.problem import MASTER, Problem
 from planner.reach import Reach, reach
@@ -645,6 +645,8 @@ class PlanningModel:
         if solver not in SOLVERS:
             raise SolverError(f"unknown solver {solver!r}; choose one of {', '.join(SOLVERS)}")
         rel = 0.0 if gap is None else gap
+        if start is None:
+            start = self.heuristic_plan(solver)
         began = time.perf_counter()
         if solver == "highs":
             _silence_highs_banner()
@@ -661,6 +663,10 @@ class PlanningModel:
         status, mip_gap = self._status(solver)
         if status == "infeasible":
             raise InfeasibleProblem(self.problem.name, self.T)
+        if status == "no_solution" and start is not None:
+            # the time ran out before the solver found anything better than the plan it was given
+            info = SolverInfo(name=solver, status="heuristic", seconds=round(seconds, 4), gap=None)
+            return start.model_copy(update={"solver": info})
         if status == "no_solution":
             raise SolverError(
                 f"{solver} stopped after {seconds:.1f} s (time limit {time_limit}) without any plan "
@@ -679,6 +685,49 @@ class PlanningModel:
         for (rid, u, w, t), v in self.x.items():
             path = trajectories[rid]
             self._add(v == (1 if path[t] == u and path[t + 1] == w else 0))
+
+    def heuristic_plan(self, solver: str = "highs") -> Plan | None:
+        """A quick valid plan to start the solver from: explorers sent greedily to frontiers
+        (messages then chosen with those moves fixed), or else nobody moving at all."""
+        from planner.heuristics import frontier_trajectories
+
+        traj = frontier_trajectories(self.problem)
+        if traj is not None and self.x:
+            fixed = PlanningModel(self.problem, self.T)
+            fixed.fix_trajectories(traj)
+            try:
+                plan = fixed.solve(solver, start=self.idle_plan())
+            except CavexError:
+                plan = None
+            if plan is not None and plan.solver is not None and plan.solver.status != "heuristic":
+                return plan.model_copy(update={"solver": plan.solver.model_copy(update={"status": "heuristic"})})
+        return self.idle_plan()
+
+    def idle_plan(self) -> Plan | None:
+        """The plan in which nobody moves or talks, when it is valid (no requirement it misses).
+
+        Used as the solver's starting point, so that a time limit never leaves a
+        problem such as pre-exploration without any plan at all.
+        """
+        p, T = self.problem, self.T
+        if p.required_labels or any(loc != p.by_id[r].start for r, loc in p.final_positions.items()):
+            return None
+        # rule 7 holds: robots that never left their start may share it
+        from planner.extract import plan_numbers
+
+        traj = {r.id: [r.start] * (T + 1) for r in p.robots}
+        cost, reward = plan_numbers(p, traj, [])
+        return Plan(
+            format="cavex-plan/1",
+            problem=p.name,
+            horizon=T,
+            trajectories=traj,
+            communications=[],
+            cost=cost,
+            reward=reward,
+            objective=reward - cost.total,
+            solver=SolverInfo(name="idle", status="heuristic", seconds=0.0),
+        )
 
     def _start_values(self, start: Plan | None) -> dict[pulp.LpVariable, float]:
         """Move variables set from a plan's trajectories (HiGHS completes the rest)."""
