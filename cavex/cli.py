@@ -309,6 +309,197 @@ def hub_cmd(
     err_console.print(f"hub {endpoint} stopped", highlight=False)
 
 
+@app.command()
+@user_errors
+def robot(
+    robot_id: str = typer.Option(..., "--id", help="This robot's id (base, r1, ...)."),
+    scenario: Path = typer.Option(..., "--scenario", "--mission-file", help="The mission's scenario file."),
+    mission: str = typer.Option(..., "--mission", help="Mission id: the prefix of every key (cavex/<mission>/...)."),
+    connect: list[str] = typer.Option(..., "--connect", help="Zenoh endpoint of the hub (repeatable)."),
+    log_dir: Optional[Path] = typer.Option(None, help="Write the event log and summary here."),
+    zenoh_file: Optional[Path] = typer.Option(None, "--zenoh-config", help="JSON5 Zenoh config to start from."),
+) -> None:
+    """Run one robot (or the base station) of a mission in this process."""
+    from executive.process import run_robot_process
+
+    raise typer.Exit(
+        run_robot_process(robot_id, str(scenario), mission, connect, str(log_dir) if log_dir else None,
+                          str(zenoh_file) if zenoh_file else None)
+    )
+
+
+def _run_and_report(scn: Any, scenario_file: Path, base_dir: Optional[Path], log_dir: Path, json_out: Optional[Path]) -> Any:
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from planner import write_json
+    from sim.launcher import run_scenario
+
+    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[note]}"),
+                  TimeElapsedColumn(), console=err_console, transient=False) as bar:
+        task = bar.add_task(f"mission {scn.name}", total=None, note="starting processes")
+        result = run_scenario(scn, scenario_file, log_dir, base_dir,
+                              progress=lambda cycles, note: bar.update(task, note=note))
+        bar.update(task, note="done")
+    if json_out is not None:
+        write_json(json_out, result)
+    console.print(
+        f"{result.world}: {result.locations_known_at_base}/{result.locations_total} locations at base, "
+        f"complete={result.complete}, robots home={result.robots_home}, {result.cycles} cycles, {result.steps} steps, "
+        f"planning {result.planning_seconds_total:.1f} s, wall {result.wall_seconds:.1f} s; logs in {log_dir}",
+        highlight=False,
+    )
+    return result
+
+
+@app.command()
+@user_errors
+def run(
+    scenario: Path = typer.Argument(..., help="cavex-scenario/1 file (JSON, or YAML with PyYAML)."),
+    json_out: Optional[Path] = typer.Option(None, "--json", help="Write the cavex-mission/1 result here."),
+    log_dir: Optional[Path] = typer.Option(None, help="Folder for event logs (default: out/<scenario name>)."),
+) -> None:
+    """Run a mission as one OS process per robot, over Zenoh, through the simulated radio."""
+    from sim.scenario import load_scenario
+
+    scn, base_dir = load_scenario(scenario)
+    result = _run_and_report(scn, scenario, base_dir, log_dir or Path("out") / scn.name, json_out)
+    raise typer.Exit(0 if result.complete else 1)
+
+
+@app.command()
+@user_errors
+def demo(
+    json_out: Optional[Path] = typer.Option(Path("out/demo/mission.json"), "--json", help="Write the mission result here."),
+    robots: int = typer.Option(4, help="Mobile robots besides the base station."),
+) -> None:
+    """The built-in scenario: a generated 100-location tunnel cave, base station plus 4 robots, end to end."""
+    from sim.scenario import Scenario
+
+    scn = Scenario(name="demo", world="cave100", seed=1, robots=robots, time_scale=0.01)
+    log_dir = Path("out") / "demo"
+    log_dir.mkdir(parents=True, exist_ok=True)
+    scenario_file = log_dir / "demo.scenario.json"
+    scenario_file.write_text(scn.model_dump_json(indent=1, exclude_none=True))
+    result = _run_and_report(scn, scenario_file, None, log_dir, json_out)
+    raise typer.Exit(0 if result.complete else 1)
+
+
+@app.command("sim")
+@user_errors
+def sim_cmd(
+    world: str = typer.Option(..., "--world", help="A cavex-world/1 file, or a built-in cave name like cave100 (N locations)."),
+    robots: int = typer.Option(..., "--robots", min=1, help="Number of mobile robots (the base station comes on top)."),
+    seed: int = typer.Option(1, "--seed", help="Seed of a built-in cave (reported in the result)."),
+    json_out: Optional[Path] = typer.Option(None, "--json", help="Write the cavex-mission/1 result here."),
+    gif: Optional[Path] = typer.Option(None, "--gif", help="Animate the mission into this GIF."),
+    time_limit: float = typer.Option(10.0, "--time-limit", help="Seconds per solver call (the best plan found is kept)."),
+    solver: SolverName = typer.Option(SolverName.highs, help="MILP solver."),
+    exploration_steps: int = typer.Option(10, "--exploration-steps", min=0, help="Each explorer's budget per cycle, out and back."),
+    max_cycles: int = typer.Option(200, "--max-cycles", min=1, help="Give up after this many cycles."),
+    events: Optional[Path] = typer.Option(None, "--events", help="Write the JSON-lines event log here."),
+) -> None:
+    """Simulate an exploration mission in discrete time (exit 0 complete, 1 not complete)."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from planner import write_json
+    from sim.mission import Mission
+    from sim.sweep import world_for
+
+    w = world_for(world, seed)
+    total = len(w.network.ids)
+    with Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("locations known at base, {task.fields[frontiers]} frontier(s), step {task.fields[step]}"),
+        TimeElapsedColumn(),
+        console=err_console,
+        transient=True,
+    ) as bar:
+        task = bar.add_task("cycle 0", total=total, frontiers="?", step=0)
+
+        def show(p: Any) -> None:
+            bar.update(task, description=f"cycle {p.cycle}", completed=p.known, frontiers=p.frontiers, step=p.step)
+
+        mission = Mission(
+            w, robots, seed=seed, solver=solver.value, time_limit=time_limit, max_cycles=max_cycles,
+            exploration_steps=exploration_steps, record=events, progress=show,
+        )
+        result = mission.run()
+    if json_out is not None:
+        write_json(json_out, result)
+    t = list(result.transitions.values())
+    console.print(
+        f"{result.world}: {result.robots} robot(s), {'complete' if result.complete else 'NOT complete'} "
+        f"({result.locations_known_at_base}/{result.locations_total} locations at the base), "
+        f"{result.cycles} cycle(s), {result.steps} steps, robots home: {'yes' if result.robots_home else 'no'}; "
+        f"transitions per robot {min(t)}..{max(t)} (mean {sum(t) / len(t):.1f}); "
+        f"planning {result.planning_seconds_total:.1f} s, wall {result.wall_seconds:.1f} s. {mission.reason}",
+        highlight=False,
+        soft_wrap=True,
+    )
+    for lost in result.lost_data:
+        err_console.print(f"lost data {lost.label}: {lost.reason}", highlight=False)
+    if json_out is not None:
+        err_console.print(f"result: {json_out}", highlight=False)
+    if gif is not None:
+        from sim.animation import mission_gif
+
+        mission_gif(mission.trace, gif)
+        err_console.print(f"animation: {gif}", highlight=False)
+    if not result.complete:
+        raise typer.Exit(1)
+
+
+@app.command("sweep")
+@user_errors
+def sweep_cmd(
+    world: str = typer.Option("cave100", "--world", help="A cavex-world/1 file, or a built-in cave name like cave100."),
+    robots: str = typer.Option("1-20", "--robots", help="Team sizes: a range 1-20, a list 1,5,10, or both."),
+    seeds: str = typer.Option("1", "--seeds", help="Seeds: a range 1-5 or a list (one generated cave per seed)."),
+    out: Path = typer.Option(..., "--out", help="Folder for results.csv, fig7.png, fig8.png and missions/."),
+    time_limit: float = typer.Option(10.0, "--time-limit", help="Seconds per solver call."),
+    solver: SolverName = typer.Option(SolverName.highs, help="MILP solver."),
+    exploration_steps: int = typer.Option(10, "--exploration-steps", min=0, help="Each explorer's budget per cycle."),
+) -> None:
+    """Run the experiment of the paper's Figures 7 and 8 over team sizes and seeds."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from sim.sweep import parse_counts, run_sweep
+
+    counts = parse_counts(robots, "--robots")
+    seed_list = parse_counts(seeds, "--seeds")
+    with Progress(
+        TextColumn("[bold]sweep"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("missions; last: {task.fields[last]}"),
+        TimeElapsedColumn(),
+        console=err_console,
+    ) as bar:
+        task = bar.add_task("sweep", total=len(counts) * len(seed_list), last="-")
+
+        def done(row: Any) -> None:
+            r = row.result
+            state = "complete" if r.complete else "NOT complete"
+            bar.update(task, advance=1, last=f"{row.robots} robot(s) seed {row.seed}: {state}, {r.steps} steps, "
+                       f"{r.planning_seconds_total:.1f} s planning")
+
+        rows = run_sweep(
+            world, counts, seed_list, out, solver=solver.value, time_limit=time_limit,
+            exploration_steps=exploration_steps, done=done,
+        )
+    incomplete = [f"{r.robots}/s{r.seed}" for r in rows if not r.result.complete]
+    console.print(
+        f"{len(rows)} mission(s), {len(rows) - len(incomplete)} complete"
+        + (f" (not complete: {', '.join(incomplete)})" if incomplete else "")
+        + f"; planning {sum(r.result.planning_seconds_total for r in rows):.1f} s, "
+        f"wall {sum(r.result.wall_seconds for r in rows):.1f} s -> {out}/results.csv, fig7.png, fig8.png",
+        highlight=False,
+        soft_wrap=True,
+    )
+
+
 def main() -> None:
     """Entry point for ``python -m cavex``."""
     app()

@@ -17,7 +17,7 @@ from cavex.errors import ExecutiveError
 from executive.store import MapFragment
 from planner.network import CommunicationEdge, Location, MobilityEdge, Network
 
-__all__ = ["Motion", "SimulatedMotion", "sighting"]
+__all__ = ["Motion", "SimulatedMotion", "WorldMotion", "sighting"]
 
 
 class Motion(Protocol):
@@ -26,8 +26,8 @@ class Motion(Protocol):
     def position(self) -> str:
         """The location the robot stands at."""
 
-    def move(self, to: str) -> None:
-        """Drive along one mobility edge to ``to``; blocks until there (raises ExecutiveError if impossible)."""
+    def move(self, to: str, step: int | None = None) -> None:
+        """Drive along one mobility edge to ``to``, starting at plan step ``step``; blocks until there."""
 
     def sense(self) -> MapFragment:
         """What the robot sees where it stands: the location, its neighbours and the edges at it."""
@@ -78,7 +78,7 @@ class SimulatedMotion:
         with self.lock:
             return self.positions[self.robot]
 
-    def move(self, to: str) -> None:
+    def move(self, to: str, step: int | None = None) -> None:
         here = self.position()
         if to == here:
             return
@@ -92,3 +92,30 @@ class SimulatedMotion:
 
     def sense(self) -> MapFragment:
         return sighting(self.network, self.position(), self.robot)
+
+
+class WorldMotion:
+    """A robot of a multi-process mission: moves and senses through the world service over Zenoh."""
+
+    def __init__(self, client: "object") -> None:
+        self.client = client  # sim.world_service.WorldClient
+        self.moves = 0
+
+    def position(self) -> str:
+        return self.client.position().location  # type: ignore[attr-defined]
+
+    def move(self, to: str, step: int | None = None) -> None:
+        if to == self.position():
+            return
+        self.client.move(to, step or 0)  # type: ignore[attr-defined]
+        self.moves += 1
+
+    def sense(self) -> MapFragment:
+        seen = self.client.sense()  # type: ignore[attr-defined]
+        here = seen["location"]
+        network = Network(
+            locations=seen["locations"],
+            mobility_edges=seen["mobility_edges"],
+            communication_edges=seen["communication_edges"],
+        )
+        return sighting(network, here, getattr(self.client, "robot", None))

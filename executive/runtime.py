@@ -42,6 +42,7 @@ import networkx as nx
 
 from cavex.errors import CavexError, ExecutiveError
 from executive.engine import MISSION_OPERATIONS, RobotEngine
+from executive.exploration import Exploration, Sighting, explore as algorithm1, location_order
 from executive.messages import Message
 from executive.motion import Motion
 from executive.protocol import Courier, plan_leaders, plan_positions
@@ -53,7 +54,7 @@ from planner.network import Network
 from planner.plan import Communication
 from planner.problem import MASTER, Robot
 
-__all__ = ["RobotConfig", "RobotRuntime", "RobotHost", "OPERATIONS", "Schedule", "combine_sightings"]
+__all__ = ["RobotConfig", "RobotRuntime", "RobotHost", "OPERATIONS", "Schedule"]
 
 log = logging.getLogger("cavex.robot")
 
@@ -73,20 +74,6 @@ class RobotConfig:
     time_limit: float = 10.0
     max_cycles: int = 50
     poll_seconds: float = 0.005
-
-
-def combine_sightings(robot: str, sightings: list[MapFragment]) -> MapFragment:
-    """One fragment of everything a robot saw (frontiers it later explored are dropped)."""
-    merged = merge_fragments(sightings)
-    explored = sorted({x for s in sightings for x in s.explored})
-    return MapFragment(
-        robot=robot,
-        locations=merged.network.locations,
-        mobility_edges=merged.network.mobility_edges,
-        communication_edges=merged.network.communication_edges,
-        frontiers=[f for f in merged.frontiers if f not in explored],
-        explored=explored,
-    )
 
 
 class Schedule:
@@ -143,41 +130,38 @@ class Schedule:
         return there if there != here else None
 
 
-class _Explorer:
-    """Algorithm 1: at a fork with c unexplored choices take choice ``i mod c``, then ``i = i div c``."""
+class _LiveSensing:
+    """Algorithm 1's sensors on a real robot: to see from a neighbouring location, drive there first."""
 
-    def __init__(self, robot: str, frontier: str, index: int, moves: int, known: set[str]) -> None:
-        self.robot = robot
-        self.frontier = frontier
-        self.index = index
-        self.moves_left = moves
-        self.known = set(known)
-        self.visited: set[str] = set()
-        self.sightings: list[MapFragment] = []
-        self.done = False
+    def __init__(self, runtime: "RobotRuntime") -> None:
+        self.rt = runtime
 
-    def next(self, here: str, seen: MapFragment) -> str | None:
-        """Record the sighting at ``here``; return where to drive next (None: exploring is over)."""
-        self.sightings.append(seen)
-        self.visited.add(here)
-        if self.done or self.moves_left <= 0:
-            self.done = True
-            return None
-        neighbours = sorted(
-            {e.v if e.u == here else e.u for e in seen.mobility_edges if here in (e.u, e.v)}
-            - self.known
-            - self.visited
+    def sense(self, location: str) -> Sighting:
+        rt = self.rt
+        if location != rt.motion.position():
+            rt.motion.move(location, rt.explore_step)
+            rt.explore_step += 1
+            rt.event("explored", at=location)
+        seen = rt.motion.sense()
+        locs = {loc.id: loc for loc in seen.locations}
+        near = sorted({e.v if e.u == location else e.u for e in seen.mobility_edges} - {location}, key=location_order)
+        return Sighting(
+            location=locs[location],
+            neighbours=tuple(locs[n] for n in near if n in locs),
+            mobility_edges=tuple(seen.mobility_edges),
+            communication_edges=tuple(seen.communication_edges),
         )
-        self.known |= {loc.id for loc in seen.locations if loc.id != here} - set(neighbours)
-        if not neighbours:
-            self.done = True
-            return None
-        c = len(neighbours)
-        choice = neighbours[self.index % c]
-        self.index //= c
-        self.moves_left -= 1
-        self.known.add(choice)
-        return choice
+
+
+@dataclass
+class _Exploring:
+    """An exploration running on its worker thread."""
+
+    frontier: str
+    thread: threading.Thread
+    result: Exploration | None = None
+    error: BaseException | None = None
+    done: bool = False
 
 
 @dataclass
@@ -217,7 +201,8 @@ class RobotRuntime:
         self.seq = 0
         self.received_plan_at: int | None = None
         self.mission_over = False
-        self.explorer: _Explorer | None = None
+        self.explorer: _Exploring | None = None
+        self.explore_step = 0
         self.move_job: _Move | None = None
         self.trace: list[dict[str, Any]] = []
         self.sent: list[dict[str, Any]] = []
@@ -262,6 +247,7 @@ class RobotRuntime:
     def adopt(self, payload: dict[str, Any]) -> None:
         """Take the plan ``m`` of the current cycle (a robot's own copy, or one received)."""
         cyc = CyclePlan.model_validate(payload["plan"])
+        self.cycle = cyc.cycle  # a robot the last plans could not reach joins at this cycle
         self.schedule = Schedule(cyc, int(payload["start"]), bool(payload.get("final")))
         self.mission_over = self.schedule.final
 
@@ -285,10 +271,15 @@ class RobotRuntime:
     # ----------------------------------------------------------------- moves
     def start_move(self, to: str) -> None:
         job = _Move(to=to, thread=threading.Thread(target=lambda: None))
+        if self.explorer is not None:
+            step = self.explore_step  # exploration moves take one step each, from the step after the frontier
+            self.explore_step += 1
+        else:
+            step = self.global_step()
 
         def run() -> None:
             try:
-                self.motion.move(to)
+                self.motion.move(to, step)
             except BaseException as exc:  # reported by the host loop
                 job.error = exc
             job.done = True
@@ -429,11 +420,28 @@ def should_explore(ctx: RobotRuntime, step: int) -> dict[str, Any]:
     a = sch.cycle.explorer(ctx.robot) if sch is not None else None
     if a is None or a.steps <= 0 or ctx.k != a.start + 1 or ctx.explorer is not None:
         raise BpmnError("NOT_EXPLORING", f"{ctx.robot} follows the plan at step {ctx.k}")
-    out = max(0, a.steps // 2)
+    # out and back within steps - 1 moves (one step each, from the step after the frontier), so the
+    # robot stands at its frontier again when post-exploration starts
+    budget = max(0, a.steps - 1)
     assert sch is not None
-    known = {loc.id for loc in sch.cycle.pre.problem.network.locations}
-    ctx.explorer = _Explorer(ctx.robot, a.frontier, a.index, out, known)
-    seconds = max(out, 1) * ctx.config.step_seconds * 1.5
+    ctx.explore_step = sch.global_step(ctx.k)
+    problem = sch.cycle.pre.problem
+    frontiers = [f.location for f in problem.frontiers]
+
+    def run(job: _Exploring) -> None:
+        try:
+            job.result = algorithm1(_LiveSensing(ctx), ctx.robot, a.frontier, a.index, budget, problem.network, frontiers)
+        except BaseException as exc:  # reported by the host loop
+            job.error = exc
+        job.done = True
+
+    job = _Exploring(frontier=a.frontier, thread=threading.Thread(target=lambda: None))
+    job.thread = threading.Thread(target=run, args=(job,), name=f"{ctx.robot}-explore", daemon=True)
+    ctx.explorer = job
+    job.thread.start()
+    # The Exploration Timer lasts the budget's nominal time; when it ends the exploration action, the
+    # walk (which keeps to its budget and ends at the frontier) finishes during Transit to Return Node.
+    seconds = budget * ctx.config.step_seconds
     return {"exploration_timer": f"PT{seconds:.3f}S", "step": ctx.k}
 
 
@@ -554,44 +562,37 @@ class RobotHost:
                 self._return(task.task_id)
 
     def _explore(self, task_id: str) -> None:
-        rt = self.runtime
-        if not rt.move_finished():
-            return
-        ex = rt.explorer
-        assert ex is not None
-        here = rt.motion.position()
-        nxt = ex.next(here, rt.motion.sense())
-        if nxt is None:
-            self.engine.complete(task_id, {"step": rt.k})
-            return
-        rt.start_move(nxt)
+        """Exploration Action: done when Algorithm 1's walk (out and back) has ended."""
+        job = self.runtime.explorer
+        if job is not None and job.done:
+            if job.error is not None:
+                raise ExecutiveError(f"robot {self.runtime.robot!r} failed exploring: {job.error}")
+            self.engine.complete(task_id, {"step": self.runtime.k})
 
     def _return(self, task_id: str) -> None:
+        """Transit to Return Node: wait for the walk to end, drive to the frontier if it is not there, store the data."""
         rt = self.runtime
-        if not rt.move_finished():
+        job = rt.explorer
+        if job is None or not job.done or not rt.move_finished():
             return
-        ex = rt.explorer
-        assert ex is not None and rt.schedule is not None
+        if job.error is not None:
+            raise ExecutiveError(f"robot {rt.robot!r} failed exploring: {job.error}")
+        assert rt.schedule is not None and job.result is not None
         here = rt.motion.position()
-        if here not in ex.visited:
-            ex.sightings.append(rt.motion.sense())
-            ex.visited.add(here)
-        if here == ex.frontier:
-            fragment = combine_sightings(rt.robot, ex.sightings)
-            with rt.lock:
-                assert rt.store is not None
-                rt.store.replace(rt.robot, fragment.model_dump(mode="json"), source=rt.robot)
-                rt.k = rt.schedule.post_start
-                rt.explorer = None
-            rt.event("information", label=rt.robot, locations=len(fragment.locations))
-            self.engine.complete(task_id, {"step": rt.k})
+        if here != job.frontier:  # only if the walk was cut short
+            g = nx.Graph()
+            g.add_edges_from((e.u, e.v) for e in job.result.fragment.mobility_edges)
+            g.add_edges_from((e.u, e.v) for e in rt.schedule.cycle.pre.problem.network.mobility_edges)
+            rt.start_move(nx.shortest_path(g, here, job.frontier)[1])
             return
-        known = combine_sightings(rt.robot, ex.sightings)
-        g = nx.Graph()
-        g.add_edges_from((e.u, e.v) for e in known.mobility_edges)
-        g.add_edges_from((e.u, e.v) for e in rt.schedule.cycle.pre.problem.network.mobility_edges)
-        path = nx.shortest_path(g, here, ex.frontier)
-        rt.start_move(path[1])
+        fragment = job.result.fragment
+        with rt.lock:
+            assert rt.store is not None
+            rt.store.replace(rt.robot, fragment.model_dump(mode="json"), source=rt.robot)
+            rt.k = rt.schedule.post_start
+            rt.explorer = None
+        rt.event("information", label=rt.robot, locations=len(fragment.locations), forks=len(job.result.forks))
+        self.engine.complete(task_id, {"step": rt.k})
 
 
 def run_robot(host: RobotHost, timeout: float | None = None) -> bool:

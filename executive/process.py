@@ -1,0 +1,117 @@
+"""One robot as its own OS process: Zenoh session, world client, BPMN host, summary file.
+
+``cavex robot --id r2 --scenario S.json --mission M --connect tcp/127.0.0.1:PORT``
+runs :func:`run_robot_process`.  It writes ``<log-dir>/<id>.jsonl`` (its event
+log) and, when it ends, ``<log-dir>/<id>.summary.json`` (moves, executed
+trace, messages, and for the base station its map and cycle plans), which the
+launcher turns into the mission result.  It stops on SIGINT/SIGTERM and when
+its parent (the launcher) goes away, always closing its Zenoh session.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+from cavex.errors import ExecutiveError
+from executive.motion import WorldMotion
+from executive.runtime import RobotConfig, RobotHost, RobotRuntime
+
+__all__ = ["run_robot_process", "summary_of"]
+
+
+def summary_of(runtime: RobotRuntime, completed: bool, error: str | None = None) -> dict[str, Any]:
+    """What the launcher needs from one robot after the mission."""
+    out: dict[str, Any] = {
+        "robot": runtime.robot,
+        "completed": completed,
+        "error": error,
+        "moves": getattr(runtime.motion, "moves", None),
+        "at": runtime.motion.position(),
+        "trace": runtime.trace,
+        "sent": runtime.sent,
+        "resent": runtime.courier.stats().resends if runtime.courier is not None else 0,
+    }
+    if runtime.is_base:
+        out["known"] = sorted({loc.id for f in runtime.fragments for loc in f.locations})
+        out["planning_seconds"] = runtime.planning_seconds
+        out["cycles"] = [c.model_dump(mode="json", by_alias=True) for c in runtime.cycles]
+    return out
+
+
+def run_robot_process(
+    robot: str,
+    scenario_path: str,
+    mission: str,
+    connect: list[str],
+    log_dir: str | None = None,
+    zenoh_file: str | None = None,
+) -> int:
+    """Run one robot until the mission ends; returns the process exit status."""
+    from executive.zenoh_config import open_session, zenoh_config
+    from executive.zenoh_transport import ZenohTransport, install_signal_handlers
+    from sim.scenario import load_scenario, resolve_world
+    from sim.world_service import WorldClient, wait_for_world
+
+    scenario, base_dir = load_scenario(scenario_path)
+    world = resolve_world(scenario, base_dir)
+    team = scenario.team()
+    if robot not in team:
+        raise ExecutiveError(f"robot {robot!r} is not in scenario {scenario.name!r}; its robots are {', '.join(team)}")
+    logs = Path(log_dir) if log_dir else None
+    if logs is not None:
+        logs.mkdir(parents=True, exist_ok=True)
+    session = open_session(zenoh_config("client", connect=connect, config_file=zenoh_file), f"robot {robot}")
+    log_file = open(logs / f"{robot}.jsonl", "w", encoding="utf-8") if logs is not None else None
+    host: RobotHost | None = None
+    parent = os.getppid()
+    try:
+        wait_for_world(session, mission, timeout=30.0)
+        transport = ZenohTransport(robot, mission, session)
+        motion = WorldMotion(WorldClient(session, mission, robot, timeout=30.0))
+        cfg = RobotConfig(
+            robot=robot,
+            base_robot="base",
+            mission=mission,
+            step_seconds=scenario.step_seconds(world),
+            resend_interval=scenario.resend_interval,
+            exploration_steps=scenario.exploration_steps,
+            solver=scenario.planner.solver,
+            time_limit=scenario.planner.time_limit,
+            max_cycles=scenario.limits.max_cycles,
+        )
+        runtime = RobotRuntime(cfg, transport, motion, log_file=log_file)
+        if runtime.is_base:
+            runtime.initial_knowledge(team)
+        host = RobotHost(runtime)
+        restore = install_signal_handlers(host.stop.set)
+
+        def watch_parent() -> None:
+            while not host.stop.is_set():
+                if os.getppid() != parent:
+                    host.stop.set()
+                time.sleep(0.5)
+
+        threading.Thread(target=watch_parent, daemon=True).start()
+        error = None
+        try:
+            done = host.run(scenario.limits.max_wall_seconds)
+        except Exception as exc:  # reported in the summary and the exit status
+            done, error = False, f"{type(exc).__name__}: {exc}"
+        finally:
+            restore()
+        if logs is not None:
+            (logs / f"{robot}.summary.json").write_text(json.dumps(summary_of(runtime, done, error)))
+        transport.close()
+        return 0 if done else 1
+    finally:
+        if log_file is not None:
+            log_file.close()
+        try:
+            session.close()
+        except Exception:  # pragma: no cover - closing twice
+            pass

@@ -1,0 +1,110 @@
+"""A mission scenario (``cavex-scenario/1``): which cave, how many robots, how fast, which faults.
+
+JSON (or YAML when PyYAML is installed)::
+
+    {"format": "cavex-scenario/1", "name": "demo", "world": "cave100", "seed": 1,
+     "robots": 4, "time_scale": 0.01, "exploration_steps": 6,
+     "planner": {"solver": "highs", "time_limit": 5},
+     "faults": {"default": {"loss": 0.1, "delay": 0.01, "jitter": 0.02}},
+     "limits": {"max_cycles": 60, "max_wall_seconds": 600}}
+
+``world`` is a ``cavex-world/1`` file (relative to the scenario file) or a
+built-in generated cave ``caveN`` (N locations, generated with ``seed``).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import Field
+
+from cavex.errors import FieldError, InvalidInput
+from planner.validation import Strict, parse_model
+from sim.cave import generate_cave
+from sim.radio import RadioFaults
+from sim.world import World, load_world
+
+__all__ = ["PlannerSettings", "Limits", "Scenario", "load_scenario", "resolve_world", "BUILTIN"]
+
+BUILTIN = re.compile(r"^cave(\d{1,4})$")
+
+
+class PlannerSettings(Strict):
+    """How the base station plans each cycle."""
+
+    solver: Literal["highs", "cbc"] = "highs"
+    time_limit: float = Field(default=5.0, gt=0)
+
+
+class Limits(Strict):
+    """When a mission gives up."""
+
+    max_cycles: int = Field(default=60, ge=1)
+    max_wall_seconds: float = Field(default=900.0, gt=0)
+
+
+class Scenario(Strict):
+    """Everything ``cavex run`` needs to start a mission."""
+
+    format: Literal["cavex-scenario/1"] = "cavex-scenario/1"
+    name: str = "mission"
+    world: str = "cave100"
+    seed: int = 1
+    robots: int = Field(default=4, ge=1, le=64)
+    time_scale: float = Field(default=0.01, ge=0)
+    """Wall seconds per simulated second: a move takes ``step_seconds * time_scale``."""
+    exploration_steps: int = Field(default=6, ge=0)
+    planner: PlannerSettings = PlannerSettings()
+    faults: RadioFaults | None = None
+    limits: Limits = Limits()
+    resend_interval: float = Field(default=0.2, gt=0)
+
+    def step_seconds(self, world: World) -> float:
+        """Wall-clock length of one plan step (one move)."""
+        return max(0.005, world.step_seconds * self.time_scale)
+
+    def team(self) -> list[str]:
+        """``base`` and ``r1`` .. ``rN``."""
+        return ["base"] + [f"r{i}" for i in range(1, self.robots + 1)]
+
+
+def load_scenario(path: str | Path) -> tuple[Scenario, Path]:
+    """Read a scenario file (JSON, or YAML with PyYAML); errors name the file and field."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise InvalidInput(str(path), f"cannot read file: {exc}") from None
+    data: Any
+    if path.suffix in (".yaml", ".yml"):
+        try:
+            import yaml  # type: ignore[import-untyped]
+        except ImportError:
+            raise InvalidInput(str(path), "YAML scenarios need PyYAML (pip install pyyaml); use JSON otherwise") from None
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise InvalidInput(str(path), f"not YAML: {exc}") from None
+    else:
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise InvalidInput(str(path), [FieldError(f"line {exc.lineno} column {exc.colno}", f"not JSON: {exc.msg}")]) from None
+    return parse_model(Scenario, data, str(path)), path.parent
+
+
+def resolve_world(scenario: Scenario, base_dir: Path | None = None) -> World:
+    """The scenario's ground truth: a built-in generated cave or a world file."""
+    m = BUILTIN.match(scenario.world)
+    if m:
+        n = int(m.group(1))
+        return generate_cave(locations=n, seed=scenario.seed, name=scenario.world)
+    path = Path(scenario.world)
+    if not path.is_absolute() and base_dir is not None:
+        path = base_dir / path
+    if not path.exists():
+        raise InvalidInput("scenario", [FieldError("world", f"neither a built-in cave (caveN) nor a file: {scenario.world!r}")])
+    return load_world(path)
