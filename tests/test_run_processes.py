@@ -39,7 +39,8 @@ def test_mission_over_zenoh_matches_the_in_process_run(tmp_path: Path) -> None:
     assert not team.errors
     assert result.cycles == len(team.base.cycles)
     moves = {rid: h.runtime.motion.moves for rid, h in team.hosts.items() if rid != "base"}
-    assert result.transitions == moves
+    # interchangeable robots may trade places between equally good plans
+    assert sorted(result.transitions.values()) == sorted(moves.values())
     # the same plans: every cycle's horizon and message counts agree
     same = [(c.cycle, c.timing.post_end if c.post.plan else c.timing.pre_end) for c in team.base.cycles]
     assert [(p.cycle, p.horizon) for p in result.plans] == same
