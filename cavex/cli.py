@@ -318,14 +318,36 @@ def robot(
     connect: list[str] = typer.Option(..., "--connect", help="Zenoh endpoint of the hub (repeatable)."),
     log_dir: Optional[Path] = typer.Option(None, help="Write the event log and summary here."),
     zenoh_file: Optional[Path] = typer.Option(None, "--zenoh-config", help="JSON5 Zenoh config to start from."),
+    diagram_file: Optional[Path] = typer.Option(None, "--diagram", help="A BPMN diagram to run instead of bpmn/robot.bpmn."),
 ) -> None:
     """Run one robot (or the base station) of a mission in this process."""
     from executive.process import run_robot_process
 
     raise typer.Exit(
         run_robot_process(robot_id, str(scenario), mission, connect, str(log_dir) if log_dir else None,
-                          str(zenoh_file) if zenoh_file else None)
+                          str(zenoh_file) if zenoh_file else None, str(diagram_file) if diagram_file else None)
     )
+
+
+@app.command()
+@user_errors
+def diagram(
+    path: Optional[Path] = typer.Argument(None, help="A BPMN diagram (default: bpmn/robot.bpmn)."),
+    plugins: bool = typer.Option(True, help="Also load operations from installed cavex.operations entry points."),
+) -> None:
+    """Check a robot diagram against the mission's operations and list its service tasks."""
+    from executive.engine import MISSION_OPERATIONS, RobotEngine
+    from executive.registry import Registry
+    from executive.runtime import OPERATIONS
+
+    registry = Registry()
+    registry.update(OPERATIONS)
+    if plugins:
+        registry.load_entry_points()
+    engine = RobotEngine(registry, None, diagram=path, required=MISSION_OPERATIONS)
+    for spec in engine.service_tasks():
+        console.print(f"{spec.bpmn_id:28} {spec.bpmn_name or '':26} -> {spec.operation_name}", highlight=False)
+    console.print(f"ok: {engine.diagram}", highlight=False)
 
 
 def _run_and_report(scn: Any, scenario_file: Path, base_dir: Optional[Path], log_dir: Path, json_out: Optional[Path]) -> Any:

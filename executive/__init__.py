@@ -12,8 +12,26 @@ executive.protocol
     ``StepExchange`` / ``Courier``: the communications of a plan step, dependency-driven,
     re-sent until acknowledged, applied once; phase and leader helpers.
 
-Each module's public names are re-exported below, one block per module; a new
-module adds its import block and extends ``__all__`` the same way.
+The robot itself (imported on demand: SpiffWorkflow, Zenoh and the planner are heavy)
+--------------------------------------------------------------------------------------
+executive.registry
+    ``Registry``, ``Pending``, ``BpmnError``: how service tasks are bound to Python handlers.
+executive.engine
+    ``RobotEngine``: any BPMN diagram on SpiffWorkflow 3.2, with error boundaries, signals,
+    timers, asynchronous tasks and a task tree kept small for missions of any length.
+executive.runtime
+    the mission's operations for ``bpmn/robot.bpmn`` and ``RobotHost``, the loop that drives them.
+executive.exploration
+    Algorithm 1: communication-free exploration beyond a frontier.
+executive.motion
+    the ``Motion`` interface (move, sense), simulated and over the world service.
+executive.zenoh_transport, executive.zenoh_config
+    the Zenoh transport and the one config builder of every process.
+executive.team, executive.trace, executive.process
+    a team in one process (tests), executed traces as plans, one robot as an OS process.
+
+The communication layer's public names are re-exported below, one block per
+module; a new module adds its import block and extends ``__all__`` the same way.
 """
 
 from executive.messages import (

@@ -19,7 +19,8 @@ from typing import Any
 
 from cavex.errors import ExecutiveError
 from executive.motion import WorldMotion
-from executive.runtime import RobotConfig, RobotHost, RobotRuntime
+from executive.registry import Registry
+from executive.runtime import OPERATIONS, RobotConfig, RobotHost, RobotRuntime
 
 __all__ = ["run_robot_process", "summary_of"]
 
@@ -50,6 +51,7 @@ def run_robot_process(
     connect: list[str],
     log_dir: str | None = None,
     zenoh_file: str | None = None,
+    diagram: str | None = None,
 ) -> int:
     """Run one robot until the mission ends; returns the process exit status."""
     from executive.zenoh_config import open_session, zenoh_config
@@ -87,7 +89,10 @@ def run_robot_process(
         runtime = RobotRuntime(cfg, transport, motion, log_file=log_file)
         if runtime.is_base:
             runtime.initial_knowledge(team)
-        host = RobotHost(runtime)
+        registry = Registry()
+        registry.update(OPERATIONS)
+        registry.load_entry_points()  # users' own operations (entry point group cavex.operations)
+        host = RobotHost(runtime, diagram=diagram, registry=registry)
         restore = install_signal_handlers(host.stop.set)
 
         def watch_parent() -> None:

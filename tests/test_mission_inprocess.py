@@ -83,3 +83,20 @@ def test_delays_and_loss_change_only_the_speed(calm) -> None:
             if phase.plan is not None:
                 assert check_plan(phase.problem, executed).valid
                 assert executed.trajectories == phase.plan.trajectories
+
+
+def test_cli_diagram_lists_operations(tmp_path) -> None:
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    cavex = Path(sys.executable).with_name("cavex")
+    r = subprocess.run([str(cavex), "diagram"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "Task_communicate" in r.stdout and "-> communicate" in r.stdout
+    bad = tmp_path / "bad.bpmn"
+    text = (Path(__file__).resolve().parents[1] / "bpmn" / "robot.bpmn").read_text()
+    bad.write_text(text.replace('serviceTaskOperator id="communicate"', 'serviceTaskOperator id="talk"'))
+    r = subprocess.run([str(cavex), "diagram", str(bad)], capture_output=True, text=True)
+    assert r.returncode != 0
+    assert "talk" in r.stderr and "communicate" in r.stderr and "Traceback" not in r.stderr
