@@ -154,6 +154,8 @@ class PlanningModel:
         self.y: dict[tuple[str, str, str, int], pulp.LpVariable] = {}
         self.d: dict[tuple[str, str, str, int], pulp.LpVariable] = {}
         self._objective: list[tuple[pulp.LpVariable, float]] = []
+        self.symmetric: list[list[str]] = []
+        self._order: dict[str, int] = {}
         self._build()
 
     def _restrict_homeward(self, home: str) -> None:
@@ -454,6 +456,8 @@ class PlanningModel:
                     continue
                 groups[(r.start, r.explores, r.id in masters)].append(r.id)
             order = {v: i for i, v in enumerate(p.network.ids)}
+            self.symmetric = [sorted(m) for m in groups.values() if len(m) > 1]
+            self._order = order
             for members in groups.values():
                 members.sort()
                 for a, bb in zip(members, members[1:]):
@@ -629,6 +633,7 @@ class PlanningModel:
         threads: int | None = None,
         msg: bool = False,
         start: Plan | None = None,
+        heuristic: bool = True,
     ) -> Plan:
         """Solve and return a verified plan.
 
@@ -645,7 +650,7 @@ class PlanningModel:
         if solver not in SOLVERS:
             raise SolverError(f"unknown solver {solver!r}; choose one of {', '.join(SOLVERS)}")
         rel = 0.0 if gap is None else gap
-        if start is None:
+        if start is None and heuristic:
             start = self.heuristic_plan(solver)
         began = time.perf_counter()
         if solver == "highs":
@@ -680,6 +685,14 @@ class PlanningModel:
         info = SolverInfo(name=solver, status=status, seconds=round(seconds, 4), gap=mip_gap)
         return to_plan(self.problem, node, info)
 
+    def canonical(self, trajectories: dict[str, list[str]]) -> dict[str, list[str]]:
+        """The same trajectories, dealt out among interchangeable robots in the model's symmetry order."""
+        out = dict(trajectories)
+        for members in getattr(self, "symmetric", []):
+            paths = sorted((trajectories[r] for r in members), key=lambda path: self._order[path[-1]])
+            out.update(zip(members, paths))
+        return out
+
     def fix_trajectories(self, trajectories: dict[str, list[str]]) -> None:
         """Pin every robot to the given trajectories, leaving only the messages to choose."""
         for (rid, u, w, t), v in self.x.items():
@@ -687,16 +700,19 @@ class PlanningModel:
             self._add(v == (1 if path[t] == u and path[t + 1] == w else 0))
 
     def heuristic_plan(self, solver: str = "highs") -> Plan | None:
-        """A quick valid plan to start the solver from: explorers sent greedily to frontiers
-        (messages then chosen with those moves fixed), or else nobody moving at all."""
-        from planner.heuristics import frontier_trajectories
+        """A quick valid plan to start the solver from: explorers sent greedily to frontiers, or
+        data carried home by mules (messages then chosen with those moves fixed), or else nobody
+        moving at all."""
+        from planner.heuristics import frontier_trajectories, mule_trajectories
 
-        traj = frontier_trajectories(self.problem)
+        traj = frontier_trajectories(self.problem) or mule_trajectories(self.problem)
+        if traj is not None:
+            traj = self.canonical(traj)
         if traj is not None and self.x:
             fixed = PlanningModel(self.problem, self.T)
             fixed.fix_trajectories(traj)
             try:
-                plan = fixed.solve(solver, start=self.idle_plan())
+                plan = fixed.solve(solver, start=self.idle_plan(), heuristic=False)
             except CavexError:
                 plan = None
             if plan is not None and plan.solver is not None and plan.solver.status != "heuristic":
