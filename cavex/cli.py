@@ -449,7 +449,7 @@ def sim_cmd(
         )
         result = mission.run()
     if json_out is not None:
-        write_json(json_out, result)
+        write_json(json_out, result.dump())
     t = list(result.transitions.values())
     console.print(
         f"{result.world}: {result.robots} robot(s), {'complete' if result.complete else 'NOT complete'} "

@@ -35,9 +35,11 @@ back to after a dead end.
 
 *Dead end and backtracking.* With no choice at ``p`` (a dead end, everything
 around explored, or nothing affordable) the robot steps back along the way it
-came (depth first). Should the way back be longer than the budget allows (only
-possible where tunnels form loops), it takes the first move of a shortest known
-path to ``f`` instead ("Transit to Return Node").
+came (depth first), as long as some location on that way still has an
+unexplored successor. When none has, or the way back is longer than the budget
+allows (both only possible where tunnels form loops: in a tree the way back is
+the shortest one), it takes the first move of a shortest known path to ``f``
+instead ("Transit to Return Node").
 
 *Return.* Every move keeps ``d(position, f) <= steps - t``, so the robot is at
 ``f`` at step ``steps``; once it is back at ``f`` with no choice left it waits
@@ -58,11 +60,11 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
-from cavex.errors import FieldError, InvalidInput
+from cavex.errors import ExecutiveError, FieldError, InvalidInput
 from executive.store import MapFragment
 from planner.network import CommunicationEdge, Location, MobilityEdge, Network
 
-__all__ = ["Sighting", "Sensing", "WorldSensing", "Fork", "Exploration", "explore", "location_order"]
+__all__ = ["Sighting", "Sensing", "WorldSensing", "Fork", "Exploration", "Explorer", "explore", "location_order"]
 
 
 @dataclass(frozen=True)
@@ -227,21 +229,17 @@ class _Map:
         )
 
 
-def explore(
-    sensing: Sensing,
-    robot: str,
-    frontier: str,
-    index: int,
-    steps: int,
-    known: Network | None = None,
-    frontiers: Iterable[str] = (),
-) -> Exploration:
-    """Explore beyond ``frontier`` for ``steps`` steps and come back (Algorithm 1; module docstring).
+class Explorer:
+    """Algorithm 1 one step at a time, for an executive that moves a real (or simulated) robot.
+
+    The robot stands at ``frontier``. Before each decision the executive hands
+    in what the robot sees where it stands whenever :attr:`needs_sighting`
+    (:meth:`see`); :meth:`step` then returns where to go next (the current
+    location to wait), and the executive drives there. After ``steps``
+    decisions the robot is back at ``frontier`` (:attr:`done`).
 
     Parameters
     ----------
-    sensing
-        The robot's sensors.
     robot
         The robot's id: the label of its fragment.
     frontier
@@ -255,6 +253,148 @@ def explore(
     frontiers
         The frontiers of ``known``: its locations not yet explored.
 
+    Raises
+    ------
+    InvalidInput
+        For a negative index or budget, or a frontier outside the carried map.
+    """
+
+    def __init__(
+        self,
+        robot: str,
+        frontier: str,
+        index: int,
+        steps: int,
+        known: Network | None = None,
+        frontiers: Iterable[str] = (),
+    ) -> None:
+        errors = []
+        if index < 0:
+            errors.append(FieldError("index", f"must be >= 0 (got {index})"))
+        if steps < 0:
+            errors.append(FieldError("steps", f"must be >= 0 (got {steps})"))
+        if known is not None and frontier not in set(known.ids):
+            errors.append(FieldError("frontier", f"location {frontier!r} is not on the map the robot carries"))
+        if errors:
+            raise InvalidInput(f"exploration of robot {robot!r}", errors)
+        self.robot = robot
+        self.frontier = frontier
+        self.index = index
+        self.steps = steps
+        self._map = _Map(known, frontiers)
+        self._home: dict[str, int] = {frontier: 0}
+        self._stack = [frontier]
+        self._i = index
+        self._sensed_here = False
+        self.path = [frontier]
+        """Where the robot has been, one location per step so far."""
+        self.forks: list[Fork] = []
+        """Every fork-rule decision with at least two choices."""
+
+    @property
+    def position(self) -> str:
+        """Where the robot stands now."""
+        return self.path[-1]
+
+    @property
+    def t(self) -> int:
+        """Steps taken so far."""
+        return len(self.path) - 1
+
+    @property
+    def done(self) -> bool:
+        """Whether the budget is spent (the robot is back at the frontier)."""
+        return self.t >= self.steps
+
+    @property
+    def needs_sighting(self) -> bool:
+        """Whether the robot must sense before it decides: it stands where nobody it knows of has looked.
+
+        At the frontier it always senses once.
+        """
+        return not self._sensed_here
+
+    def see(self, sighting: Sighting) -> None:
+        """Record what the robot sees where it stands.
+
+        Raises
+        ------
+        ExecutiveError
+            When the sighting is of another location than the robot's.
+        """
+        if sighting.location.id != self.position:
+            raise ExecutiveError(
+                f"robot {self.robot!r} stands at {self.position!r} but was given a sighting of {sighting.location.id!r}"
+            )
+        self._map.record(sighting)
+        self._home = self._map.distances_to(self.frontier)
+        self._sensed_here = True
+
+    def step(self) -> str:
+        """Decide the next step (module docstring) and take it; returns the location to be at next.
+
+        Raises
+        ------
+        ExecutiveError
+            When the budget is spent, or the robot has not sensed where it stands.
+        """
+        if self.done:
+            raise ExecutiveError(f"robot {self.robot!r} has spent its exploration budget of {self.steps} steps")
+        if self.needs_sighting:
+            raise ExecutiveError(f"robot {self.robot!r} must sense at {self.position!r} before it moves on")
+        world, home, stack, here = self._map, self._home, self._stack, self.position
+        left = self.steps - self.t
+        choices = tuple(
+            sorted(
+                (w for w in world.succ.get(here, ()) if w not in world.explored and 1 + home.get(w, left) <= left),
+                key=location_order,
+            )
+        )
+        if choices:
+            c = len(choices)
+            nxt = choices[self._i % c]
+            if c > 1:
+                self.forks.append(Fork(t=self.t, location=here, choices=choices, taken=nxt, index=self._i))
+            self._i //= c
+            stack.append(nxt)
+        elif len(stack) > 1 and home.get(stack[-2], left) <= left - 1 and _pending(world, stack[:-1]):
+            stack.pop()
+            nxt = stack[-1]
+        elif here != self.frontier:
+            nxt = min((w for w in world.succ[here] if home.get(w, left) == home[here] - 1), key=location_order)
+            self._stack = _shortest(world, self.frontier, nxt)
+        else:
+            nxt = here
+        self.path.append(nxt)
+        self._sensed_here = nxt in world.explored
+        return nxt
+
+    def fragment(self) -> MapFragment:
+        """What the robot has seen so far, as a map fragment under its own label."""
+        return self._map.fragment(self.robot)
+
+    def result(self) -> Exploration:
+        """The exploration so far: path, fragment, fork decisions."""
+        return Exploration(
+            robot=self.robot, frontier=self.frontier, index=self.index, steps=self.steps,
+            path=list(self.path), fragment=self.fragment(), forks=list(self.forks),
+        )
+
+
+def explore(
+    sensing: Sensing,
+    robot: str,
+    frontier: str,
+    index: int,
+    steps: int,
+    known: Network | None = None,
+    frontiers: Iterable[str] = (),
+) -> Exploration:
+    """Explore beyond ``frontier`` for ``steps`` steps and come back (Algorithm 1; module docstring).
+
+    Runs an :class:`Explorer` to its end, sensing through ``sensing`` wherever
+    it asks to; the parameters are the explorer's.
+
     Returns
     -------
     Exploration
@@ -265,54 +405,18 @@ def explore(
     InvalidInput
         For a negative index or budget, or a frontier outside the carried map.
     """
-    errors = []
-    if index < 0:
-        errors.append(FieldError("index", f"must be >= 0 (got {index})"))
-    if steps < 0:
-        errors.append(FieldError("steps", f"must be >= 0 (got {steps})"))
-    if known is not None and frontier not in set(known.ids):
-        errors.append(FieldError("frontier", f"location {frontier!r} is not on the map the robot carries"))
-    if errors:
-        raise InvalidInput(f"exploration of robot {robot!r}", errors)
-    world = _Map(known, frontiers)
-    here = frontier
-    world.record(sensing.sense(here))
-    home = world.distances_to(frontier)
-    path = [here]
-    stack = [here]
-    forks: list[Fork] = []
-    i = index
-    for t in range(steps):
-        left = steps - t
-        choices = tuple(
-            sorted(
-                (w for w in world.succ.get(here, ()) if w not in world.explored and 1 + home.get(w, left) <= left),
-                key=location_order,
-            )
-        )
-        if choices:
-            c = len(choices)
-            nxt = choices[i % c]
-            if c > 1:
-                forks.append(Fork(t=t, location=here, choices=choices, taken=nxt, index=i))
-            i //= c
-            stack.append(nxt)
-        elif len(stack) > 1 and home.get(stack[-2], left) <= left - 1:
-            stack.pop()
-            nxt = stack[-1]
-        elif here != frontier:
-            nxt = min((w for w in world.succ[here] if home.get(w, left) == home[here] - 1), key=location_order)
-            stack = _shortest(world, frontier, nxt)
-        else:
-            nxt = here
-        if nxt != here and nxt not in world.explored:
-            world.record(sensing.sense(nxt))
-            home = world.distances_to(frontier)
-        here = nxt
-        path.append(here)
-    return Exploration(
-        robot=robot, frontier=frontier, index=index, steps=steps, path=path, fragment=world.fragment(robot), forks=forks
-    )
+    walker = Explorer(robot, frontier, index, steps, known, frontiers)
+    while True:
+        if walker.needs_sighting:
+            walker.see(sensing.sense(walker.position))
+        if walker.done:
+            return walker.result()
+        walker.step()
+
+
+def _pending(world: _Map, way: list[str]) -> bool:
+    """Whether a location on the way back still has an unexplored successor (something left to try)."""
+    return any(w not in world.explored for q in way for w in world.succ.get(q, ()))
 
 
 def _shortest(world: _Map, source: str, target: str) -> list[str]:

@@ -1,0 +1,208 @@
+"""The end of a mission: every robot drives back to the base, information-consistently.
+
+The homecoming plan continues the last cycle's plan: the robots that hold that
+plan (``m``) when it ends are its masters. A master drives home along a
+shortest path of the known map; a robot without ``m`` may not move until a
+master (or a robot that got ``m`` from one) is at its location or in radio
+range and hands ``m`` over, after which it drives home too. When no master
+passes a waiting robot on its way home, the master whose route grows least
+makes a detour to it (cheapest insertion), and the plan is worked out again;
+every detour reaches one more robot, so this ends.
+
+The plan is built step by step, not by the MILP (a homecoming problem with
+every robot's final position is large and has an obvious good answer), and is
+checked against every rule of spec section 3 like any other plan.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+
+from cavex.errors import InvalidPlan
+from executive.exploration import location_order
+from planner.check import check_plan
+from planner.extract import plan_numbers
+from planner.network import Network
+from planner.plan import Communication, Plan, SolverInfo
+from planner.problem import MASTER, Problem, Robot
+
+__all__ = ["Homecoming", "homecoming"]
+
+
+class Homecoming:
+    """A homecoming problem and plan; ``stranded`` are robots no master can reach (they stay)."""
+
+    def __init__(self, problem: Problem, plan: Plan, stranded: list[str], seconds: float) -> None:
+        self.problem = problem
+        self.plan = plan
+        self.stranded = stranded
+        self.seconds = seconds
+
+
+class _Roads:
+    """Fewest-move distances to targets over the known map, computed once per target."""
+
+    def __init__(self, network: Network) -> None:
+        self.succ = {v: sorted(network.mobility.successors(v), key=location_order) for v in network.ids}
+        self.pred = {v: list(network.mobility.predecessors(v)) for v in network.ids}
+        self._to: dict[str, dict[str, int]] = {}
+
+    def to(self, target: str) -> dict[str, int]:
+        if target not in self._to:
+            dist = {target: 0}
+            todo = deque([target])
+            while todo:
+                v = todo.popleft()
+                for u in self.pred[v]:
+                    if u not in dist:
+                        dist[u] = dist[v] + 1
+                        todo.append(u)
+            self._to[target] = dist
+        return self._to[target]
+
+    def d(self, a: str, b: str) -> float:
+        return self.to(b).get(a, float("inf"))
+
+    def step(self, here: str, target: str) -> str:
+        dist = self.to(target)
+        return min((w for w in self.succ[here] if dist.get(w, -1) == dist[here] - 1), key=location_order)
+
+
+def _simulate(
+    roads: _Roads,
+    comm: dict[str, set[str]],
+    start: dict[str, str],
+    mobile: set[str],
+    holders: set[str],
+    routes: dict[str, list[str]],
+    home: str,
+) -> tuple[dict[str, list[str]], list[Communication], set[str]]:
+    """Run the homecoming: trajectories, the ``m`` hand-overs, and who never got ``m``."""
+    pos = dict(start)
+    has = set(holders)
+    todo = {r: list(routes.get(r, [])) for r in mobile}
+    traj = {r: [v] for r, v in pos.items()}
+    comms: list[Communication] = []
+    waiting = {r for r in mobile if r not in has and pos[r] != home}
+    t = 0
+    while True:
+        # hand m on, relay chains included, to every waiting robot in reach of a holder
+        reached = True
+        while reached and waiting:
+            reached = False
+            for h in sorted(has, key=location_order):
+                for r in sorted(waiting, key=location_order):
+                    if pos[r] == pos[h] or pos[r] in comm[pos[h]]:
+                        comms.append(Communication(t=t, sender=h, receiver=r, info=MASTER))
+                        has.add(r)
+                        waiting.discard(r)
+                        reached = True
+        moving = False
+        for r in sorted(mobile, key=location_order):
+            if r not in has:
+                continue
+            route = todo[r]
+            while route and (route[0] == pos[r] or roads.d(pos[r], route[0]) == float("inf")):
+                route.pop(0)
+            target = route[0] if route else home
+            if pos[r] != target and roads.d(pos[r], target) < float("inf"):
+                pos[r] = roads.step(pos[r], target)
+                moving = True
+        if not moving:
+            break
+        t += 1
+        for r in traj:
+            traj[r].append(pos[r])
+    return traj, comms, waiting
+
+
+def homecoming(
+    network: Network,
+    positions: dict[str, str],
+    holders: set[str],
+    static: set[str],
+    home: str,
+    name: str = "mission",
+) -> Homecoming:
+    """Plan every mobile robot's way back to ``home`` (see the module docstring).
+
+    Parameters
+    ----------
+    network
+        The known map (every position must be on it).
+    positions
+        Where each robot is, the static ones (the base station) included.
+    holders
+        The robots that hold the plan ``m``: the masters.
+    static
+        The robots that never move.
+    home
+        The base location.
+
+    Returns
+    -------
+    Homecoming
+        The problem (masters, final positions at ``home`` for every robot that
+        can get there), its plan (solver ``shortest-paths``), the stranded robots.
+
+    Raises
+    ------
+    InvalidPlan
+        If the plan built breaks a rule (a bug, never expected).
+    """
+    began = time.perf_counter()
+    roads = _Roads(network)
+    comm = {v: set(network.communication.successors(v)) for v in network.ids}
+    mobile = {r for r in positions if r not in static}
+    routes: dict[str, list[str]] = {}
+    drivers = sorted((r for r in mobile if r in holders), key=location_order)
+    while True:
+        traj, comms, waiting = _simulate(roads, comm, positions, mobile, holders, routes, home)
+        if not waiting or not drivers:
+            break
+        # the waiting robot nearest to a driver's route, by the cheapest detour
+        best: tuple[float, str, str, int] | None = None
+        for r in sorted(waiting, key=location_order):
+            v = positions[r]
+            for h in drivers:
+                stops = [positions[h]] + routes.get(h, []) + [home]
+                for k in range(1, len(stops)):
+                    extra = roads.d(stops[k - 1], v) + roads.d(v, stops[k]) - roads.d(stops[k - 1], stops[k])
+                    if best is None or extra < best[0]:
+                        best = (extra, r, h, k)
+        if best is None or best[0] == float("inf"):
+            break  # nobody can get to the robots still waiting: they stay where they are
+        _extra, r, h, k = best
+        route = routes.setdefault(h, [])
+        route.insert(k - 1, positions[r])
+    T = len(next(iter(traj.values()))) - 1
+    robots = [Robot(id=r, start=positions[r], static=r in static, explorer=False) for r in positions]
+    finals = {r: home for r in sorted(mobile, key=location_order) if traj[r][-1] == home}
+    problem = Problem(
+        format="cavex-problem/1",
+        name=f"{name}-home",
+        network=network,
+        robots=robots,
+        masters=sorted(holders, key=location_order),
+        final_positions=finals,
+        horizon=T,
+    )
+    cost, reward = plan_numbers(problem, traj, comms)
+    seconds = time.perf_counter() - began
+    plan = Plan(
+        format="cavex-plan/1",
+        problem=problem.name,
+        horizon=T,
+        trajectories=traj,
+        communications=comms,
+        cost=cost,
+        reward=reward,
+        objective=reward - cost.total,
+        solver=SolverInfo(name="shortest-paths", status="heuristic", seconds=round(seconds, 4)),
+    )
+    report = check_plan(problem, plan)
+    if not report.valid:  # pragma: no cover - built to the rules
+        raise InvalidPlan(report.violations)
+    stranded = sorted((r for r in mobile if traj[r][-1] != home), key=location_order)
+    return Homecoming(problem, plan, stranded, seconds)

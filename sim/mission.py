@@ -1,0 +1,691 @@
+"""Simulated exploration missions in discrete time, and their result (``cavex-mission/1``).
+
+A mission runs in one process, against the ground truth of a
+:class:`~sim.world.World`, without sleeping: one loop iteration is one mission
+cycle of the base station.
+
+Set-up. Every robot starts at the base location; the base station (robot
+``base``) is the only master and the only static robot; every other robot
+(``r1`` .. ``rN``) may explore; there are no collision constraints. At first
+the base station knows only what it senses from where it stands.
+
+The base station's map is the merge of every map fragment it holds (its own
+and those the robots brought back, :func:`executive.store.merge_fragments`).
+Its *frontiers* are the locations it knows of (seen from a neighbour) but that
+nobody has stood at and sensed from yet: only there can unknown neighbours
+hide, and a dead-end tip stays a frontier until somebody looks.
+
+One cycle:
+
+1. the base station builds the :class:`~planner.cycle.MissionState` from its
+   map and plans the cycle (:func:`planner.cycle.plan_cycle`);
+2. the pre-exploration plan runs: robots move as its trajectories say and its
+   messages are delivered (who holds what: :func:`planner.check.holdings`);
+3. each assigned robot explores beyond its frontier with Algorithm 1
+   (:func:`executive.exploration.explore`) and is back at the frontier when
+   its budget ends; the others wait;
+4. the post-exploration plan runs; every label the base station holds at its
+   end delivers that robot's fragments, which the base station merges.
+
+The cycles stop when no frontier remains (and all data is at the base), or
+when the mission makes no progress (a cycle in which the base learns nothing
+and no robot moves, or ``STALL_CYCLES`` cycles in a row in which it learns
+nothing), or after ``max_cycles``. Then every robot drives home
+(:mod:`sim.homecoming`).
+
+Time. The mission clock counts mobility steps from the start of the first
+plan. A cycle lasts ``timing.post_end`` steps of its
+:class:`~planner.cycle.CyclePlan`: without clusters that is pre + exploration
++ post one after the other (exploration lasts the budget when anybody
+explores, 0 otherwise); with clusters each robot follows its cluster's clock
+(:meth:`Mission._schedule`), so phases of different clusters overlap. Cycles
+follow each other without gaps, and planning takes no mission time (the
+simulated clock stands still while the base station plans). ``steps`` of the result is the step at which
+the last fragment reached the base station; the homecoming after it is not
+counted (it is in the event log). ``transitions`` counts every move of the
+executed trace, homecoming included.
+
+Plans. ``plans[i]`` describes cycle ``i + 1``: ``horizon`` is the sum of the
+pre- and post-exploration horizons (the exploration budget is not planned);
+``ext_com`` / ``int_com`` count the messages of both plans between robots at
+different locations (across communication edges) / at one location. The
+homecoming plan is not a cycle: it is not in ``plans`` (its time is in
+``planning_seconds_total``).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any, Literal
+
+from pydantic import Field
+
+from cavex.errors import ExecutiveError, FieldError, InvalidInput, InvalidPlan, Violation
+from executive.exploration import Exploration, WorldSensing, explore, location_order
+from executive.store import MapFragment, merge_fragments
+from planner.check import holdings
+from planner.cycle import CyclePlan, MissionState, StateFrontier, StateRobot, check_cycle, plan_cycle
+from planner.network import Network
+from planner.plan import Plan
+from planner.problem import MASTER, Problem
+from planner.validation import ID_PATTERN, Strict
+from sim.homecoming import homecoming
+from sim.world import World
+
+__all__ = [
+    "BASE_ROBOT",
+    "STALL_CYCLES",
+    "PlanSummary",
+    "LostData",
+    "MissionResult",
+    "MissionProgress",
+    "CycleRecord",
+    "MissionTrace",
+    "Mission",
+    "run_mission",
+    "robot_ids",
+    "planning_map",
+]
+
+BASE_ROBOT = "base"
+"""Robot id of the base station."""
+STALL_CYCLES = 3
+"""Cycles in a row in which the base station learns nothing, after which the mission gives up."""
+
+
+# ------------------------------------------------------------------ the result
+class PlanSummary(Strict):
+    """One cycle's plans: horizon (pre + post), messages across edges and at one location, planning time."""
+
+    cycle: int = Field(ge=1)
+    horizon: int = Field(ge=0)
+    ext_com: int = Field(ge=0)
+    int_com: int = Field(ge=0)
+    planning_seconds: float = Field(ge=0)
+
+
+class LostData(Strict):
+    """Information that never reached the base station, and why."""
+
+    label: str = Field(pattern=ID_PATTERN)
+    reason: str
+
+
+class MissionResult(Strict):
+    """What a finished mission reports (spec section 6, ``cavex-mission/1``)."""
+
+    format: Literal["cavex-mission/1"] = "cavex-mission/1"
+    world: str
+    robots: int = Field(ge=0)
+    """Mobile robots, not counting the base station."""
+    seed: int | None = None
+    locations_total: int = Field(ge=0)
+    locations_known_at_base: int = Field(ge=0)
+    complete: bool
+    robots_home: bool
+    steps: int = Field(ge=0)
+    cycles: int = Field(ge=0)
+    transitions: dict[str, int]
+    plans: list[PlanSummary] = Field(default_factory=list)
+    planning_seconds_total: float = Field(ge=0)
+    wall_seconds: float = Field(ge=0)
+    lost_data: list[LostData] = Field(default_factory=list)
+    events: str | None = None
+
+    def dump(self) -> dict[str, Any]:
+        """The result as the JSON object of spec section 6 (``seed`` and ``events`` kept when null)."""
+        return self.model_dump(mode="json")
+
+
+# --------------------------------------------------------------- the record
+@dataclass(frozen=True)
+class MissionProgress:
+    """Where a running mission stands, for progress displays."""
+
+    cycle: int
+    known: int
+    total: int
+    frontiers: int
+    step: int
+    note: str = ""
+
+
+@dataclass
+class CycleRecord:
+    """What one cycle did, beyond its :class:`PlanSummary`."""
+
+    cycle: int
+    start: int
+    """Mission step at which the cycle began."""
+    length: int
+    """Its steps (``timing.post_end``)."""
+    pre: int
+    exploration: int
+    post: int
+    """Steps of each phase; with clusters the phases overlap and add up to more than ``length``."""
+    explorers: int
+    plan_moves: int
+    """Moves in the cycle's pre- and post-exploration plans (all robots)."""
+    exploration_moves: int
+    ext_com: int
+    int_com: int
+    planning_seconds: float
+    known_after: int
+    frontiers_after: int
+
+
+@dataclass
+class MissionTrace:
+    """The executed mission, step by step: for animations and experiments.
+
+    ``positions[r][t]`` is robot r's location at mission step t;
+    ``messages`` are ``(t, sender, receiver, info)``; ``known`` holds the base
+    station's map (locations, mobility arcs) each time it changed, from the
+    step it changed; ``phases`` are ``(cycle, name, start, end)``.
+    """
+
+    world: World
+    robots: list[str]
+    positions: dict[str, list[str]]
+    messages: list[tuple[int, str, str, str]] = field(default_factory=list)
+    known: list[tuple[int, frozenset[str], frozenset[tuple[str, str]]]] = field(default_factory=list)
+    phases: list[tuple[int, str, int, int]] = field(default_factory=list)
+    cycles: list[CycleRecord] = field(default_factory=list)
+
+    @property
+    def length(self) -> int:
+        """The last step of the trace."""
+        return len(next(iter(self.positions.values()))) - 1
+
+    def moves(self, robot: str) -> int:
+        """Mobility moves robot ``robot`` made in the trace (waiting is not a move)."""
+        path = self.positions[robot]
+        return sum(1 for a, b in zip(path, path[1:]) if a != b)
+
+
+def robot_ids(robots: int) -> list[str]:
+    """The mobile robots' ids: ``r1`` .. ``rN``."""
+    return [f"r{i}" for i in range(1, robots + 1)]
+
+
+def _messages(problem: Problem, plan: Plan) -> tuple[int, int]:
+    """(across communication edges, between robots at one location) of a plan."""
+    ext = internal = 0
+    for c in plan.communications:
+        if plan.trajectories[c.sender][c.t] == plan.trajectories[c.receiver][c.t]:
+            internal += 1
+        else:
+            ext += 1
+    return ext, internal
+
+
+def planning_map(network: Network, keep: set[str]) -> Network:
+    """The part of a map that matters for planning: dead ends nobody needs are cut off, repeatedly.
+
+    A location is cut when it has at most one neighbour (by mobility or
+    communication edges, either direction) and is not in ``keep`` (the base,
+    the frontiers, where robots stand). In a tree-shaped cave that removes every
+    fully explored side branch with no robot in it; no path between kept
+    locations is lost, so every plan on the cut map is a plan on the whole one.
+    """
+    nbrs: dict[str, set[str]] = {v: set() for v in network.ids}
+    for g in (network.mobility, network.communication):
+        for a, b in g.edges:
+            nbrs[a].add(b)
+            nbrs[b].add(a)
+    cut: set[str] = set()
+    todo = [v for v in network.ids if len(nbrs[v]) <= 1 and v not in keep]
+    while todo:
+        v = todo.pop()
+        if v in cut or v in keep or len(nbrs[v]) > 1:
+            continue
+        cut.add(v)
+        for w in nbrs.pop(v):
+            nbrs[w].discard(v)
+            if len(nbrs[w]) <= 1 and w not in keep:
+                todo.append(w)
+    if not cut:
+        return network
+    return Network(
+        locations=[loc for loc in network.locations if loc.id not in cut],
+        mobility_edges=[e for e in network.mobility_edges if e.u not in cut and e.v not in cut],
+        communication_edges=[e for e in network.communication_edges if e.u not in cut and e.v not in cut],
+    )
+
+
+def _moves(plan: Plan | None) -> int:
+    if plan is None:
+        return 0
+    return sum(1 for path in plan.trajectories.values() for a, b in zip(path, path[1:]) if a != b)
+
+
+# --------------------------------------------------------------- the mission
+class Mission:
+    """One simulated mission; :meth:`run` plays it and returns its :class:`MissionResult`.
+
+    Parameters
+    ----------
+    world
+        The ground truth.
+    robots
+        Number of mobile robots (``r1`` .. ``rN``), at least 1.
+    seed
+        Reported in the result: it names which generated cave was explored.
+        The simulation draws no random numbers; it is as repeatable as the
+        plans (solver calls cut short by ``time_limit`` depend on the machine's
+        load, and the planner may break ties between equally good plans
+        differently from one process to the next).
+    solver, time_limit, clusters
+        Passed on to :func:`planner.cycle.plan_cycle` (``time_limit`` bounds
+        each solver call).
+    max_cycles
+        Give up after this many cycles.
+    exploration_steps
+        Each explorer's budget per cycle, out and back (Algorithm 1).
+    record
+        Write a JSON-lines event log here (``None``: no log).
+    progress
+        Called with a :class:`MissionProgress` after every cycle.
+    planner
+        The cycle planner, called like :func:`planner.cycle.plan_cycle`
+        (``state, solver=, time_limit=, clusters=``): to compare planners.
+    """
+
+    def __init__(
+        self,
+        world: World,
+        robots: int,
+        seed: int | None = None,
+        solver: str = "highs",
+        time_limit: float | None = 10.0,
+        max_cycles: int = 200,
+        exploration_steps: int = 10,
+        clusters: Literal["auto", "off"] | int = "auto",
+        record: str | Path | None = None,
+        progress: Callable[[MissionProgress], None] | None = None,
+        planner: Callable[..., CyclePlan] = plan_cycle,
+    ) -> None:
+        errors = []
+        if robots < 1:
+            errors.append(("robots", f"a mission needs at least 1 robot (got {robots})"))
+        if max_cycles < 1:
+            errors.append(("max_cycles", f"must be >= 1 (got {max_cycles})"))
+        if exploration_steps < 0:
+            errors.append(("exploration_steps", f"must be >= 0 (got {exploration_steps})"))
+        if errors:
+            raise InvalidInput("mission", [FieldError(p, m) for p, m in errors])
+        self.world = world
+        self.team = robot_ids(robots)
+        self.seed = seed
+        self.solver = solver
+        self.time_limit = time_limit
+        self.max_cycles = max_cycles
+        self.exploration_steps = exploration_steps
+        self.clusters = clusters
+        self.record = Path(record) if record is not None else None
+        self.progress = progress
+        self.planner = planner
+        self.sensing = WorldSensing(world)
+        self.name = world.name or "world"
+        self.pos: dict[str, str] = {r: world.base for r in [BASE_ROBOT, *self.team]}
+        self.trace = MissionTrace(world=world, robots=[BASE_ROBOT, *self.team], positions={r: [world.base] for r in self.pos})
+        self.fragments: list[MapFragment] = []
+        self.pending: dict[str, list[MapFragment]] = {r: [] for r in self.team}
+        self.holders: set[str] = {BASE_ROBOT}
+        self.reason = ""
+        """Why the mission ended (for the summary and the event log)."""
+        self.last_delivery = 0
+        self.planning_seconds = 0.0
+        self.plans: list[PlanSummary] = []
+        self._log: IO[str] | None = None
+
+    # ------------------------------------------------------------- helpers
+    @property
+    def t(self) -> int:
+        """The current mission step."""
+        return self.trace.length
+
+    def _event(self, event: str, at: int | None = None, **data: Any) -> None:
+        """One line of the event log: mission step (default: now), event name, details."""
+        if self._log is not None:
+            line = {"t": self.t if at is None else at, "event": event, **data}
+            self._log.write(json.dumps(line, separators=(",", ":")) + "\n")
+
+    def _base_map(self) -> tuple[Network, list[str]]:
+        """The base station's map for planning (locations it has seen, with coordinates) and its frontiers."""
+        merged = merge_fragments(self.fragments)
+        located = {loc.id for f in self.fragments for loc in f.locations}
+        net = merged.network
+        if len(located) < len(net.ids):
+            net = Network(
+                locations=[loc for loc in net.locations if loc.id in located],
+                mobility_edges=[e for e in net.mobility_edges if e.u in located and e.v in located],
+                communication_edges=[e for e in net.communication_edges if e.u in located and e.v in located],
+            )
+        return net, [f for f in merged.frontiers if f in located]
+
+    def _snapshot(self, net: Network) -> None:
+        self.trace.known.append((self.t, frozenset(net.ids), frozenset(net.mobility.edges)))
+
+    def _advance(self, moves: dict[str, list[str]], steps: int) -> None:
+        """Append ``steps`` steps to the trace: robots in ``moves`` follow their paths, the others wait."""
+        for r, path in self.trace.positions.items():
+            p = moves.get(r)
+            if p is None:
+                path.extend([self.pos[r]] * steps)
+            else:
+                if p[0] != self.pos[r]:
+                    raise ExecutiveError(f"robot {r!r} is at {self.pos[r]!r}, but its next path starts at {p[0]!r}")
+                path.extend(p[1 : steps + 1])
+                self.pos[r] = p[steps]
+
+    def _play(self, problem: Problem, plan: Plan | None) -> list[dict[str, frozenset[str]]]:
+        """Execute one phase's plan; returns who holds what after each of its steps."""
+        if plan is None:
+            return []
+        t0 = self.t
+        self._advance(plan.trajectories, plan.horizon)
+        for c in plan.communications:
+            self.trace.messages.append((t0 + c.t, c.sender, c.receiver, c.info))
+        return holdings(problem, plan)
+
+    def _state(self, cycle: int, net: Network, frontiers: list[str]) -> MissionState:
+        """The cycle's planning state: the map cut to what matters, every robot, every frontier.
+
+        ``max_horizon`` is at least the distance from any robot to any frontier,
+        so the planner may lengthen pre-exploration until somebody gets there.
+        """
+        net = planning_map(net, {self.world.base, *frontiers, *self.pos.values()})
+        hops = net.hops
+        reach = [d for r in self.team for f in frontiers if (d := hops[self.pos[r]].get(f)) is not None]
+        return MissionState(
+            name=self.name,
+            cycle=cycle,
+            network=net,
+            base_robot=BASE_ROBOT,
+            robots=[StateRobot(id=BASE_ROBOT, at=self.world.base, static=True, explorer=False)]
+            + [StateRobot(id=r, at=self.pos[r]) for r in self.team],
+            frontiers=[StateFrontier(location=f) for f in frontiers],
+            exploration_steps=self.exploration_steps,
+            max_horizon=max(24, max(reach, default=1)),
+        )
+
+    def _report(self, cycle: int, known: int, frontiers: int, note: str = "") -> None:
+        if self.progress is not None:
+            total = len(self.world.network.ids)
+            self.progress(MissionProgress(cycle=cycle, known=known, total=total, frontiers=frontiers, step=self.t, note=note))
+
+    # --------------------------------------------------------------- cycles
+    def _cycle(self, cycle: int, state: MissionState, full: Network) -> tuple[CyclePlan, list[Exploration]]:
+        """Plan and execute one cycle; explorers carry the base station's whole map ``full``."""
+        cyc = self.planner(state, solver=self.solver, time_limit=self.time_limit, clusters=self.clusters)
+        self.planning_seconds += cyc.planning_seconds
+        broken = check_cycle(cyc)
+        if broken:
+            raise InvalidPlan([Violation(0, f"cycle {cycle}: {line}") for line in broken])
+        start = self.t
+        timing = cyc.timing
+        self._event(
+            "plan",
+            cycle=cycle,
+            known=len(full.ids),
+            planned_on=len(state.network.ids),
+            frontiers=len(state.frontiers),
+            pre=timing.pre_end,
+            exploration=timing.exploration_end - timing.exploration_start,
+            post=timing.post_end - timing.post_start,
+            explorers=[a.model_dump() for a in cyc.exploration],
+            planning_seconds=cyc.planning_seconds,
+        )
+        frontier_ids = [f.location for f in state.frontiers]
+        walks = [
+            explore(self.sensing, a.robot, a.frontier, a.index, a.steps, known=full, frontiers=frontier_ids)
+            for a in cyc.exploration
+        ]
+        paths = self._schedule(cyc, {w.robot: w for w in walks})
+        pre, post = cyc.pre.plan, cyc.post.plan
+        for c in pre.communications if pre is not None else ():
+            self.trace.messages.append((start + c.t, c.sender, c.receiver, c.info))
+        for c in post.communications if post is not None else ():
+            self.trace.messages.append((start + timing.post_start + c.t, c.sender, c.receiver, c.info))
+        self._advance(paths, timing.post_end)
+        self.trace.phases += [
+            (cycle, "pre", start, start + timing.pre_end),
+            (cycle, "exploration", start + timing.exploration_start, start + timing.exploration_end),
+            (cycle, "post", start + timing.post_start, start + timing.post_end),
+        ]
+        for w in walks:
+            self.pending[w.robot].append(w.fragment)
+            self._event(
+                "explore",
+                at=start + cyc.explorer(w.robot).start,  # type: ignore[union-attr]
+                robot=w.robot,
+                frontier=w.frontier,
+                index=w.index,
+                steps=w.steps,
+                moves=w.moves,
+                sensed=len(w.fragment.explored),
+                seen=len(w.fragment.locations),
+            )
+        # who holds what: the plan m, and what the base station collected
+        phase = cyc.post if post is not None else cyc.pre
+        held = holdings(phase.problem, phase.plan) if phase.plan is not None else []
+        if held:
+            self.holders = {r for r, labels in held[-1].items() if MASTER in labels}
+        if post is not None:
+            got = held[-1][BASE_ROBOT]
+            for label in sorted(got & set(self.team), key=location_order):
+                if not self.pending[label]:
+                    continue
+                arrived = start + timing.post_start + next(t for t, h in enumerate(held) if label in h[BASE_ROBOT])
+                self.fragments.extend(self.pending[label])
+                self.pending[label] = []
+                self.last_delivery = max(self.last_delivery, arrived)
+                self._event("deliver", at=arrived, label=label)
+        return cyc, walks
+
+    def _schedule(self, cyc: CyclePlan, walks: dict[str, Exploration]) -> dict[str, list[str]]:
+        """Every robot's positions at cycle steps 0 .. ``timing.post_end`` (see :mod:`planner.cycle`).
+
+        A robot follows the pre plan until its cluster is done with it; an
+        explorer then walks its Algorithm 1 path from cycle step ``start`` for
+        ``steps`` steps; from post-plan step ``rejoin`` on (an explorer) or from
+        the post plan's start (everyone else) it follows the post plan. In
+        between it waits, which both plans also say. Without clusters this is
+        pre, exploration, post one after the other.
+        """
+        timing = cyc.timing
+        pre, post = cyc.pre.plan, cyc.post.plan
+        L = timing.post_end
+        done = {r: c.pre_end for c in cyc.cluster_timing for r in c.robots}
+        out: dict[str, list[str]] = {}
+        for r in self.trace.robots:
+            a = cyc.explorer(r)
+            T_pre = pre.horizon if pre is not None else 0
+            p_end = min(done.get(r, T_pre), T_pre)
+            stand = pre.trajectories[r][T_pre] if pre is not None else self.pos[r]
+            path: list[str] = []
+            for s in range(L + 1):
+                if pre is not None and s <= p_end:
+                    path.append(pre.trajectories[r][s])
+                elif a is not None and a.start <= s <= a.start + a.steps:
+                    path.append(walks[r].path[s - a.start])
+                elif post is not None and s >= timing.post_start:
+                    path.append(post.trajectories[r][s - timing.post_start])
+                else:
+                    path.append(stand)
+            if post is not None and post.trajectories[r][0] != stand:
+                raise ExecutiveError(
+                    f"cycle {cyc.cycle}: robot {r!r} ends the pre plan at {stand!r} "
+                    f"but starts the post plan at {post.trajectories[r][0]!r}"
+                )
+            if a is not None:
+                w = walks[r]
+                ends = (path[a.start], path[min(L, a.start + a.steps)])
+                if ends != (a.frontier, a.frontier) or w.path[-1] != a.frontier:
+                    raise ExecutiveError(
+                        f"cycle {cyc.cycle}: robot {r!r} explores from {a.frontier!r} at cycle steps "
+                        f"{a.start}..{a.start + a.steps}, but the plans have it at {ends[0]!r} and {ends[1]!r}"
+                    )
+            out[r] = path
+        return out
+
+    def run(self) -> MissionResult:
+        """Play the mission to its end and return its result."""
+        began = time.perf_counter()
+        if self.record is not None:
+            self.record.parent.mkdir(parents=True, exist_ok=True)
+            self._log = self.record.open("w", encoding="utf-8")
+        try:
+            return self._run(began)
+        finally:
+            if self._log is not None:
+                self._log.close()
+                self._log = None
+
+    def _run(self, began: float) -> MissionResult:
+        total = len(self.world.network.ids)
+        self._event("start", world=self.name, robots=len(self.team), seed=self.seed, locations=total)
+        self.fragments.append(explore(self.sensing, BASE_ROBOT, self.world.base, 0, 0).fragment)
+        net, frontiers = self._base_map()
+        self._snapshot(net)
+        cycle = 0
+        stalled = 0
+        self._report(cycle, len(net.ids), len(frontiers), "base station sensed its surroundings")
+        while frontiers:
+            if cycle >= self.max_cycles:
+                self.reason = f"stopped after max_cycles={self.max_cycles} with {len(frontiers)} frontier(s) open"
+                break
+            cycle += 1
+            before = (frozenset(net.ids), frozenset(frontiers), frozenset(net.mobility.edges))
+            t0 = self.t
+            state = self._state(cycle, net, frontiers)
+            cyc, walks = self._cycle(cycle, state, net)
+            net, frontiers = self._base_map()
+            after = (frozenset(net.ids), frozenset(frontiers), frozenset(net.mobility.edges))
+            learned = after != before
+            if learned:
+                self._snapshot(net)
+            self._summarise(cycle, cyc, walks, len(net.ids), len(frontiers))
+            self._report(cycle, len(net.ids), len(frontiers))
+            moved = any(len(set(p[t0:])) > 1 for p in self.trace.positions.values())
+            stalled = 0 if learned else stalled + 1
+            if not learned and not moved:
+                self.reason = (
+                    f"no progress in cycle {cycle}: the base station learned nothing and no robot moved "
+                    f"({len(frontiers)} frontier(s) open, {len(cyc.exploration)} explorer(s) assigned)"
+                )
+                break
+            if stalled >= STALL_CYCLES:
+                self.reason = f"no progress: the base station learned nothing in {stalled} cycles in a row (up to cycle {cycle})"
+                break
+        else:
+            self.reason = "every frontier explored"
+        self._event("stop", reason=self.reason, cycles=cycle, known=len(net.ids), frontiers=len(frontiers))
+        home_seconds = self._go_home(net)
+        return self._result(cycle, net, frontiers, time.perf_counter() - began, home_seconds)
+
+    def _summarise(self, cycle: int, cyc: CyclePlan, walks: list[Exploration], known: int, frontiers: int) -> None:
+        ext = internal = 0
+        horizon = 0
+        for phase in (cyc.pre, cyc.post):
+            if phase.plan is not None:
+                e, i = _messages(phase.problem, phase.plan)
+                ext, internal, horizon = ext + e, internal + i, horizon + phase.plan.horizon
+        self.plans.append(
+            PlanSummary(cycle=cycle, horizon=horizon, ext_com=ext, int_com=internal, planning_seconds=cyc.planning_seconds)
+        )
+        timing = cyc.timing
+        self.trace.cycles.append(
+            CycleRecord(
+                cycle=cycle,
+                start=self.trace.phases[-3][2],
+                length=timing.post_end,
+                pre=timing.pre_end,
+                exploration=timing.exploration_end - timing.exploration_start,
+                post=timing.post_end - timing.post_start,
+                explorers=len(cyc.exploration),
+                plan_moves=_moves(cyc.pre.plan) + _moves(cyc.post.plan),
+                exploration_moves=sum(w.moves for w in walks),
+                ext_com=ext,
+                int_com=internal,
+                planning_seconds=cyc.planning_seconds,
+                known_after=known,
+                frontiers_after=frontiers,
+            )
+        )
+
+    def _go_home(self, net: Network) -> float:
+        """Drive every robot back to the base (information-consistently); returns the planning seconds."""
+        if all(self.pos[r] == self.world.base for r in self.team):
+            self._event("home", steps=0, stranded=[])
+            return 0.0
+        home = homecoming(net, dict(self.pos), set(self.holders), {BASE_ROBOT}, self.world.base, name=self.name)
+        began = self.t
+        self._play(home.problem, home.plan)
+        self.trace.phases.append((len(self.plans) + 1, "home", began, self.t))
+        self._event("home", steps=home.plan.horizon, stranded=home.stranded)
+        return home.seconds
+
+    def _result(self, cycles: int, net: Network, frontiers: list[str], wall: float, home_seconds: float) -> MissionResult:
+        total = len(self.world.network.ids)
+        lost = [
+            LostData(label=r, reason=f"{len(frags)} fragment(s) of robot {r!r} never reached the base station")
+            for r, frags in sorted(self.pending.items(), key=lambda kv: location_order(kv[0]))
+            if frags
+        ]
+        known = len(net.ids)
+        result = MissionResult(
+            world=self.name,
+            robots=len(self.team),
+            seed=self.seed,
+            locations_total=total,
+            locations_known_at_base=known,
+            complete=known == total and not frontiers,
+            robots_home=all(self.pos[r] == self.world.base for r in self.team),
+            steps=self.last_delivery,
+            cycles=cycles,
+            transitions={r: self.trace.moves(r) for r in self.team},
+            plans=self.plans,
+            planning_seconds_total=round(self.planning_seconds + home_seconds, 4),
+            wall_seconds=round(wall, 4),
+            lost_data=lost,
+            events=str(self.record) if self.record is not None else None,
+        )
+        self._event("end", **{k: v for k, v in result.model_dump(mode="json").items() if k not in ("plans", "transitions")})
+        return result
+
+
+def run_mission(
+    world: World,
+    robots: int,
+    seed: int | None = None,
+    solver: str = "highs",
+    time_limit: float | None = 10.0,
+    max_cycles: int = 200,
+    exploration_steps: int = 10,
+    progress: Callable[[MissionProgress], None] | None = None,
+    record: str | Path | None = None,
+    clusters: Literal["auto", "off"] | int = "auto",
+) -> MissionResult:
+    """Simulate an exploration mission and return its result (see the module docstring).
+
+    ``record`` is the path of the JSON-lines event log to write (``None``: none).
+    Use :class:`Mission` directly to keep the executed trace.
+    """
+    return Mission(
+        world,
+        robots,
+        seed=seed,
+        solver=solver,
+        time_limit=time_limit,
+        max_cycles=max_cycles,
+        exploration_steps=exploration_steps,
+        clusters=clusters,
+        record=record,
+        progress=progress,
+    ).run()
