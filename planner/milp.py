@@ -215,7 +215,7 @@ class PlanningModel:
                 continue
             for t in range(T):
                 here, there = R.positions[r.id][t], R.positions[r.id][t + 1]
-                for u in here:
+                for u in sorted(here):
                     for w in [u, *mob.successors(u)]:
                         if self.homeward is not None and w != u and self.homeward.get(w, -1) != self.homeward[u] - 1:
                             continue
@@ -230,7 +230,7 @@ class PlanningModel:
             if T > 0:
                 self._add(pulp.lpSum(out_arcs[(r.id, r.start, 0)]) == 1)
             for t in range(1, T):
-                for v in R.positions[r.id][t]:
+                for v in sorted(R.positions[r.id][t]):
                     self._add(pulp.lpSum(in_arcs[(r.id, v, t)]) == pulp.lpSum(out_arcs[(r.id, v, t)]))
             if r.id in p.final_positions and T > 0:
                 self._add(pulp.lpSum(in_arcs[(r.id, p.final_positions[r.id], T)]) == 1)
@@ -271,13 +271,13 @@ class PlanningModel:
             for t in range(T + 1):
                 sites = R.label_sites[b][t]
                 support: dict[str, list[Any]] = defaultdict(list)
-                for v in sites:
+                for v in sorted(sites):
                     for h in holders:
                         if v in R.positions[h][t]:
                             support[v].append(z(h, v, t))
                 if t > 0:
                     prev = R.label_sites[b][t - 1]
-                    for u in prev:
+                    for u in sorted(prev):
                         for w in [u, *mob.successors(u)]:
                             users = [a for a in arc_users.get((u, w, t - 1), []) if a is not None]
                             fixed_users = len(arc_users.get((u, w, t - 1), [])) - len(users)
@@ -291,7 +291,7 @@ class PlanningModel:
                             support[w].append(qv)
                 into: dict[str, list[pulp.LpVariable]] = defaultdict(list)
                 arcs: list[tuple[str, str]] = []
-                for u in sites:
+                for u in sorted(sites):
                     for w in comm.successors(u):
                         if w in sites:
                             yv = self._var("y")
@@ -302,7 +302,7 @@ class PlanningModel:
                             self._add(yv <= occ(w, t))
                             self._objective.append((yv, -comm[u][w]["cost"]))
                 s_var: dict[str, Any] = {}
-                for v in sites:
+                for v in sorted(sites):
                     g = self.G[(b, v, t)]
                     if into[v]:
                         s = self._var("s", cat="Continuous")
@@ -358,12 +358,12 @@ class PlanningModel:
                             d_vars.append(dv)
                 if d_vars:
                     c = self._var("c")
-                    for v in R.positions[k][T]:
+                    for v in sorted(R.positions[k][T]):
                         g = self.G.get((b, v, T), 0)
                         self._add(c <= g + 1 - z(k, v, T))
                     self._add(c + pulp.lpSum(d_vars) >= 1)
                 else:
-                    for v in R.positions[k][T]:
+                    for v in sorted(R.positions[k][T]):
                         g = self.G.get((b, v, T), 0)
                         zk = z(k, v, T)
                         if isinstance(zk, int) and isinstance(g, int):
@@ -574,7 +574,7 @@ class PlanningModel:
                     into[(w, t + 1)].append(f)
                     nodes |= {(u, t), (w, t + 1)}
         sink_take: dict[str, Any] = {}
-        for v in self.reach.positions[k][T]:
+        for v in sorted(self.reach.positions[k][T]):
             if (v, T) in nodes or (v, T) == (src.start, 0):
                 a = self._var("c", cat="Continuous")
                 zk = z(k, v, T)
@@ -588,7 +588,7 @@ class PlanningModel:
             self._add(pulp.lpSum([]) >= 1)  # no copy can reach the sink: infeasible
             return
         self._add(pulp.lpSum(absorbed) == 1)
-        for (v, t) in nodes:
+        for (v, t) in sorted(nodes, key=lambda n: (n[1], n[0])):
             take = sink_take.get(v, 0) if t == T else 0
             supply = 1 if (v, t) == source else 0
             self._add(supply + pulp.lpSum(into[(v, t)]) == pulp.lpSum(out_of[(v, t)]) + take)

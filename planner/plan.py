@@ -76,6 +76,16 @@ class Plan(Strict):
         """Position of robot ``rid`` at time ``t``."""
         return self.trajectories[rid][t]
 
+    def message_counts(self) -> tuple[int, int]:
+        """(ExtCom, IntCom): messages across communication edges, and between robots at one location."""
+        ext = internal = 0
+        for c in self.communications:
+            if self.trajectories[c.sender][c.t] == self.trajectories[c.receiver][c.t]:
+                internal += 1
+            else:
+                ext += 1
+        return ext, internal
+
     def dump(self) -> dict:
         """The plan as the JSON object of spec section 2."""
         return self.model_dump(by_alias=True, exclude_none=True, mode="json")

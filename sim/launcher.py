@@ -33,21 +33,6 @@ def _cavex(*args: str) -> list[str]:
     return [sys.executable, "-m", "cavex", *args]
 
 
-def _messages(cycle: CyclePlan) -> tuple[int, int]:
-    """(ExtCom, IntCom) of a cycle's plans: across communication edges, and within one location."""
-    ext = inn = 0
-    for phase in (cycle.pre, cycle.post):
-        plan = phase.plan
-        if plan is None:
-            continue
-        for c in plan.communications:
-            if plan.trajectories[c.sender][c.t] == plan.trajectories[c.receiver][c.t]:
-                inn += 1
-            else:
-                ext += 1
-    return ext, inn
-
-
 def mission_result(
     scenario: Scenario, world_name: str, total: int, base_at: str, summaries: dict[str, dict[str, Any]], wall: float, events: str | None
 ) -> MissionResult:
@@ -55,12 +40,17 @@ def mission_result(
     base = summaries.get("base", {})
     cycles = [CyclePlan.model_validate(c) for c in base.get("cycles", [])]
     plans = []
-    steps = 0
+    steps = elapsed = 0
     for c in cycles:
-        ext, inn = _messages(c)
-        horizon = c.timing.post_end if c.post.plan is not None else c.timing.pre_end
-        steps += horizon + 1
-        plans.append(PlanSummary(cycle=c.cycle, horizon=horizon, ext_com=ext, int_com=inn, planning_seconds=c.planning_seconds))
+        ext = inn = horizon = 0
+        for phase in (c.pre, c.post):
+            if phase.plan is not None:
+                e, i = phase.plan.message_counts()
+                ext, inn, horizon = ext + e, inn + i, horizon + phase.plan.horizon
+        elapsed += (c.timing.post_end if c.post.plan is not None else c.timing.pre_end) + 1
+        if c.exploration:  # mission time runs until the last explorer's data reached the base
+            steps = elapsed - 1
+            plans.append(PlanSummary(cycle=c.cycle, horizon=horizon, ext_com=ext, int_com=inn, planning_seconds=c.planning_seconds))
     known = len(base.get("known", []))
     lost = [LostData(label=r, reason=s.get("error") or "robot did not finish") for r, s in summaries.items() if not s.get("completed")]
     for rid in scenario.team():

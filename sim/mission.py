@@ -212,17 +212,6 @@ def robot_ids(robots: int) -> list[str]:
     return [f"r{i}" for i in range(1, robots + 1)]
 
 
-def _messages(problem: Problem, plan: Plan) -> tuple[int, int]:
-    """(across communication edges, between robots at one location) of a plan."""
-    ext = internal = 0
-    for c in plan.communications:
-        if plan.trajectories[c.sender][c.t] == plan.trajectories[c.receiver][c.t]:
-            internal += 1
-        else:
-            ext += 1
-    return ext, internal
-
-
 def planning_map(network: Network, keep: set[str]) -> Network:
     """The part of a map that matters for planning: dead ends nobody needs are cut off, repeatedly.
 
@@ -594,7 +583,7 @@ class Mission:
         horizon = 0
         for phase in (cyc.pre, cyc.post):
             if phase.plan is not None:
-                e, i = _messages(phase.problem, phase.plan)
+                e, i = phase.plan.message_counts()
                 ext, internal, horizon = ext + e, internal + i, horizon + phase.plan.horizon
         self.plans.append(
             PlanSummary(cycle=cycle, horizon=horizon, ext_com=ext, int_com=internal, planning_seconds=cyc.planning_seconds)
