@@ -264,7 +264,7 @@ class PlanningModel:
         comm = p.network.communication
         for b in p.labels:
             for t in range(T + 1):
-                for v in R.label_sites[b][t]:
+                for v in sorted(R.label_sites[b][t]):
                     self.G[(b, v, t)] = self._var("g")
         for b in p.labels:
             holders = sorted(masters) if b == MASTER else [b]

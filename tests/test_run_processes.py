@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+from executive.team import run_team
+from sim.cave import generate_cave
 from sim.mission import MissionResult
 
 pytestmark = pytest.mark.slow
@@ -27,15 +29,24 @@ def _run(tmp: Path, name: str, **extra) -> tuple[subprocess.CompletedProcess, Mi
     return r, (MissionResult.model_validate_json(out.read_text()) if out.exists() else None)
 
 
-def test_mission_over_zenoh_completes(tmp_path: Path) -> None:
+def test_mission_over_zenoh_matches_the_in_process_run(tmp_path: Path) -> None:
     r, result = _run(tmp_path, "calm")
     assert r.returncode == 0, r.stdout + r.stderr
     assert result is not None and result.complete and result.robots_home
     assert result.locations_known_at_base == result.locations_total == 20
-    # every executed cycle was planned by the base station: one planned cycle per plan summary
-    assert result.cycles >= len(result.plans) >= 1
-    assert all(p.horizon > 0 and p.ext_com + p.int_com > 0 for p in result.plans)
-    assert sum(result.transitions.values()) > 0
+    # the same mission in one process (in-memory radio) makes the same plans and the same moves
+    world = generate_cave(locations=20, seed=3)
+    team = run_team(world.network, world.base, 3, timeout=200, time_limit=30, step_seconds=0.02)
+    assert not team.errors
+    assert result.cycles == len(team.base.cycles)
+    moves = {rid: h.runtime.motion.moves for rid, h in team.hosts.items() if rid != "base"}
+    assert result.transitions == moves
+    same = [
+        (c.cycle, c.pre.plan.horizon + (c.post.plan.horizon if c.post.plan else 0), *c.pre.plan.message_counts())
+        for c in team.base.cycles
+        if c.exploration
+    ]
+    assert [(p.cycle, p.horizon) for p in result.plans] == [s[:2] for s in same]
     # no process is left behind
     leftover = subprocess.run(["pgrep", "-f", f"--log-dir {tmp_path}"], capture_output=True, text=True)
     assert leftover.stdout.strip() == ""
