@@ -40,7 +40,7 @@ from typing import Any, Callable, TextIO
 
 import networkx as nx
 
-from cavex.errors import CavexError, ExecutiveError
+from cavex.errors import ExecutiveError
 from executive.engine import MISSION_OPERATIONS, RobotEngine
 from executive.exploration import Exploration, Sighting, explore as algorithm1, location_order
 from executive.messages import Message
@@ -593,14 +593,3 @@ class RobotHost:
             rt.explorer = None
         rt.event("information", label=rt.robot, locations=len(fragment.locations), forks=len(job.result.forks))
         self.engine.complete(task_id, {"step": rt.k})
-
-
-def run_robot(host: RobotHost, timeout: float | None = None) -> bool:
-    """Run a host, turning engine failures into a clear error."""
-    try:
-        return host.run(timeout)
-    except CavexError:
-        raise
-    except Exception as exc:  # pragma: no cover - defensive
-        raise ExecutiveError(f"robot {host.runtime.robot!r} failed: {exc}") from exc
-
