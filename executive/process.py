@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from cavex.errors import ExecutiveError
+from executive.auth import AuthenticatedTransport, with_mission_key
 from executive.motion import WorldMotion
 from executive.registry import Registry
 from executive.runtime import OPERATIONS, RobotConfig, RobotHost, RobotRuntime
@@ -36,6 +37,7 @@ def summary_of(runtime: RobotRuntime, completed: bool, error: str | None = None)
         "trace": runtime.trace,
         "sent": runtime.sent,
         "resent": runtime.courier.stats().resends if runtime.courier is not None else 0,
+        "auth": runtime.transport.stats.rejections() if isinstance(runtime.transport, AuthenticatedTransport) else None,
     }
     if runtime.is_base:
         out["known"] = sorted({loc.id for f in runtime.fragments for loc in f.locations})
@@ -52,6 +54,7 @@ def run_robot_process(
     log_dir: str | None = None,
     zenoh_file: str | None = None,
     diagram: str | None = None,
+    key_file: str | None = None,
 ) -> int:
     """Run one robot until the mission ends; returns the process exit status."""
     from executive.zenoh_config import open_session, zenoh_config
@@ -73,7 +76,7 @@ def run_robot_process(
     parent = os.getppid()
     try:
         wait_for_world(session, mission, timeout=30.0)
-        transport = ZenohTransport(robot, mission, session)
+        transport = with_mission_key(ZenohTransport(robot, mission, session), team, key_file)
         motion = WorldMotion(WorldClient(session, mission, robot, timeout=30.0))
         cfg = RobotConfig(
             robot=robot,

@@ -43,7 +43,7 @@ import networkx as nx
 from cavex.errors import ExecutiveError
 from executive.engine import MISSION_OPERATIONS, RobotEngine
 from executive.exploration import Exploration, Sighting, explore as algorithm1, location_order
-from executive.messages import Message
+from executive.messages import Message, MessageFactory
 from executive.motion import Motion
 from executive.protocol import Courier, plan_leaders, plan_positions
 from executive.registry import BpmnError, Pending, Registry
@@ -199,6 +199,7 @@ class RobotRuntime:
         self.courier: Courier | None = None
         self.old_couriers: list[tuple[int, int, Courier]] = []  # (start, end, courier)
         self.seq = 0
+        self.factory: MessageFactory | None = None
         self.received_plan_at: int | None = None
         self.mission_over = False
         self.explorer: _Exploring | None = None
@@ -241,6 +242,10 @@ class RobotRuntime:
             resend_interval=self.config.resend_interval,
             first_seq=self.seq,
         )
+        # one numbering for the whole mission: couriers of earlier cycles still re-send and re-ack
+        if self.factory is None:
+            self.factory = self.courier.factory
+        self.courier.factory = self.factory
         self.schedule = None
         self.next_start = start
 

@@ -10,7 +10,17 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 
 from cavex.errors import FieldError, InvalidInput
 
-__all__ = ["Strict", "FieldProblem", "ID_PATTERN", "format_loc", "parse_model", "load_model", "raise_if"]
+__all__ = [
+    "Strict",
+    "FieldProblem",
+    "ID_PATTERN",
+    "format_loc",
+    "parse_model",
+    "read_text",
+    "parse_json",
+    "load_model",
+    "raise_if",
+]
 
 ID_PATTERN = r"^[A-Za-z0-9_.:-]{1,64}$"
 
@@ -85,20 +95,57 @@ def parse_model(cls: type[M], data: Any, source: str) -> M:
         return cls.model_validate(data)
     except ValidationError as exc:
         raise InvalidInput(source, field_errors(exc)) from None
+    except RecursionError:
+        raise InvalidInput(source, "nested too deeply") from None
+
+
+def read_text(path: str | Path) -> str:
+    """The UTF-8 text of a file; :class:`InvalidInput` naming the file if it is missing, unreadable or not UTF-8."""
+    path = Path(path)
+    source = str(path)
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InvalidInput(source, "file not found") from None
+    except IsADirectoryError:
+        raise InvalidInput(source, "is a directory, not a file") from None
+    except UnicodeDecodeError as exc:
+        raise InvalidInput(source, f"not UTF-8 text (byte {exc.start})") from None
+    except OSError as exc:
+        raise InvalidInput(source, f"cannot read file: {exc.strerror or exc}") from None
+
+
+def _no_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not a JSON number")
+
+
+def _finite(text: str) -> float:
+    value = float(text)
+    if value in (float("inf"), float("-inf")):
+        raise ValueError(f"number {text[:30]} is out of range")
+    return value
+
+
+def parse_json(text: str, source: str) -> Any:
+    """Parse JSON text strictly: no ``NaN``/``Infinity``, no number that overflows; errors name ``source``.
+
+    Raises
+    ------
+    InvalidInput
+        with the line and column of a syntax error, or what is wrong: a number
+        out of range or with too many digits, nesting too deep for Python.
+    """
+    try:
+        return json.loads(text, parse_constant=_no_constant, parse_float=_finite)
+    except json.JSONDecodeError as exc:
+        raise InvalidInput(source, [FieldError(f"line {exc.lineno} column {exc.colno}", f"not JSON: {exc.msg}")]) from None
+    except RecursionError:
+        raise InvalidInput(source, "not JSON this program can read: nested too deeply") from None
+    except ValueError as exc:  # NaN/Infinity, a float out of range, an integer with too many digits
+        raise InvalidInput(source, f"not JSON this program can read: {str(exc)[:200]}") from None
 
 
 def load_model(cls: type[M], path: str | Path) -> M:
     """Read a JSON file and validate it as ``cls``; errors name the file and the fields."""
-    path = Path(path)
     source = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InvalidInput(source, "file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InvalidInput(source, f"cannot read file: {exc}") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise InvalidInput(source, [FieldError(f"line {exc.lineno} column {exc.colno}", f"not JSON: {exc.msg}")]) from None
-    return parse_model(cls, data, source)
+    return parse_model(cls, parse_json(read_text(path), source), source)

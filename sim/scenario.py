@@ -14,7 +14,6 @@ built-in generated cave ``caveN`` (N locations, generated with ``seed``).
 
 from __future__ import annotations
 
-import json
 import re
 from pathlib import Path
 from typing import Any, Literal
@@ -22,7 +21,7 @@ from typing import Any, Literal
 from pydantic import Field
 
 from cavex.errors import FieldError, InvalidInput
-from planner.validation import Strict, parse_model
+from planner.validation import Strict, parse_json, parse_model, read_text
 from sim.cave import generate_cave
 from sim.radio import RadioFaults
 from sim.world import World, load_world
@@ -74,10 +73,7 @@ class Scenario(Strict):
 def load_scenario(path: str | Path) -> tuple[Scenario, Path]:
     """Read a scenario file (JSON, or YAML with PyYAML); errors name the file and field."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise InvalidInput(str(path), f"cannot read file: {exc}") from None
+    text = read_text(path)
     data: Any
     if path.suffix in (".yaml", ".yml"):
         try:
@@ -88,11 +84,10 @@ def load_scenario(path: str | Path) -> tuple[Scenario, Path]:
             data = yaml.safe_load(text)
         except yaml.YAMLError as exc:
             raise InvalidInput(str(path), f"not YAML: {exc}") from None
+        except (RecursionError, ValueError) as exc:  # nesting too deep, an unreadable number or date
+            raise InvalidInput(str(path), f"not YAML this program can read: {type(exc).__name__}: {str(exc)[:200]}") from None
     else:
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise InvalidInput(str(path), [FieldError(f"line {exc.lineno} column {exc.colno}", f"not JSON: {exc.msg}")]) from None
+        data = parse_json(text, str(path))
     return parse_model(Scenario, data, str(path)), path.parent
 
 
