@@ -15,6 +15,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -138,6 +139,11 @@ def run_scenario(
         faults_args = ["--faults", str(faults_file)]
     began = time.monotonic()
     procs: list[subprocess.Popen[bytes]] = []
+
+    def terminated(signum: int, _frame: object) -> None:
+        raise SystemExit(128 + signum)  # unwinds through the finally below, which stops every process
+
+    previous = signal.signal(signal.SIGTERM, terminated) if threading.current_thread() is threading.main_thread() else None
     session, endpoint = start_router()
     try:
         team = scenario.team()
@@ -180,6 +186,8 @@ def run_scenario(
     finally:
         _stop(procs)
         session.close()
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     summaries: dict[str, dict[str, Any]] = {}
     for rid in scenario.team():
         f = log_dir / f"{rid}.summary.json"

@@ -59,3 +59,23 @@ def test_mission_survives_delays_and_loss(tmp_path: Path) -> None:
     assert result is not None and result.complete and result.locations_known_at_base == 20
     radio = [json.loads(x) for x in (tmp_path / "lossy" / "radio.jsonl").read_text().splitlines()]
     assert any(d.get("reason") == "loss" for d in radio), "the radio did drop messages"
+
+
+def test_sigterm_to_the_launcher_leaves_no_process(tmp_path: Path) -> None:
+    import os
+    import signal
+    import time
+
+    scenario = {"format": "cavex-scenario/1", "name": "stopped", "world": "cave20", "seed": 3, "robots": 2, "time_scale": 0.05}
+    f = tmp_path / "stopped.json"
+    f.write_text(json.dumps(scenario))
+    logs = tmp_path / "stopped"
+    p = subprocess.Popen([str(CAVEX), "run", str(f), "--log-dir", str(logs)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 60
+    while not (logs / "base.jsonl").exists() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    os.kill(p.pid, signal.SIGTERM)
+    p.wait(30)
+    time.sleep(1.0)
+    leftover = subprocess.run(["pgrep", "-f", f"--log-dir {logs}"], capture_output=True, text=True)
+    assert leftover.stdout.strip() == "", "world or robot processes outlived the launcher"
