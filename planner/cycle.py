@@ -17,16 +17,52 @@ its frontiers and where every robot is).  Its :class:`CyclePlan` holds
 
 Both problems and plans are stored in their spec forms, so ``cavex check`` can
 verify each phase on its own.
+
+Large maps are split into clusters (:mod:`planner.clustering`); each phase is
+then still one whole-network plan, patched from local ones and checked
+against the whole-network problem, but the clusters run on their own clocks
+within it.
+
+Executing a cycle plan
+----------------------
+Cycle steps count from the cycle's start.  Pre-plan step t is cycle step t;
+post-plan step s is cycle step ``timing.post_start + s`` (this may be before
+the pre plan's end: phases of different clusters overlap).  Every robot
+belongs to the cluster in which it stands at the end of the pre plan
+(``cluster_timing[k].robots``) and
+
+1. follows the pre plan until its cluster's ``pre_end``;
+2. if it has an :class:`Assignment`, explores from its frontier at cycle step
+   ``start`` for ``steps`` steps (out and back);
+3. rejoins the post plan at post-plan step ``rejoin`` (its cluster's
+   ``post_plan_step``), which is cycle step ``start + steps``, and follows it
+   to its end, cycle step ``timing.post_end`` (common to all clusters).
+
+Between 1 and 3 both plans keep the robot waiting where it is (at its
+frontier for an explorer) and involve it in no message, which is why each
+whole-network plan is valid as it stands, and why executing the two plans one
+after the other (pre, then the longest exploration window, then post) is
+valid too, only slower.  The base station belongs to the root cluster; its
+pre-plan messages come before its cluster's ``pre_end``, its post-plan ones
+after the root's ``post_plan_step``.
+
+All pre-exploration phases start at cycle step 0 and all post-exploration
+phases end at ``timing.post_end``; the cluster with the longest pre + post
+time explores ``MissionState.exploration_steps`` steps, every other one
+explores longer, as long as it can.  Without clustering there is one cluster
+and this is the sequence pre, exploration, post.
 """
 
 from __future__ import annotations
 
 import time
-from typing import Literal
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Literal
 
+import networkx as nx
 from pydantic import Field, model_validator
 
-from cavex.errors import FieldError, InvalidInput, SolverError
+from cavex.errors import CavexError, FieldError, InvalidInput, SolverError
 from planner.check import check_plan, holdings
 from planner.heuristics import mule_trajectories
 from planner.milp import build_model
@@ -35,6 +71,9 @@ from planner.plan import Plan
 from planner.problem import MASTER, Collision, Connectivity, Frontier, Problem, Robot
 from planner.validation import ID_PATTERN, Strict, load_model, raise_if
 
+if TYPE_CHECKING:
+    from planner.clustering import Clustering
+
 __all__ = [
     "StateRobot",
     "StateFrontier",
@@ -42,8 +81,13 @@ __all__ = [
     "Phase",
     "Assignment",
     "Timing",
+    "ClusterTiming",
+    "PhaseStats",
     "CyclePlan",
     "plan_cycle",
+    "check_cycle",
+    "pre_problem",
+    "post_problem",
     "load_state",
     "load_cycle",
 ]
@@ -121,24 +165,69 @@ class Assignment(Strict):
     frontier: str
     index: int = Field(ge=0)
     start: int = Field(ge=0)
-    """Cycle step at which it starts exploring (the end of pre-exploration)."""
+    """Cycle step at which it starts exploring (its cluster's end of pre-exploration)."""
     steps: int = Field(ge=0)
     """Exploration budget in steps, out and back to the frontier."""
+    rejoin: int = Field(default=0, ge=0)
+    """Post-plan step at which it rejoins the post plan (cycle step ``start + steps``)."""
 
 
 class Timing(Strict):
-    """When each phase runs, in steps from the cycle's start."""
+    """When each phase runs, in steps from the cycle's start (the span over all clusters)."""
 
     pre_start: int = 0
     pre_end: int
     exploration_start: int
     exploration_end: int
     post_start: int
+    """Cycle step of post-plan step 0."""
     post_end: int
 
 
+class ClusterTiming(Strict):
+    """One cluster's clock within the cycle (cycle steps unless said otherwise).
+
+    Its robots are those standing in the cluster at the end of the pre plan.
+    They are done with the pre plan at ``pre_end``, explore (if assigned)
+    ``exploration_steps`` steps from there, and rejoin the post plan at
+    post-plan step ``post_plan_step``, which is cycle step ``post_start``.
+    Pre-exploration starts at cycle step 0 and post-exploration ends at
+    ``post_end`` for every cluster.
+    """
+
+    cluster: int = Field(ge=0)
+    entry: str
+    """The cluster's location nearest the base station."""
+    parent: int | None = None
+    locations: list[str] = Field(default_factory=list)
+    robots: list[str] = Field(default_factory=list)
+    idle: bool = False
+    """No frontier in it or beyond it."""
+    pre_start: int = 0
+    pre_end: int = Field(ge=0)
+    exploration_start: int = Field(ge=0)
+    exploration_steps: int = Field(ge=0)
+    post_start: int = Field(ge=0)
+    post_plan_step: int = Field(ge=0)
+    post_end: int = Field(ge=0)
+
+
+class PhaseStats(Strict):
+    """What planning one phase took: local problems solved, their MILP sizes, time, worst status."""
+
+    problems: int = 0
+    variables: int = 0
+    """Variables over all the phase's MILPs."""
+    max_variables: int = 0
+    """Variables of its largest MILP."""
+    seconds: float = 0.0
+    """Time spent building and solving MILPs."""
+    status: str = "none"
+    """``optimal`` when every MILP was solved to optimality; otherwise the worst status seen."""
+
+
 class CyclePlan(Strict):
-    """The plan of one mission cycle (``cavex-cycle/1``)."""
+    """The plan of one mission cycle (``cavex-cycle/1``); see the module docstring for how to run it."""
 
     format: Literal["cavex-cycle/1"] = "cavex-cycle/1"
     name: str
@@ -150,6 +239,11 @@ class CyclePlan(Strict):
     timing: Timing
     planning_seconds: float = 0.0
     clusters: int = 1
+    cluster_timing: list[ClusterTiming] = Field(default_factory=list)
+    pre_stats: PhaseStats = Field(default_factory=PhaseStats)
+    post_stats: PhaseStats = Field(default_factory=PhaseStats)
+    notes: list[str] = Field(default_factory=list)
+    """What the planner had to work around (fallbacks, robots it could not reach)."""
 
     def explorer(self, robot: str) -> Assignment | None:
         """The robot's exploration assignment, if any."""
@@ -161,6 +255,15 @@ class CyclePlan(Strict):
             return {self.base_robot}
         H = holdings(self.pre.problem, self.pre.plan)
         return {r for r, labels in H[-1].items() if MASTER in labels}
+
+    def cluster_of(self, robot: str) -> ClusterTiming | None:
+        """The timing of the cluster the robot belongs to."""
+        return next((c for c in self.cluster_timing if robot in c.robots), None)
+
+    @property
+    def objective(self) -> float:
+        """Both phases' objectives together."""
+        return sum(p.plan.objective for p in (self.pre, self.post) if p.plan is not None)
 
 
 def load_state(path: str) -> MissionState:
@@ -240,10 +343,9 @@ def post_problem(state: MissionState, pre: Problem, plan: Plan, explorers: list[
         Robot(id=r.id, start=plan.trajectories[r.id][T], static=r.static, explorer=r.explorer) for r in pre.robots
     ]
     masters = sorted(r for r, labels in held.items() if MASTER in labels)
-    hops = state.network.hops
-    base_at = state.base.at
+    home = nx.single_source_shortest_path_length(state.network.mobility.reverse(copy=False), state.base.at)
     need = [a.robot for a in explorers]
-    horizon = max((hops[a.frontier].get(base_at, 0) for a in explorers), default=0)
+    horizon = max((home.get(a.frontier, 0) for a in explorers), default=0)
     return Problem(
         format="cavex-problem/1",
         name=f"{state.name}-c{state.cycle}-post",
@@ -256,14 +358,55 @@ def post_problem(state: MissionState, pre: Problem, plan: Plan, explorers: list[
     )
 
 
-def _solve(problem: Problem, solver: str, time_limit: float | None, home: str | None = None) -> Plan:
+class _Tally:
+    """Counts the MILPs of one phase: how many, how large, how long, how well solved."""
+
+    def __init__(self) -> None:
+        self.problems = 0
+        self.variables = 0
+        self.max_variables = 0
+        self.seconds = 0.0
+        self.statuses: list[str] = []
+
+    def add(self, variables: int, seconds: float) -> None:
+        self.problems += 1
+        self.variables += variables
+        self.max_variables = max(self.max_variables, variables)
+        self.seconds += seconds
+
+    def stats(self) -> PhaseStats:
+        if not self.statuses:
+            status = "none"
+        else:
+            status = next((s for s in ("heuristic", "time_limit", "gap_limit", "feasible") if s in self.statuses), "optimal")
+        return PhaseStats(
+            problems=self.problems,
+            variables=self.variables,
+            max_variables=self.max_variables,
+            seconds=round(self.seconds, 4),
+            status=status,
+        )
+
+
+def _solve(
+    problem: Problem,
+    solver: str,
+    time_limit: float | None,
+    home: str | None = None,
+    start: Plan | None = None,
+    tally: _Tally | None = None,
+) -> Plan:
     """The MILP with a time limit.
 
-    With ``home`` (post-exploration) robots only move toward the base station,
-    and the search starts from (and falls back on) data-mule trajectories.
+    With ``home`` (post-exploration) robots only move toward that location,
+    and, without a given ``start``, the search starts from (and falls back
+    on) data-mule trajectories.  ``start`` is a valid plan of ``problem``
+    handed to the solver as its first incumbent and returned when the solver
+    fails or does worse.
     """
-    start: Plan | None = None
-    if home is not None:
+    tally = tally if tally is not None else _Tally()
+    began = time.perf_counter()
+    if start is None and home is not None:
         traj = mule_trajectories(problem)
         if traj is not None:
             fixed = build_model(problem)
@@ -271,14 +414,113 @@ def _solve(problem: Problem, solver: str, time_limit: float | None, home: str | 
             start = fixed.solve(solver=solver, time_limit=time_limit)
             start = start.model_copy(update={"solver": start.solver.model_copy(update={"status": "heuristic"})})
     try:
-        plan = build_model(problem, homeward=home).solve(solver=solver, time_limit=time_limit, start=start)
+        model = build_model(problem, homeward=home)
+        try:
+            plan = model.solve(solver=solver, time_limit=time_limit, start=start)
+        finally:
+            tally.add(model.num_variables, time.perf_counter() - began)
     except SolverError:
         if start is not None:
+            tally.statuses.append("heuristic")
             return start
         raise
     if start is not None and start.objective > plan.objective + 1e-9:
+        tally.statuses.append("heuristic")
         return start
+    tally.statuses.append(plan.solver.status if plan.solver is not None else "optimal")
     return plan
+
+
+def _whole_pre(state: MissionState, solver: str, time_limit: float | None, tally: _Tally) -> tuple[Problem, Plan]:
+    """Problem 1 on the whole network, lengthened until someone reaches a frontier holding ``m``."""
+    robots = _robots(state)
+    T1 = _pre_horizon(state, robots)
+    pre = pre_problem(state, T1)
+    pre_plan = _solve(pre, solver, time_limit, tally=tally)
+    # Robots that should explore but could not reach a frontier with m in time: give them longer.
+    while not _assign(pre, pre_plan, 0) and state.frontiers and T1 < state.max_horizon:
+        T1 = min(state.max_horizon, T1 + 2)
+        pre = pre_problem(state, T1)
+        pre_plan = _solve(pre, solver, time_limit, tally=tally)
+    return pre, pre_plan
+
+
+def _timings(
+    state: MissionState,
+    layout: "Clustering | None",
+    pre_plan: Plan,
+    pre_marks: dict[int, int] | None,
+    post_plan: Plan | None,
+    post_marks: dict[int, int] | None,
+    explorers: list[Assignment],
+) -> tuple[Timing, list[ClusterTiming], list[Assignment]]:
+    """Align the clusters' clocks: common pre start, common post end, the tightest one explores the minimum.
+
+    ``pre_marks`` (cluster -> step its robots are done with the pre plan) and
+    ``post_marks`` (cluster -> post-plan step they rejoin) are None for an
+    unclustered phase: then every cluster is done at the pre plan's end, or
+    rejoins at post-plan step 0.
+    """
+    T_pre = pre_plan.horizon
+    T_post = post_plan.horizon if post_plan is not None else 0
+    E_min = state.exploration_steps
+    if layout is None:
+        entries: list[tuple[str, int | None, list[str], bool]] = [(state.base.at, None, list(state.network.ids), False)]
+
+        def owner(_loc: str) -> int:
+            return 0
+    else:
+        entries = [(c.entry, c.parent, list(c.locations), not c.active) for c in layout.clusters]
+        owner = layout.owner
+    members: dict[int, list[str]] = {k: [] for k in range(len(entries))}
+    for r in state.robots:
+        members[owner(pre_plan.trajectories[r.id][T_pre])].append(r.id)
+    cluster_of = {a.robot: owner(a.frontier) for a in explorers}
+    exploring = set(cluster_of.values())
+    P = {k: (T_pre if pre_marks is None else pre_marks.get(k, 0)) for k in members}
+    if post_plan is None:
+        S = {k: 0 for k in members}
+    else:
+        S = {k: (0 if post_marks is None else post_marks.get(k, T_post)) for k in members}
+    Q = {k: T_post - S[k] for k in members}
+    L = max(P[k] + Q[k] + (E_min if k in exploring else 0) for k in members if members[k] or k == 0)
+    rows = []
+    for k, (entry, parent, locs, idle) in enumerate(entries):
+        E = L - P[k] - Q[k] if k in exploring else 0
+        rows.append(
+            ClusterTiming(
+                cluster=k,
+                entry=entry,
+                parent=parent,
+                locations=locs,
+                robots=members[k],
+                idle=idle,
+                pre_end=P[k],
+                exploration_start=P[k],
+                exploration_steps=E,
+                post_start=L - Q[k] if post_plan is not None else L,
+                post_plan_step=S[k] if post_plan is not None else 0,
+                post_end=L,
+            )
+        )
+    assigned = [
+        a.model_copy(update={"start": P[cluster_of[a.robot]], "steps": rows[cluster_of[a.robot]].exploration_steps,
+                             "rejoin": S[cluster_of[a.robot]]})
+        for a in explorers
+    ]
+    if exploring:
+        e_start = min(P[k] for k in exploring)
+        e_end = max(L - Q[k] for k in exploring)
+    else:
+        e_start = e_end = T_pre
+    timing = Timing(
+        pre_end=T_pre,
+        exploration_start=e_start,
+        exploration_end=e_end,
+        post_start=L - T_post,
+        post_end=L,
+    )
+    return timing, rows, assigned
 
 
 def plan_cycle(
@@ -289,33 +531,65 @@ def plan_cycle(
 ) -> CyclePlan:
     """Plan one cycle from the base station's mission state.
 
-    ``time_limit`` bounds each solver call (a plan is still returned, with
-    status ``time_limit``); ``clusters`` is accepted for the clustered planner.
+    Parameters
+    ----------
+    state
+        The base station's map, frontiers and robots.
+    solver
+        ``highs`` or ``cbc``.
+    time_limit
+        Bounds each solver call (a plan is still returned, with status
+        ``time_limit``, or a heuristic one).
+    clusters
+        ``"off"``: one problem per phase on the whole network; ``"auto"``:
+        split the map (:mod:`planner.clustering`) when that problem would be
+        too large; a number N: about N clusters.  A clustered phase whose
+        patched plan fails the checker is planned unclustered instead (see
+        ``notes``).
+
+    Raises
+    ------
+    InvalidInput
+        For a ``clusters`` value other than ``"auto"``, ``"off"`` or a whole number >= 1.
     """
+    from planner.clustering import choose_clustering, plan_post, plan_pre
+
     began = time.perf_counter()
-    robots = _robots(state)
-    T1 = _pre_horizon(state, robots)
-    pre = pre_problem(state, T1)
-    pre_plan = _solve(pre, solver, time_limit)
+    layout = choose_clustering(state, clusters)
+    notes: list[str] = []
+    pre_tally, post_tally = _Tally(), _Tally()
+    pre_marks: dict[int, int] | None = None
+    post_marks: dict[int, int] | None = None
+
+    def local(tally: _Tally) -> Callable[..., Plan]:
+        def run(problem: Problem, home: str | None = None, start: Plan | None = None) -> Plan:
+            return _solve(problem, solver, time_limit, home=home, start=start, tally=tally)
+
+        return run
+
+    pre: Problem | None = None
+    if layout is not None:
+        try:
+            patch = plan_pre(state, layout, local(pre_tally))
+            pre, pre_plan, pre_marks = patch.problem, patch.plan, patch.marks
+            notes += patch.notes
+        except CavexError as exc:
+            notes.append(f"clustered pre-exploration failed, planned unclustered: {exc}")
+    if pre is None:
+        pre, pre_plan = _whole_pre(state, solver, time_limit, pre_tally)
     explorers = _assign(pre, pre_plan, state.exploration_steps)
-    # Robots that should explore but could not reach a frontier with m in time: give them longer.
-    while not explorers and state.frontiers and T1 < state.max_horizon:
-        T1 = min(state.max_horizon, T1 + 2)
-        pre = pre_problem(state, T1)
-        pre_plan = _solve(pre, solver, time_limit)
-        explorers = _assign(pre, pre_plan, state.exploration_steps)
     post = post_problem(state, pre, pre_plan, explorers)
     post_plan: Plan | None = None
     if explorers:
-        post_plan = _solve(post, solver, time_limit, home=state.base.at)
-    E = state.exploration_steps if explorers else 0
-    timing = Timing(
-        pre_end=T1,
-        exploration_start=T1,
-        exploration_end=T1 + E,
-        post_start=T1 + E,
-        post_end=T1 + E + (post.horizon if explorers else 0),
-    )
+        if layout is not None:
+            try:
+                patch = plan_post(state, layout, post, [a.robot for a in explorers], local(post_tally))
+                post, post_plan, post_marks = patch.problem, patch.plan, patch.marks
+            except CavexError as exc:
+                notes.append(f"clustered post-exploration failed, planned unclustered: {exc}")
+        if post_plan is None:
+            post_plan = _solve(post, solver, time_limit, home=state.base.at, tally=post_tally)
+    timing, rows, explorers = _timings(state, layout, pre_plan, pre_marks, post_plan, post_marks, explorers)
     return CyclePlan(
         name=state.name,
         cycle=state.cycle,
@@ -325,6 +599,11 @@ def plan_cycle(
         post=Phase(problem=post, plan=post_plan),
         timing=timing,
         planning_seconds=round(time.perf_counter() - began, 4),
+        clusters=1 if layout is None else layout.count,
+        cluster_timing=rows,
+        pre_stats=pre_tally.stats(),
+        post_stats=post_tally.stats(),
+        notes=notes,
     )
 
 
