@@ -42,7 +42,7 @@ import networkx as nx
 
 from cavex.errors import ExecutiveError
 from executive.engine import MISSION_OPERATIONS, RobotEngine
-from executive.exploration import Exploration, Sighting, explore as algorithm1, location_order
+from executive.exploration import Exploration, Explorer, Sighting, location_order
 from executive.messages import Message, MessageFactory
 from executive.motion import Motion
 from executive.protocol import Courier, plan_leaders, plan_positions
@@ -130,27 +130,16 @@ class Schedule:
         return there if there != here else None
 
 
-class _LiveSensing:
-    """Algorithm 1's sensors on a real robot: to see from a neighbouring location, drive there first."""
-
-    def __init__(self, runtime: "RobotRuntime") -> None:
-        self.rt = runtime
-
-    def sense(self, location: str) -> Sighting:
-        rt = self.rt
-        if location != rt.motion.position():
-            rt.motion.move(location, rt.explore_step)
-            rt.explore_step += 1
-            rt.event("explored", at=location)
-        seen = rt.motion.sense()
-        locs = {loc.id: loc for loc in seen.locations}
-        near = sorted({e.v if e.u == location else e.u for e in seen.mobility_edges} - {location}, key=location_order)
-        return Sighting(
-            location=locs[location],
-            neighbours=tuple(locs[n] for n in near if n in locs),
-            mobility_edges=tuple(seen.mobility_edges),
-            communication_edges=tuple(seen.communication_edges),
-        )
+def _sighting(seen: MapFragment, location: str) -> Sighting:
+    """What the robot's sensors report, in the form Algorithm 1 reads."""
+    locs = {loc.id: loc for loc in seen.locations}
+    near = sorted({e.v if e.u == location else e.u for e in seen.mobility_edges} - {location}, key=location_order)
+    return Sighting(
+        location=locs[location],
+        neighbours=tuple(locs[n] for n in near if n in locs),
+        mobility_edges=tuple(seen.mobility_edges),
+        communication_edges=tuple(seen.communication_edges),
+    )
 
 
 @dataclass
@@ -435,7 +424,19 @@ def should_explore(ctx: RobotRuntime, step: int) -> dict[str, Any]:
 
     def run(job: _Exploring) -> None:
         try:
-            job.result = algorithm1(_LiveSensing(ctx), ctx.robot, a.frontier, a.index, budget, problem.network, frontiers)
+            walker = Explorer(ctx.robot, a.frontier, a.index, budget, problem.network, frontiers)
+            while True:
+                if walker.needs_sighting:
+                    walker.see(_sighting(ctx.motion.sense(), walker.position))
+                if walker.done:
+                    break
+                here = walker.position
+                nxt = walker.step()
+                if nxt != here:
+                    ctx.motion.move(nxt, ctx.explore_step)
+                    ctx.event("explored", at=nxt)
+                ctx.explore_step += 1
+            job.result = walker.result()
         except BaseException as exc:  # reported by the host loop
             job.error = exc
         job.done = True
