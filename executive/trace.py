@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 from planner.cycle import CyclePlan
-from planner.extract import plan_numbers
+from planner.extract import build_plan
 from planner.plan import Communication, Plan, SolverInfo
 from planner.problem import Problem
 
@@ -45,18 +45,7 @@ def executed_phase(
                 seen.add(key)
                 comms.append(Communication(t=s["k"] - offset, sender=robot, receiver=s["to"], info=s["info"]))
     comms.sort(key=lambda c: (c.t, c.sender, c.receiver, c.info))
-    cost, reward = plan_numbers(problem, trajectories, comms)
-    return Plan(
-        format="cavex-plan/1",
-        problem=problem.name,
-        horizon=horizon,
-        trajectories=trajectories,
-        communications=comms,
-        cost=cost,
-        reward=reward,
-        objective=reward - cost.total,
-        solver=SolverInfo(name="executed", status="feasible", seconds=0.0),
-    )
+    return build_plan(problem, trajectories, comms, SolverInfo(name="executed", status="feasible", seconds=0.0))
 
 
 def executed_phases(cycle: CyclePlan, records: list[tuple[str, list[dict], list[dict]]]) -> tuple[Plan, Plan | None]:

@@ -77,6 +77,7 @@ import networkx as nx
 
 from cavex.errors import CavexError, FieldError, InvalidInput
 from planner.check import CheckReport, check_plan, holdings
+from planner.extract import build_plan
 from planner.network import Network
 from planner.plan import Communication, Cost, Plan, SolverInfo
 from planner.problem import MASTER, Collision, Connectivity, Frontier, Problem, Robot
@@ -521,25 +522,11 @@ class PhasePatch:
 def assemble_plan(
     problem: Problem, trajectories: dict[str, list[str]], communications: list[Communication], solver: SolverInfo | None = None
 ) -> tuple[Plan, CheckReport]:
-    """A plan of ``problem`` from trajectories and messages, its numbers recomputed by the checker.
+    """A plan of ``problem`` from trajectories and messages, its numbers recomputed.
 
     Returns the plan and the checker's report on it (valid or not).
     """
-    T = len(next(iter(trajectories.values()))) - 1
-    comms = sorted(communications, key=lambda c: c.t)
-    draft = Plan(
-        format="cavex-plan/1",
-        problem=problem.name,
-        horizon=T,
-        trajectories=trajectories,
-        communications=comms,
-        cost=Cost(mobility=0.0, communication=0.0, total=0.0),
-        reward=0.0,
-        objective=0.0,
-        solver=solver,
-    )
-    first = check_plan(problem, draft)
-    plan = draft.model_copy(update={"cost": first.cost, "reward": first.reward, "objective": first.objective})
+    plan = build_plan(problem, trajectories, sorted(communications, key=lambda c: c.t), solver)
     return plan, check_plan(problem, plan)
 
 

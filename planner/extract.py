@@ -22,22 +22,26 @@ from planner.problem import MASTER, Problem, frontier_reward
 if TYPE_CHECKING:
     from planner.milp import NodeSolution
 
-__all__ = ["to_plan", "plan_numbers"]
+__all__ = ["to_plan", "plan_numbers", "build_plan"]
 
 
 def plan_numbers(problem: Problem, trajectories: dict[str, list[str]], comms: list[Communication]) -> tuple[Cost, float]:
-    """Cost and frontier reward of a plan, recomputed from its trajectories and messages."""
+    """Cost and frontier reward of a plan, recomputed from its trajectories and messages.
+
+    A move or message without an edge costs nothing here: judging validity is
+    the checker's job (rules 1 and 2), this only adds up what a valid plan costs.
+    """
     net = problem.network
     mob, comm = net.mobility, net.communication
     mobility = 0.0
     for path in trajectories.values():
         for a, b in zip(path, path[1:]):
             if a != b:
-                mobility += mob[a][b]["cost"]
+                mobility += mob.get_edge_data(a, b, {}).get("cost", 0.0)
     communication = 0.0
     for c in comms:
         u, w = trajectories[c.sender][c.t], trajectories[c.receiver][c.t]
-        communication += problem.same_location_comm_cost if u == w else comm[u][w]["cost"]
+        communication += problem.same_location_comm_cost if u == w else comm.get_edge_data(u, w, {}).get("cost", 0.0)
     T = len(next(iter(trajectories.values()))) - 1
     holds_m: set[str] | None = None
     if problem.consistent:
@@ -47,10 +51,33 @@ def plan_numbers(problem: Problem, trajectories: dict[str, list[str]], comms: li
         k = sum(
             1
             for r in problem.robots
-            if r.explores and trajectories[r.id][T] == f.location and (holds_m is None or r.id in holds_m)
+            if r.explores and trajectories.get(r.id, [None] * (T + 1))[T] == f.location and (holds_m is None or r.id in holds_m)
         )
         reward += frontier_reward(f.reward, f.decay, k)
     return Cost(mobility=mobility, communication=communication, total=mobility + communication), reward
+
+
+def build_plan(
+    problem: Problem,
+    trajectories: dict[str, list[str]],
+    communications: list[Communication],
+    solver: SolverInfo | None = None,
+    leaders: dict[str, dict[str, str]] | None = None,
+) -> Plan:
+    """A ``cavex-plan/1`` from trajectories and messages, with cost, reward and objective recomputed."""
+    cost, reward = plan_numbers(problem, trajectories, communications)
+    return Plan(
+        format="cavex-plan/1",
+        problem=problem.name,
+        horizon=len(next(iter(trajectories.values()))) - 1,
+        trajectories=trajectories,
+        communications=communications,
+        cost=cost,
+        reward=reward,
+        objective=reward - cost.total,
+        solver=solver,
+        leaders=leaders,
+    )
 
 
 class _Messenger:
@@ -243,25 +270,13 @@ def to_plan(problem: Problem, node: "NodeSolution", info: SolverInfo) -> Plan:
     """Turn the MILP's answer into a verified ``cavex-plan/1``."""
     m = _Messenger(problem, node)
     comms = m.messages()
-    cost, reward = plan_numbers(problem, node.trajectories, comms)
     leaders: dict[str, dict[str, str]] | None = None
     if m.leader_override:
         leaders = defaultdict(dict)
         for (t, v), r in sorted(m.leader_override.items()):
             leaders[str(t)][v] = r
         leaders = dict(leaders)
-    plan = Plan(
-        format="cavex-plan/1",
-        problem=problem.name,
-        horizon=m.T,
-        trajectories=node.trajectories,
-        communications=comms,
-        cost=cost,
-        reward=reward,
-        objective=reward - cost.total,
-        solver=info,
-        leaders=leaders,
-    )
+    plan = build_plan(problem, node.trajectories, comms, info, leaders)
     try:
         from planner.check import check_plan
     except ImportError:  # pragma: no cover - during bootstrapping only

@@ -729,21 +729,10 @@ class PlanningModel:
         if p.required_labels or any(loc != p.by_id[r].start for r, loc in p.final_positions.items()):
             return None
         # rule 7 holds: robots that never left their start may share it
-        from planner.extract import plan_numbers
+        from planner.extract import build_plan
 
         traj = {r.id: [r.start] * (T + 1) for r in p.robots}
-        cost, reward = plan_numbers(p, traj, [])
-        return Plan(
-            format="cavex-plan/1",
-            problem=p.name,
-            horizon=T,
-            trajectories=traj,
-            communications=[],
-            cost=cost,
-            reward=reward,
-            objective=reward - cost.total,
-            solver=SolverInfo(name="idle", status="heuristic", seconds=0.0),
-        )
+        return build_plan(p, traj, [], SolverInfo(name="idle", status="heuristic", seconds=0.0))
 
     def _start_values(self, start: Plan | None) -> dict[pulp.LpVariable, float]:
         """Move variables set from a plan's trajectories (HiGHS completes the rest)."""

@@ -22,7 +22,7 @@ from collections import deque
 from cavex.errors import InvalidPlan
 from executive.exploration import location_order
 from planner.check import check_plan
-from planner.extract import plan_numbers
+from planner.extract import build_plan
 from planner.network import Network
 from planner.plan import Communication, Plan, SolverInfo
 from planner.problem import MASTER, Problem, Robot
@@ -188,19 +188,8 @@ def homecoming(
         final_positions=finals,
         horizon=T,
     )
-    cost, reward = plan_numbers(problem, traj, comms)
     seconds = time.perf_counter() - began
-    plan = Plan(
-        format="cavex-plan/1",
-        problem=problem.name,
-        horizon=T,
-        trajectories=traj,
-        communications=comms,
-        cost=cost,
-        reward=reward,
-        objective=reward - cost.total,
-        solver=SolverInfo(name="shortest-paths", status="heuristic", seconds=round(seconds, 4)),
-    )
+    plan = build_plan(problem, traj, comms, SolverInfo(name="shortest-paths", status="heuristic", seconds=round(seconds, 4)))
     report = check_plan(problem, plan)
     if not report.valid:  # pragma: no cover - built to the rules
         raise InvalidPlan(report.violations)
