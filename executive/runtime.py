@@ -189,6 +189,7 @@ class RobotRuntime:
         self.old_couriers: list[tuple[int, int, Courier]] = []  # (start, end, courier)
         self.seq = 0
         self.factory: MessageFactory | None = None
+        self.last_message_at = time.monotonic()
         self.received_plan_at: int | None = None
         self.mission_over = False
         self.explorer: _Exploring | None = None
@@ -248,11 +249,16 @@ class RobotRuntime:
     def on_message(self, msg: Message) -> None:
         """Route a received message to the courier of the cycle its step belongs to."""
         with self.lock:
+            self.last_message_at = time.monotonic()
             step = msg.step if msg.step is not None else self.next_start
             for start, end, courier in self.old_couriers:
                 if start <= step <= end:
                     courier.on_message(msg)
                     return
+            sch = self.schedule
+            if sch is not None and self.courier is not None and sch.start <= step <= sch.end:
+                self.courier.on_message(msg)  # this cycle, also once its last step is behind us
+                return
             if self.courier is None or step < self.next_start:
                 return
             if self.schedule is not None and step > self.schedule.end:
@@ -532,7 +538,24 @@ class RobotHost:
                 return False
             self.step()
             time.sleep(self.runtime.config.poll_seconds)
+        self.linger(deadline)
         return True
+
+    def linger(self, deadline: float | None = None) -> None:
+        """After the mission, keep acknowledging until the radio has been quiet for a while.
+
+        A teammate whose last message we got but whose acknowledgement was lost
+        re-sends it; leaving at once would leave it waiting for ever.
+        """
+        rt = self.runtime
+        quiet = max(2.0, 8 * rt.config.resend_interval)
+        while time.monotonic() - rt.last_message_at < quiet and not self.stop.is_set():
+            if deadline is not None and time.monotonic() > deadline:
+                return
+            with rt.lock:
+                if rt.courier is not None:
+                    rt.courier.poll()
+            time.sleep(0.05)
 
     def step(self) -> None:
         rt = self.runtime
