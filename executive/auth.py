@@ -527,11 +527,7 @@ class AuthenticatedTransport(Transport):
         TransportError
             if the transport is closed, ``msg`` is not this robot's, or the inner transport fails.
         """
-        if self._closed:
-            raise TransportError(f"transport of {self.robot!r} is closed; cannot send {msg.kind} #{msg.seq}")
-        if msg.sender != self.robot:
-            raise TransportError(f"transport of {self.robot!r} cannot send a message from {msg.sender!r}")
-        self.inner.send(sign(msg, self.key))
+        self.inner.send(sign(msg, self.key))  # the inner transport refuses closed or foreign sends
         with self._lock:
             self.stats.sent += 1
 

@@ -68,7 +68,7 @@ from planner.heuristics import mule_trajectories
 from planner.milp import build_model
 from planner.network import Network
 from planner.plan import Plan
-from planner.problem import MASTER, Collision, Connectivity, Frontier, Problem, Robot
+from planner.problem import MASTER, Collision, Connectivity, Frontier, Problem, Robot, team_errors
 from planner.validation import ID_PATTERN, Strict, load_model, raise_if
 
 if TYPE_CHECKING:
@@ -128,15 +128,8 @@ class MissionState(Strict):
 
     @model_validator(mode="after")
     def _check(self) -> "MissionState":
-        errors: list[FieldError] = []
         locs = set(self.network.ids)
-        ids: set[str] = set()
-        for i, r in enumerate(self.robots):
-            if r.id in ids:
-                errors.append(FieldError(f"robots[{i}].id", f"duplicate robot id {r.id!r}"))
-            ids.add(r.id)
-            if r.at not in locs:
-                errors.append(FieldError(f"robots[{i}].at", f"unknown location {r.at!r}"))
+        errors, ids = team_errors(self.robots, locs, "at")
         if self.base_robot not in ids:
             errors.append(FieldError("base_robot", f"unknown robot {self.base_robot!r}"))
         for i, f in enumerate(self.frontiers):

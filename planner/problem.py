@@ -11,7 +11,7 @@ from cavex.errors import FieldError, UnknownRobot
 from planner.network import Network
 from planner.validation import ID_PATTERN, Strict, raise_if
 
-__all__ = ["MASTER", "Robot", "Frontier", "Connectivity", "Collision", "Problem", "frontier_reward"]
+__all__ = ["MASTER", "Robot", "Frontier", "Connectivity", "Collision", "Problem", "frontier_reward", "team_errors"]
 
 MASTER = "m"
 """The reserved label of the plan itself (the master information)."""
@@ -69,6 +69,20 @@ class Collision(Strict):
     locations: list[str]
 
 
+def team_errors(robots: list, locations: set[str], where: str) -> tuple[list[FieldError], set[str]]:
+    """Duplicate robot ids and robots standing at unknown locations (``where`` names the field)."""
+    errors: list[FieldError] = []
+    ids: set[str] = set()
+    for i, r in enumerate(robots):
+        if r.id in ids:
+            errors.append(FieldError(f"robots[{i}].id", f"duplicate robot id {r.id!r}"))
+        ids.add(r.id)
+        at = getattr(r, where)
+        if at not in locations:
+            errors.append(FieldError(f"robots[{i}].{where}", f"unknown location {at!r}"))
+    return errors, ids
+
+
 class Problem(Strict):
     """A planning problem: network, team, goals and the horizon."""
 
@@ -93,15 +107,8 @@ class Problem(Strict):
 
     @model_validator(mode="after")
     def _check(self) -> "Problem":
-        errors: list[FieldError] = []
         locs = set(self.network.ids)
-        ids: set[str] = set()
-        for i, r in enumerate(self.robots):
-            if r.id in ids:
-                errors.append(FieldError(f"robots[{i}].id", f"duplicate robot id {r.id!r}"))
-            ids.add(r.id)
-            if r.start not in locs:
-                errors.append(FieldError(f"robots[{i}].start", f"unknown location {r.start!r}"))
+        errors, ids = team_errors(self.robots, locs, "start")
 
         def robot_ref(path: str, rid: str) -> None:
             if rid not in ids:
