@@ -411,8 +411,11 @@ def demo(
 @app.command("sim")
 @user_errors
 def sim_cmd(
-    world: str = typer.Option(..., "--world", help="A cavex-world/1 file, or a built-in cave name like cave100 (N locations)."),
-    robots: int = typer.Option(..., "--robots", min=1, help="Number of mobile robots (the base station comes on top)."),
+    world: Optional[str] = typer.Option(None, "--world", help="A cavex-world/1 file, or a built-in cave name like cave100 (N locations)."),
+    robots: Optional[int] = typer.Option(None, "--robots", min=1, help="Number of mobile robots (the base station comes on top)."),
+    scenario: Optional[Path] = typer.Option(
+        None, "--scenario", help="Simulate this cavex-scenario/1 as `cavex run` would run it (instead of --world/--robots and the options below)."
+    ),
     seed: int = typer.Option(1, "--seed", help="Seed of a built-in cave (reported in the result)."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Write the cavex-mission/1 result here."),
     gif: Optional[Path] = typer.Option(None, "--gif", help="Animate the mission into this GIF."),
@@ -427,9 +430,21 @@ def sim_cmd(
 
     from planner import write_json
     from sim.mission import Mission
+    from sim.scenario import load_scenario, resolve_world
     from sim.sweep import world_for
 
-    w = world_for(world, seed)
+    scn = None
+    if scenario is not None:
+        scn, base_dir = load_scenario(scenario)
+        w = resolve_world(scn, base_dir)
+        if scn.faults is not None:
+            err_console.print("the scenario's radio faults do not apply here: the simulator has no radio", highlight=False)
+    elif world is None or robots is None:
+        from cavex.errors import InvalidInput
+
+        raise InvalidInput("cavex sim", "give --scenario FILE, or both --world and --robots")
+    else:
+        w = world_for(world, seed)
     total = len(w.network.ids)
     with Progress(
         TextColumn("[bold]{task.description}"),
@@ -445,10 +460,13 @@ def sim_cmd(
         def show(p: Any) -> None:
             bar.update(task, description=f"cycle {p.cycle}", completed=p.known, frontiers=p.frontiers, step=p.step)
 
-        mission = Mission(
-            w, robots, seed=seed, solver=solver.value, time_limit=time_limit, max_cycles=max_cycles,
-            exploration_steps=exploration_steps, record=events, progress=show,
-        )
+        if scn is not None:
+            mission = Mission.from_scenario(scn, w, record=events, progress=show)
+        else:
+            mission = Mission(
+                w, robots, seed=seed, solver=solver.value, time_limit=time_limit, max_cycles=max_cycles,
+                exploration_steps=exploration_steps, record=events, progress=show,
+            )
         result = mission.run()
     if json_out is not None:
         write_json(json_out, result.dump())

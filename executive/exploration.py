@@ -54,7 +54,6 @@ locations seen but not explored.
 
 from __future__ import annotations
 
-import re
 from collections import deque
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -62,7 +61,7 @@ from typing import Protocol, runtime_checkable
 
 from cavex.errors import ExecutiveError, FieldError, InvalidInput
 from executive.store import MapFragment
-from planner.network import CommunicationEdge, Location, MobilityEdge, Network
+from planner.network import CommunicationEdge, Location, MobilityEdge, Network, location_order
 
 __all__ = ["Sighting", "Sensing", "WorldSensing", "Fork", "Exploration", "Explorer", "explore", "location_order"]
 
@@ -125,14 +124,6 @@ class WorldSensing:
             mobility_edges=tuple(edges),
             communication_edges=tuple(self._communication[location]),
         )
-
-
-_NUMBER = re.compile(r"(\d+)")
-
-
-def location_order(lid: str) -> tuple:
-    """Sort key of a location id: digit runs compare by value (``"9" < "10"``), the rest as text."""
-    return tuple((0, int(part), part) if part.isdigit() else (1, 0, part) for part in _NUMBER.split(lid) if part)
 
 
 @dataclass(frozen=True)

@@ -39,10 +39,16 @@ def summary_of(runtime: RobotRuntime, completed: bool, error: str | None = None)
         "resent": runtime.courier.stats().resends if runtime.courier is not None else 0,
         "auth": runtime.transport.stats.rejections() if isinstance(runtime.transport, AuthenticatedTransport) else None,
     }
-    if runtime.is_base:
-        out["known"] = sorted({loc.id for f in runtime.fragments for loc in f.locations})
-        out["planning_seconds"] = runtime.planning_seconds
-        out["cycles"] = [c.model_dump(mode="json", by_alias=True) for c in runtime.cycles]
+    station = runtime.station
+    if station is not None:
+        net, frontiers = station.known()
+        out["known"] = sorted(net.ids)
+        out["frontiers"] = frontiers
+        out["steps"] = station.steps
+        out["reason"] = station.reason
+        out["stranded"] = station.stranded
+        out["planning_seconds"] = station.planning_seconds
+        out["cycles"] = [c.model_dump(mode="json", by_alias=True) for c in station.cycles]
     return out
 
 
@@ -88,6 +94,7 @@ def run_robot_process(
             solver=scenario.planner.solver,
             time_limit=scenario.planner.time_limit,
             max_cycles=scenario.limits.max_cycles,
+            clusters=scenario.planner.clusters,
         )
         runtime = RobotRuntime(cfg, transport, motion, log_file=log_file)
         if runtime.is_base:

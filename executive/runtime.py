@@ -36,23 +36,23 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, TextIO
+from typing import Any, Callable, Literal, TextIO
 
 import networkx as nx
 
 from cavex.errors import ExecutiveError
+from executive.base_station import BaseStation
 from executive.engine import MISSION_OPERATIONS, RobotEngine
 from executive.exploration import Exploration, Explorer, Sighting, location_order
 from executive.messages import Message, MessageFactory
 from executive.motion import Motion
 from executive.protocol import Courier, plan_leaders, plan_positions
 from executive.registry import BpmnError, Pending, Registry
-from executive.store import InformationStore, MapFragment, merge_fragments
+from executive.store import InformationStore, MapFragment, union_fragments
 from executive.transport import Transport
-from planner.cycle import CyclePlan, MissionState, StateFrontier, StateRobot, plan_cycle
-from planner.network import Network
+from planner.cycle import CyclePlan
 from planner.plan import Communication
-from planner.problem import MASTER, Robot
+from planner.problem import MASTER
 
 __all__ = ["RobotConfig", "RobotRuntime", "RobotHost", "OPERATIONS", "Schedule"]
 
@@ -73,6 +73,7 @@ class RobotConfig:
     solver: str = "highs"
     time_limit: float = 10.0
     max_cycles: int = 50
+    clusters: Literal["auto", "off"] | int = "auto"
     poll_seconds: float = 0.005
 
 
@@ -197,12 +198,10 @@ class RobotRuntime:
         self.move_job: _Move | None = None
         self.trace: list[dict[str, Any]] = []
         self.sent: list[dict[str, Any]] = []
-        # the base station's knowledge
-        self.fragments: list[MapFragment] = []
-        self.positions: dict[str, str] = {}
-        self.team: list[str] = []
-        self.cycles: list[CyclePlan] = []
-        self.planning_seconds = 0.0
+        self.collected: list[MapFragment] = []
+        """Every fragment this robot explored: its label carries all of them, every cycle."""
+        self.station: BaseStation | None = None
+        """The base station's knowledge and decisions (the base station only)."""
 
     # ----------------------------------------------------------------- logging
     def event(self, kind: str, **fields: Any) -> None:
@@ -221,7 +220,7 @@ class RobotRuntime:
             self.old_couriers = self.old_couriers[-2:]
         self.cycle = cycle
         self.store = InformationStore(self.robot)
-        self.store.add(self.robot, MapFragment(robot=self.robot).model_dump(mode="json"), source=self.robot)
+        self.store.add(self.robot, self.own_fragment().model_dump(mode="json"), source=self.robot)
         self.courier = Courier(
             self.robot,
             self.store,
@@ -308,71 +307,47 @@ class RobotRuntime:
         if self.schedule is not None:
             self.trace.append({"cycle": self.cycle, "k": self.k, "at": self.motion.position()})
 
+    def own_fragment(self) -> MapFragment:
+        """What this robot offers under its own label: everything it has explored so far."""
+        return union_fragments(self.robot, self.collected)
+
     # ----------------------------------------------------------------- base station
     def initial_knowledge(self, team: list[str]) -> None:
         """The base station's start: it knows only what it sees from where it stands."""
-        here = self.motion.position()
-        self.fragments = [self.motion.sense()]
-        self.team = team
-        self.positions = {r: here for r in team}
-
-    def state(self) -> tuple[MissionState, Network, list[str]]:
-        merged = merge_fragments(self.fragments)
-        explored = {x for f in self.fragments for x in f.explored}
-        frontiers = [f for f in merged.frontiers if f not in explored]
-        robots = [StateRobot(id=r, at=self.positions[r], static=r == self.robot, explorer=r != self.robot) for r in self.team]
-        state = MissionState(
-            name=self.config.mission,
-            cycle=self.cycle,
-            network=merged.network,
-            base_robot=self.robot,
-            robots=robots,
-            frontiers=[StateFrontier(location=f) for f in frontiers],
-            exploration_steps=self.config.exploration_steps,
+        cfg = self.config
+        self.station = BaseStation(
+            self.robot,
+            [r for r in team if r != self.robot],
+            self.motion.position(),
+            name=cfg.mission,
+            exploration_steps=cfg.exploration_steps,
+            solver=cfg.solver,
+            time_limit=cfg.time_limit,
+            max_cycles=cfg.max_cycles,
+            clusters=cfg.clusters,
         )
-        return state, merged.network, frontiers
+        self.station.sense(self.motion.sense())
 
     def plan(self) -> dict[str, Any]:
-        """COPS: the next cycle's plan, or the homing plan once no frontier is left."""
-        from planner.cycle import Phase, Timing
-        from planner.homing import homing_plan
-
+        """COPS: the next cycle's plan, or the homing plan once the base station stops exploring."""
+        assert self.station is not None
         began = time.perf_counter()
-        state, network, frontiers = self.state()
-        final = not frontiers or self.cycle > self.config.max_cycles
-        if final:
-            robots = [Robot(id=r.id, start=r.at, static=r.static, explorer=False) for r in state.robots]
-            problem, plan = homing_plan(network, robots, self.robot, solver=self.config.solver, time_limit=self.config.time_limit)
-            cyc = CyclePlan(
-                name=state.name,
-                cycle=self.cycle,
-                base_robot=self.robot,
-                pre=Phase(problem=problem, plan=plan),
-                exploration=[],
-                post=Phase(problem=problem, plan=None),
-                timing=Timing(pre_end=plan.horizon, exploration_start=plan.horizon, exploration_end=plan.horizon,
-                              post_start=plan.horizon, post_end=plan.horizon),
-            )
-        else:
-            cyc = plan_cycle(state, solver=self.config.solver, time_limit=self.config.time_limit)
-        self.planning_seconds += time.perf_counter() - began
-        self.cycles.append(cyc)
+        cyc = self.station.next_cycle()
+        final = self.station.over
         self.event("planned", cycle=self.cycle, final=final, seconds=round(time.perf_counter() - began, 3),
-                   explorers=[a.robot for a in cyc.exploration])
+                   explorers=[a.robot for a in cyc.exploration], reason=self.station.reason or None)
         return {"plan": cyc.model_dump(mode="json", by_alias=True), "start": self.next_start, "final": final}
 
     def absorb(self) -> None:
         """End of a cycle at the base station: merge the fragments received, note where robots are."""
-        assert self.store is not None and self.schedule is not None
+        assert self.store is not None and self.schedule is not None and self.station is not None
+        received = {}
         for label in sorted(self.store.labels()):
-            if label in (MASTER, self.robot):
-                continue
-            frag = self.store.fragment(label)
+            frag = self.store.fragment(label) if label not in (MASTER, self.robot) else None
             if frag is not None:
-                self.fragments.append(frag)
-                self.event("information", label=label, locations=len(frag.locations))
-        for r in self.team:
-            self.positions[r] = self.schedule.position(r, self.schedule.last)
+                received[label] = frag
+        for d in self.station.absorb(self.schedule.cycle, received):
+            self.event("information", label=d.label, locations=len(received[d.label].locations), step=d.step)
 
 
 # --------------------------------------------------------------------- operations
@@ -420,11 +395,11 @@ def should_explore(ctx: RobotRuntime, step: int) -> dict[str, Any]:
     a = sch.cycle.explorer(ctx.robot) if sch is not None else None
     if a is None or a.steps <= 0 or ctx.k != a.start + 1 or ctx.explorer is not None:
         raise BpmnError("NOT_EXPLORING", f"{ctx.robot} follows the plan at step {ctx.k}")
-    # out and back within steps - 1 moves (one step each, from the step after the frontier), so the
-    # robot stands at its frontier again when post-exploration starts
-    budget = max(0, a.steps - 1)
+    # out and back within the budget, one move per step from the step at which it stands at the frontier
+    # (that step's messages are behind it), so it stands at its frontier again when post-exploration starts
+    budget = a.steps
     assert sch is not None
-    ctx.explore_step = sch.global_step(ctx.k)
+    ctx.explore_step = sch.global_step(a.start)
     problem = sch.cycle.pre.problem
     frontiers = [f.location for f in problem.frontiers]
 
@@ -617,7 +592,8 @@ class RobotHost:
         fragment = job.result.fragment
         with rt.lock:
             assert rt.store is not None
-            rt.store.replace(rt.robot, fragment.model_dump(mode="json"), source=rt.robot)
+            rt.collected.append(fragment)
+            rt.store.replace(rt.robot, rt.own_fragment().model_dump(mode="json"), source=rt.robot)
             rt.k = rt.schedule.post_start
             rt.explorer = None
         rt.event("information", label=rt.robot, locations=len(fragment.locations), forks=len(job.result.forks))

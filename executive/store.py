@@ -32,6 +32,7 @@ __all__ = [
     "MapFragment",
     "MergedMap",
     "merge_fragments",
+    "union_fragments",
     "Holding",
     "StoreSnapshot",
     "NotHeld",
@@ -155,6 +156,38 @@ def merge_fragments(
     )
     open_ = [lid for lid in xy if lid in frontiers and lid not in explored]
     return MergedMap(network=network, frontiers=open_)
+
+
+def union_fragments(robot: str | None, fragments: Iterable[MapFragment]) -> MapFragment:
+    """One fragment with everything ``fragments`` report: what a robot has collected so far.
+
+    Locations are the ones some fragment lists (the first ``xy`` known wins),
+    edges and frontiers are united without duplicates, and every location any
+    fragment explored stays explored.
+    """
+    locations: dict[str, Location] = {}
+    mobility: dict[tuple[str, str], MobilityEdge] = {}
+    communication: dict[tuple[str, str], CommunicationEdge] = {}
+    frontiers: dict[str, None] = {}
+    explored: dict[str, None] = {}
+    for f in fragments:
+        for loc in f.locations:
+            if locations.get(loc.id) is None or locations[loc.id].xy is None:
+                locations[loc.id] = loc
+        for e in f.mobility_edges:
+            mobility.setdefault((e.u, e.v), e)
+        for c in f.communication_edges:
+            communication.setdefault((c.u, c.v), c)
+        frontiers.update(dict.fromkeys(f.frontiers))
+        explored.update(dict.fromkeys(f.explored))
+    return MapFragment(
+        robot=robot,
+        locations=list(locations.values()),
+        mobility_edges=list(mobility.values()),
+        communication_edges=list(communication.values()),
+        frontiers=list(frontiers),
+        explored=list(explored),
+    )
 
 
 class Holding(Strict):

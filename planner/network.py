@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from functools import cached_property
 
 import networkx as nx
@@ -10,7 +11,14 @@ from pydantic import Field, model_validator
 from cavex.errors import FieldError
 from planner.validation import ID_PATTERN, Strict, raise_if
 
-__all__ = ["Location", "MobilityEdge", "CommunicationEdge", "Network"]
+__all__ = ["Location", "MobilityEdge", "CommunicationEdge", "Network", "location_order"]
+
+_NUMBER = re.compile(r"(\d+)")
+
+
+def location_order(lid: str) -> tuple:
+    """Sort key of an id (location or robot): digit runs compare by value (``"9" < "10"``), the rest as text."""
+    return tuple((0, int(part), part) if part.isdigit() else (1, 0, part) for part in _NUMBER.split(lid) if part)
 
 
 class Location(Strict):

@@ -24,7 +24,7 @@ from typing import Any
 from cavex.errors import CavexError, ExecutiveError
 from planner.cycle import CyclePlan
 from planner.files import write_json
-from sim.mission import LostData, MissionResult, PlanSummary
+from sim.mission import LostData, MissionResult, plan_summaries
 from sim.scenario import Scenario, resolve_world
 
 __all__ = ["run_scenario", "mission_result"]
@@ -37,39 +37,26 @@ def _cavex(*args: str) -> list[str]:
 def mission_result(
     scenario: Scenario, world_name: str, total: int, base_at: str, summaries: dict[str, dict[str, Any]], wall: float, events: str | None
 ) -> MissionResult:
-    """The ``cavex-mission/1`` result from every robot's summary file."""
+    """The ``cavex-mission/1`` result from every robot's summary file (the base station's decides the numbers)."""
     base = summaries.get("base", {})
     cycles = [CyclePlan.model_validate(c) for c in base.get("cycles", [])]
-    plans = []
-    steps = elapsed = 0
-    for c in cycles:
-        ext = inn = horizon = 0
-        for phase in (c.pre, c.post):
-            if phase.plan is not None:
-                e, i = phase.plan.message_counts()
-                ext, inn, horizon = ext + e, inn + i, horizon + phase.plan.horizon
-        elapsed += (c.timing.post_end if c.post.plan is not None else c.timing.pre_end) + 1
-        if c.exploration:  # mission time runs until the last explorer's data reached the base
-            steps = elapsed - 1
-            plans.append(PlanSummary(cycle=c.cycle, horizon=horizon, ext_com=ext, int_com=inn, planning_seconds=c.planning_seconds))
     known = len(base.get("known", []))
     lost = [LostData(label=r, reason=s.get("error") or "robot did not finish") for r, s in summaries.items() if not s.get("completed")]
     for rid in scenario.team():
         if rid not in summaries:
             lost.append(LostData(label=rid, reason="robot process wrote no summary"))
-    final_frontiers = cycles[-1].pre.problem.frontiers if cycles else []
     return MissionResult(
         world=world_name,
         robots=scenario.robots,
         seed=scenario.seed,
         locations_total=total,
         locations_known_at_base=known,
-        complete=known == total and not final_frontiers and all(s.get("completed") for s in summaries.values()),
+        complete=known == total and not base.get("frontiers", True) and all(s.get("completed") for s in summaries.values()),
         robots_home=all(s.get("at") == base_at for r, s in summaries.items() if r != "base") and len(summaries) == len(scenario.team()),
-        steps=steps,
+        steps=int(base.get("steps", 0)),
         cycles=len(cycles),
         transitions={r: int(s.get("moves") or 0) for r, s in sorted(summaries.items()) if r != "base"},
-        plans=plans,
+        plans=plan_summaries(cycles),
         planning_seconds_total=round(float(base.get("planning_seconds", 0.0)), 3),
         wall_seconds=round(wall, 3),
         lost_data=lost,

@@ -9,29 +9,23 @@ Set-up. Every robot starts at the base location; the base station (robot
 (``r1`` .. ``rN``) may explore; there are no collision constraints. At first
 the base station knows only what it senses from where it stands.
 
-The base station's map is the merge of every map fragment it holds (its own
-and those the robots brought back, :func:`executive.store.merge_fragments`).
-Its *frontiers* are the locations it knows of (seen from a neighbour) but that
-nobody has stood at and sensed from yet: only there can unknown neighbours
-hide, and a dead-end tip stays a frontier until somebody looks.
+The base station decides exactly as it does in ``cavex run``: through an
+:class:`executive.base_station.BaseStation` (its map and frontiers, the
+planning state, when to send everyone home, the mission clock). One cycle:
 
-One cycle:
-
-1. the base station builds the :class:`~planner.cycle.MissionState` from its
-   map and plans the cycle (:func:`planner.cycle.plan_cycle`);
+1. the base station plans the cycle (:meth:`BaseStation.next_cycle`);
 2. the pre-exploration plan runs: robots move as its trajectories say and its
    messages are delivered (who holds what: :func:`planner.check.holdings`);
 3. each assigned robot explores beyond its frontier with Algorithm 1
-   (:func:`executive.exploration.explore`) and is back at the frontier when
+   (:func:`executive.exploration.explore`, on the pre problem's map and
+   frontiers, which is what a robot carries) and is back at the frontier when
    its budget ends; the others wait;
-4. the post-exploration plan runs; every label the base station holds at its
-   end delivers that robot's fragments, which the base station merges.
+4. the post-exploration plan runs; every robot label the base station holds
+   at its end brings everything that robot has explored so far, which the
+   base station merges (:meth:`BaseStation.absorb`).
 
-The cycles stop when no frontier remains (and all data is at the base), or
-when the mission makes no progress (a cycle in which the base learns nothing
-and no robot moves, or ``STALL_CYCLES`` cycles in a row in which it learns
-nothing), or after ``max_cycles``. Then every robot drives home
-(:mod:`sim.homecoming`).
+When the base station stops exploring (no frontier left, ``max_cycles``, or
+no progress) its last plan brings every robot home (:mod:`planner.homing`).
 
 Time. The mission clock counts mobility steps from the start of the first
 plan. A cycle lasts ``timing.post_end`` steps of its
@@ -39,17 +33,17 @@ plan. A cycle lasts ``timing.post_end`` steps of its
 + post one after the other (exploration lasts the budget when anybody
 explores, 0 otherwise); with clusters each robot follows its cluster's clock
 (:meth:`Mission._schedule`), so phases of different clusters overlap. Cycles
-follow each other without gaps, and planning takes no mission time (the
-simulated clock stands still while the base station plans). ``steps`` of the result is the step at which
-the last fragment reached the base station; the homecoming after it is not
-counted (it is in the event log). ``transitions`` counts every move of the
-executed trace, homecoming included.
+follow each other without gaps, and planning takes no mission time.
+``steps`` of the result is the step at which the last fragment with news
+reached the base station; the homecoming after it is not counted (it is in
+the event log). ``transitions`` counts every move of the executed trace,
+homecoming included.
 
 Plans. ``plans[i]`` describes cycle ``i + 1``: ``horizon`` is the sum of the
 pre- and post-exploration horizons (the exploration budget is not planned);
 ``ext_com`` / ``int_com`` count the messages of both plans between robots at
 different locations (across communication edges) / at one location. The
-homecoming plan is not a cycle: it is not in ``plans`` (its time is in
+homing plan is not a cycle: it is not in ``plans`` (its time is in
 ``planning_seconds_total``).
 """
 
@@ -65,20 +59,20 @@ from typing import IO, Any, Literal
 from pydantic import Field
 
 from cavex.errors import ExecutiveError, FieldError, InvalidInput, InvalidPlan, Violation
-from executive.exploration import Exploration, WorldSensing, explore, location_order
-from executive.store import MapFragment, merge_fragments
+from executive.base_station import BaseStation
+from executive.exploration import Exploration, WorldSensing, explore
+from executive.store import MapFragment, union_fragments
 from planner.check import holdings
-from planner.cycle import CyclePlan, MissionState, StateFrontier, StateRobot, check_cycle, plan_cycle
+from planner.cycle import CyclePlan, check_cycle, plan_cycle
 from planner.network import Network
 from planner.plan import Plan
-from planner.problem import MASTER, Problem
+from planner.problem import Problem
 from planner.validation import ID_PATTERN, Strict
-from sim.homecoming import homecoming
+from sim.scenario import Scenario
 from sim.world import World
 
 __all__ = [
     "BASE_ROBOT",
-    "STALL_CYCLES",
     "PlanSummary",
     "LostData",
     "MissionResult",
@@ -87,14 +81,12 @@ __all__ = [
     "MissionTrace",
     "Mission",
     "run_mission",
+    "plan_summaries",
     "robot_ids",
-    "planning_map",
 ]
 
 BASE_ROBOT = "base"
 """Robot id of the base station."""
-STALL_CYCLES = 3
-"""Cycles in a row in which the base station learns nothing, after which the mission gives up."""
 
 
 # ------------------------------------------------------------------ the result
@@ -212,38 +204,17 @@ def robot_ids(robots: int) -> list[str]:
     return [f"r{i}" for i in range(1, robots + 1)]
 
 
-def planning_map(network: Network, keep: set[str]) -> Network:
-    """The part of a map that matters for planning: dead ends nobody needs are cut off, repeatedly.
-
-    A location is cut when it has at most one neighbour (by mobility or
-    communication edges, either direction) and is not in ``keep`` (the base,
-    the frontiers, where robots stand). In a tree-shaped cave that removes every
-    fully explored side branch with no robot in it; no path between kept
-    locations is lost, so every plan on the cut map is a plan on the whole one.
-    """
-    nbrs: dict[str, set[str]] = {v: set() for v in network.ids}
-    for g in (network.mobility, network.communication):
-        for a, b in g.edges:
-            nbrs[a].add(b)
-            nbrs[b].add(a)
-    cut: set[str] = set()
-    todo = [v for v in network.ids if len(nbrs[v]) <= 1 and v not in keep]
-    while todo:
-        v = todo.pop()
-        if v in cut or v in keep or len(nbrs[v]) > 1:
-            continue
-        cut.add(v)
-        for w in nbrs.pop(v):
-            nbrs[w].discard(v)
-            if len(nbrs[w]) <= 1 and w not in keep:
-                todo.append(w)
-    if not cut:
-        return network
-    return Network(
-        locations=[loc for loc in network.locations if loc.id not in cut],
-        mobility_edges=[e for e in network.mobility_edges if e.u not in cut and e.v not in cut],
-        communication_edges=[e for e in network.communication_edges if e.u not in cut and e.v not in cut],
-    )
+def plan_summaries(cycles: list[CyclePlan]) -> list[PlanSummary]:
+    """One :class:`PlanSummary` per exploration cycle: horizon (pre + post), ExtCom, IntCom, planning time."""
+    out = []
+    for cyc in cycles:
+        ext = internal = horizon = 0
+        for phase in (cyc.pre, cyc.post):
+            if phase.plan is not None:
+                e, i = phase.plan.message_counts()
+                ext, internal, horizon = ext + e, internal + i, horizon + phase.plan.horizon
+        out.append(PlanSummary(cycle=cyc.cycle, horizon=horizon, ext_com=ext, int_com=internal, planning_seconds=cyc.planning_seconds))
+    return out
 
 
 def _moves(plan: Plan | None) -> int:
@@ -320,19 +291,45 @@ class Mission:
         self.planner = planner
         self.sensing = WorldSensing(world)
         self.name = world.name or "world"
+        self.station = BaseStation(
+            BASE_ROBOT,
+            self.team,
+            world.base,
+            name=self.name,
+            exploration_steps=exploration_steps,
+            solver=solver,
+            time_limit=time_limit,
+            max_cycles=max_cycles,
+            clusters=clusters,
+            planner=planner,
+        )
         self.pos: dict[str, str] = {r: world.base for r in [BASE_ROBOT, *self.team]}
         self.trace = MissionTrace(world=world, robots=[BASE_ROBOT, *self.team], positions={r: [world.base] for r in self.pos})
-        self.fragments: list[MapFragment] = []
-        self.pending: dict[str, list[MapFragment]] = {r: [] for r in self.team}
-        self.holders: set[str] = {BASE_ROBOT}
-        self.reason = ""
-        """Why the mission ended (for the summary and the event log)."""
-        self.last_delivery = 0
-        self.planning_seconds = 0.0
-        self.plans: list[PlanSummary] = []
+        self.collected: dict[str, list[MapFragment]] = {r: [] for r in self.team}
+        """Every fragment each robot explored: it offers all of them, in one label, until the base has them."""
         self._log: IO[str] | None = None
 
+    @classmethod
+    def from_scenario(cls, scenario: Scenario, world: World, **options: Any) -> "Mission":
+        """The mission ``cavex run`` would run for ``scenario`` (its faults aside: no radio here)."""
+        return cls(
+            world,
+            scenario.robots,
+            seed=scenario.seed,
+            solver=scenario.planner.solver,
+            time_limit=scenario.planner.time_limit,
+            max_cycles=scenario.limits.max_cycles,
+            exploration_steps=scenario.exploration_steps,
+            clusters=scenario.planner.clusters,
+            **options,
+        )
+
     # ------------------------------------------------------------- helpers
+    @property
+    def reason(self) -> str:
+        """Why the base station stopped exploring (for the summary and the event log)."""
+        return self.station.reason
+
     @property
     def t(self) -> int:
         """The current mission step."""
@@ -343,19 +340,6 @@ class Mission:
         if self._log is not None:
             line = {"t": self.t if at is None else at, "event": event, **data}
             self._log.write(json.dumps(line, separators=(",", ":")) + "\n")
-
-    def _base_map(self) -> tuple[Network, list[str]]:
-        """The base station's map for planning (locations it has seen, with coordinates) and its frontiers."""
-        merged = merge_fragments(self.fragments)
-        located = {loc.id for f in self.fragments for loc in f.locations}
-        net = merged.network
-        if len(located) < len(net.ids):
-            net = Network(
-                locations=[loc for loc in net.locations if loc.id in located],
-                mobility_edges=[e for e in net.mobility_edges if e.u in located and e.v in located],
-                communication_edges=[e for e in net.communication_edges if e.u in located and e.v in located],
-            )
-        return net, [f for f in merged.frontiers if f in located]
 
     def _snapshot(self, net: Network) -> None:
         self.trace.known.append((self.t, frozenset(net.ids), frozenset(net.mobility.edges)))
@@ -382,57 +366,35 @@ class Mission:
             self.trace.messages.append((t0 + c.t, c.sender, c.receiver, c.info))
         return holdings(problem, plan)
 
-    def _state(self, cycle: int, net: Network, frontiers: list[str]) -> MissionState:
-        """The cycle's planning state: the map cut to what matters, every robot, every frontier.
-
-        ``max_horizon`` is at least the distance from any robot to any frontier,
-        so the planner may lengthen pre-exploration until somebody gets there.
-        """
-        net = planning_map(net, {self.world.base, *frontiers, *self.pos.values()})
-        hops = net.hops
-        reach = [d for r in self.team for f in frontiers if (d := hops[self.pos[r]].get(f)) is not None]
-        return MissionState(
-            name=self.name,
-            cycle=cycle,
-            network=net,
-            base_robot=BASE_ROBOT,
-            robots=[StateRobot(id=BASE_ROBOT, at=self.world.base, static=True, explorer=False)]
-            + [StateRobot(id=r, at=self.pos[r]) for r in self.team],
-            frontiers=[StateFrontier(location=f) for f in frontiers],
-            exploration_steps=self.exploration_steps,
-            max_horizon=max(24, max(reach, default=1)),
-        )
-
     def _report(self, cycle: int, known: int, frontiers: int, note: str = "") -> None:
         if self.progress is not None:
             total = len(self.world.network.ids)
             self.progress(MissionProgress(cycle=cycle, known=known, total=total, frontiers=frontiers, step=self.t, note=note))
 
     # --------------------------------------------------------------- cycles
-    def _cycle(self, cycle: int, state: MissionState, full: Network) -> tuple[CyclePlan, list[Exploration]]:
-        """Plan and execute one cycle; explorers carry the base station's whole map ``full``."""
-        cyc = self.planner(state, solver=self.solver, time_limit=self.time_limit, clusters=self.clusters)
-        self.planning_seconds += cyc.planning_seconds
+    def _cycle(self, cyc: CyclePlan) -> list[Exploration]:
+        """Execute one planned cycle; explorers carry the pre problem's map and frontiers, as robots do."""
         broken = check_cycle(cyc)
         if broken:
-            raise InvalidPlan([Violation(0, f"cycle {cycle}: {line}") for line in broken])
+            raise InvalidPlan([Violation(0, f"cycle {cyc.cycle}: {line}") for line in broken])
         start = self.t
         timing = cyc.timing
+        problem = cyc.pre.problem
         self._event(
             "plan",
-            cycle=cycle,
-            known=len(full.ids),
-            planned_on=len(state.network.ids),
-            frontiers=len(state.frontiers),
+            cycle=cyc.cycle,
+            known=len(self.station.known()[0].ids),
+            planned_on=len(problem.network.ids),
+            frontiers=len(problem.frontiers),
             pre=timing.pre_end,
             exploration=timing.exploration_end - timing.exploration_start,
             post=timing.post_end - timing.post_start,
             explorers=[a.model_dump() for a in cyc.exploration],
             planning_seconds=cyc.planning_seconds,
         )
-        frontier_ids = [f.location for f in state.frontiers]
+        frontier_ids = [f.location for f in problem.frontiers]
         walks = [
-            explore(self.sensing, a.robot, a.frontier, a.index, a.steps, known=full, frontiers=frontier_ids)
+            explore(self.sensing, a.robot, a.frontier, a.index, a.steps, known=problem.network, frontiers=frontier_ids)
             for a in cyc.exploration
         ]
         paths = self._schedule(cyc, {w.robot: w for w in walks})
@@ -443,12 +405,12 @@ class Mission:
             self.trace.messages.append((start + timing.post_start + c.t, c.sender, c.receiver, c.info))
         self._advance(paths, timing.post_end)
         self.trace.phases += [
-            (cycle, "pre", start, start + timing.pre_end),
-            (cycle, "exploration", start + timing.exploration_start, start + timing.exploration_end),
-            (cycle, "post", start + timing.post_start, start + timing.post_end),
+            (cyc.cycle, "pre", start, start + timing.pre_end),
+            (cyc.cycle, "exploration", start + timing.exploration_start, start + timing.exploration_end),
+            (cyc.cycle, "post", start + timing.post_start, start + timing.post_end),
         ]
         for w in walks:
-            self.pending[w.robot].append(w.fragment)
+            self.collected[w.robot].append(w.fragment)
             self._event(
                 "explore",
                 at=start + cyc.explorer(w.robot).start,  # type: ignore[union-attr]
@@ -460,22 +422,13 @@ class Mission:
                 sensed=len(w.fragment.explored),
                 seen=len(w.fragment.locations),
             )
-        # who holds what: the plan m, and what the base station collected
-        phase = cyc.post if post is not None else cyc.pre
-        held = holdings(phase.problem, phase.plan) if phase.plan is not None else []
-        if held:
-            self.holders = {r for r, labels in held[-1].items() if MASTER in labels}
-        if post is not None:
-            got = held[-1][BASE_ROBOT]
-            for label in sorted(got & set(self.team), key=location_order):
-                if not self.pending[label]:
-                    continue
-                arrived = start + timing.post_start + next(t for t, h in enumerate(held) if label in h[BASE_ROBOT])
-                self.fragments.extend(self.pending[label])
-                self.pending[label] = []
-                self.last_delivery = max(self.last_delivery, arrived)
-                self._event("deliver", at=arrived, label=label)
-        return cyc, walks
+        return walks
+
+    def _received(self, cyc: CyclePlan) -> dict[str, MapFragment]:
+        """The labels the base station holds at the end of the cycle, each with all its robot has collected."""
+        phase = cyc.post if cyc.post.plan is not None else cyc.pre
+        held = holdings(phase.problem, phase.plan)[-1][BASE_ROBOT] if phase.plan is not None else frozenset()
+        return {r: union_fragments(r, self.collected[r]) for r in self.team if r in held and self.collected[r]}
 
     def _schedule(self, cyc: CyclePlan, walks: dict[str, Exploration]) -> dict[str, list[str]]:
         """Every robot's positions at cycle steps 0 .. ``timing.post_end`` (see :mod:`planner.cycle`).
@@ -538,60 +491,36 @@ class Mission:
 
     def _run(self, began: float) -> MissionResult:
         total = len(self.world.network.ids)
+        station = self.station
         self._event("start", world=self.name, robots=len(self.team), seed=self.seed, locations=total)
-        self.fragments.append(explore(self.sensing, BASE_ROBOT, self.world.base, 0, 0).fragment)
-        net, frontiers = self._base_map()
+        station.sense(explore(self.sensing, BASE_ROBOT, self.world.base, 0, 0).fragment)
+        net, frontiers = station.known()
         self._snapshot(net)
-        cycle = 0
-        stalled = 0
-        self._report(cycle, len(net.ids), len(frontiers), "base station sensed its surroundings")
-        while frontiers:
-            if cycle >= self.max_cycles:
-                self.reason = f"stopped after max_cycles={self.max_cycles} with {len(frontiers)} frontier(s) open"
+        self._report(0, len(net.ids), len(frontiers), "base station sensed its surroundings")
+        while True:
+            cyc = station.next_cycle()
+            if station.over:
                 break
-            cycle += 1
-            before = (frozenset(net.ids), frozenset(frontiers), frozenset(net.mobility.edges))
-            t0 = self.t
-            state = self._state(cycle, net, frontiers)
-            cyc, walks = self._cycle(cycle, state, net)
-            net, frontiers = self._base_map()
-            after = (frozenset(net.ids), frozenset(frontiers), frozenset(net.mobility.edges))
-            learned = after != before
-            if learned:
+            before = (frozenset(net.ids), frozenset(net.mobility.edges))
+            walks = self._cycle(cyc)
+            for d in station.absorb(cyc, self._received(cyc)):
+                self._event("deliver", at=d.step, label=d.label)
+            net, frontiers = station.known()
+            if (frozenset(net.ids), frozenset(net.mobility.edges)) != before:
                 self._snapshot(net)
-            self._summarise(cycle, cyc, walks, len(net.ids), len(frontiers))
-            self._report(cycle, len(net.ids), len(frontiers))
-            moved = any(len(set(p[t0:])) > 1 for p in self.trace.positions.values())
-            stalled = 0 if learned else stalled + 1
-            if not learned and not moved:
-                self.reason = (
-                    f"no progress in cycle {cycle}: the base station learned nothing and no robot moved "
-                    f"({len(frontiers)} frontier(s) open, {len(cyc.exploration)} explorer(s) assigned)"
-                )
-                break
-            if stalled >= STALL_CYCLES:
-                self.reason = f"no progress: the base station learned nothing in {stalled} cycles in a row (up to cycle {cycle})"
-                break
-        else:
-            self.reason = "every frontier explored"
-        self._event("stop", reason=self.reason, cycles=cycle, known=len(net.ids), frontiers=len(frontiers))
-        home_seconds = self._go_home(net)
-        return self._result(cycle, net, frontiers, time.perf_counter() - began, home_seconds)
+            self._summarise(cyc, walks, len(net.ids), len(frontiers))
+            self._report(cyc.cycle, len(net.ids), len(frontiers))
+        cycles = len(station.cycles)
+        self._event("stop", reason=station.reason, cycles=cycles, known=len(net.ids), frontiers=len(frontiers))
+        self._go_home(station.homing)  # type: ignore[arg-type]
+        return self._result(net, frontiers, time.perf_counter() - began)
 
-    def _summarise(self, cycle: int, cyc: CyclePlan, walks: list[Exploration], known: int, frontiers: int) -> None:
-        ext = internal = 0
-        horizon = 0
-        for phase in (cyc.pre, cyc.post):
-            if phase.plan is not None:
-                e, i = phase.plan.message_counts()
-                ext, internal, horizon = ext + e, internal + i, horizon + phase.plan.horizon
-        self.plans.append(
-            PlanSummary(cycle=cycle, horizon=horizon, ext_com=ext, int_com=internal, planning_seconds=cyc.planning_seconds)
-        )
+    def _summarise(self, cyc: CyclePlan, walks: list[Exploration], known: int, frontiers: int) -> None:
+        summary = plan_summaries([cyc])[0]
         timing = cyc.timing
         self.trace.cycles.append(
             CycleRecord(
-                cycle=cycle,
+                cycle=cyc.cycle,
                 start=self.trace.phases[-3][2],
                 length=timing.post_end,
                 pre=timing.pre_end,
@@ -600,32 +529,28 @@ class Mission:
                 explorers=len(cyc.exploration),
                 plan_moves=_moves(cyc.pre.plan) + _moves(cyc.post.plan),
                 exploration_moves=sum(w.moves for w in walks),
-                ext_com=ext,
-                int_com=internal,
+                ext_com=summary.ext_com,
+                int_com=summary.int_com,
                 planning_seconds=cyc.planning_seconds,
                 known_after=known,
                 frontiers_after=frontiers,
             )
         )
 
-    def _go_home(self, net: Network) -> float:
-        """Drive every robot back to the base (information-consistently); returns the planning seconds."""
-        if all(self.pos[r] == self.world.base for r in self.team):
-            self._event("home", steps=0, stranded=[])
-            return 0.0
-        home = homecoming(net, dict(self.pos), set(self.holders), {BASE_ROBOT}, self.world.base, name=self.name)
+    def _go_home(self, homing: CyclePlan) -> None:
+        """Play the homing plan: every robot drives back to the base (information-consistently)."""
         began = self.t
-        self._play(home.problem, home.plan)
-        self.trace.phases.append((len(self.plans) + 1, "home", began, self.t))
-        self._event("home", steps=home.plan.horizon, stranded=home.stranded)
-        return home.seconds
+        self._play(homing.pre.problem, homing.pre.plan)
+        self.station.absorb(homing, {})
+        self.trace.phases.append((homing.cycle, "home", began, self.t))
+        self._event("home", steps=self.t - began, stranded=self.station.stranded)
 
-    def _result(self, cycles: int, net: Network, frontiers: list[str], wall: float, home_seconds: float) -> MissionResult:
+    def _result(self, net: Network, frontiers: list[str], wall: float) -> MissionResult:
         total = len(self.world.network.ids)
         lost = [
-            LostData(label=r, reason=f"{len(frags)} fragment(s) of robot {r!r} never reached the base station")
-            for r, frags in sorted(self.pending.items(), key=lambda kv: location_order(kv[0]))
-            if frags
+            LostData(label=r, reason=f"what robot {r!r} explored never reached the base station")
+            for r in self.team
+            if self.collected[r] and self.station.news(union_fragments(r, self.collected[r]))
         ]
         known = len(net.ids)
         result = MissionResult(
@@ -636,11 +561,11 @@ class Mission:
             locations_known_at_base=known,
             complete=known == total and not frontiers,
             robots_home=all(self.pos[r] == self.world.base for r in self.team),
-            steps=self.last_delivery,
-            cycles=cycles,
+            steps=self.station.steps,
+            cycles=len(self.station.cycles),
             transitions={r: self.trace.moves(r) for r in self.team},
-            plans=self.plans,
-            planning_seconds_total=round(self.planning_seconds + home_seconds, 4),
+            plans=plan_summaries(self.station.cycles),
+            planning_seconds_total=round(self.station.planning_seconds, 4),
             wall_seconds=round(wall, 4),
             lost_data=lost,
             events=str(self.record) if self.record is not None else None,

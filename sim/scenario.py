@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import Field
 
@@ -36,6 +36,8 @@ class PlannerSettings(Strict):
 
     solver: Literal["highs", "cbc"] = "highs"
     time_limit: float = Field(default=5.0, gt=0)
+    clusters: Literal["auto", "off"] | Annotated[int, Field(ge=1)] = "auto"
+    """How large maps are split (:func:`planner.cycle.plan_cycle`): ``auto``, ``off`` or a number of clusters."""
 
 
 class Limits(Strict):

@@ -18,7 +18,7 @@ def _records(team):
 
 
 def _known(team) -> set[str]:
-    return {loc.id for f in team.base.fragments for loc in f.locations}
+    return {loc.id for f in team.base.station.fragments for loc in f.locations}
 
 
 @pytest.fixture(scope="module")
@@ -38,8 +38,8 @@ def test_mission_completes_and_base_knows_the_cave(calm) -> None:
 def test_executed_trace_is_valid_and_equals_the_plan(calm) -> None:
     _world, team = calm
     records = _records(team)
-    assert team.base.cycles
-    for cyc in team.base.cycles:
+    assert team.base.station.cycles
+    for cyc in team.base.station.cycles:
         pre, post = executed_phases(cyc, records)
         for phase, executed in ((cyc.pre, pre), (cyc.post, post)):
             if phase.plan is None:
@@ -54,10 +54,13 @@ def test_executed_trace_is_valid_and_equals_the_plan(calm) -> None:
 
 def test_base_ends_with_every_explorer_label(calm) -> None:
     _world, team = calm
-    explorers = {a.robot for c in team.base.cycles for a in c.exploration}
+    explorers = {a.robot for c in team.base.station.cycles for a in c.exploration}
     assert explorers, "someone explored"
-    reported = {f.robot for f in team.base.fragments if f.robot}
-    assert explorers <= reported
+    station = team.base.station
+    assert {f.robot for f in station.fragments if f.robot} & explorers, "explorers' fragments reached the base"
+    for rid in explorers:  # whatever any robot explored, the base station knows
+        collected = team.hosts[rid].runtime.own_fragment()
+        assert collected.explored and not station.news(collected), rid
 
 
 def test_event_log_is_json_lines_with_tasks_messages_and_moves(calm) -> None:
@@ -78,7 +81,7 @@ def test_delays_and_loss_change_only_the_speed(calm) -> None:
     assert _known(faulty) == _known(team)
     assert all(v == world.base for v in faulty.positions.values())
     records = _records(faulty)
-    for cyc in faulty.base.cycles:
+    for cyc in faulty.base.station.cycles:
         for phase, executed in zip((cyc.pre, cyc.post), executed_phases(cyc, records)):
             if phase.plan is not None:
                 assert check_plan(phase.problem, executed).valid

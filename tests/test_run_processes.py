@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from executive.team import run_team
-from sim.cave import generate_cave
-from sim.mission import MissionResult
+from planner.cycle import CyclePlan
+from sim.mission import Mission, MissionResult
+from sim.scenario import load_scenario, resolve_world
 
 pytestmark = pytest.mark.slow
 
@@ -29,24 +29,33 @@ def _run(tmp: Path, name: str, **extra) -> tuple[subprocess.CompletedProcess, Mi
     return r, (MissionResult.model_validate_json(out.read_text()) if out.exists() else None)
 
 
-def test_mission_over_zenoh_matches_the_in_process_run(tmp_path: Path) -> None:
+def _comparable(result: MissionResult) -> dict:
+    """A result without what depends on the machine's speed."""
+    data = result.model_dump(mode="json", exclude={"wall_seconds", "planning_seconds_total", "events"})
+    for p in data["plans"]:
+        del p["planning_seconds"]
+    return data
+
+
+def test_mission_over_zenoh_gives_the_simulator_s_result(tmp_path: Path) -> None:
     r, result = _run(tmp_path, "calm")
     assert r.returncode == 0, r.stdout + r.stderr
     assert result is not None and result.complete and result.robots_home
     assert result.locations_known_at_base == result.locations_total == 20
-    # the same mission in one process (in-memory radio) makes the same plans and the same moves
-    world = generate_cave(locations=20, seed=3)
-    team = run_team(world.network, world.base, 3, timeout=200, time_limit=30, step_seconds=0.02)
-    assert not team.errors
-    assert result.cycles == len(team.base.cycles)
-    moves = {rid: h.runtime.motion.moves for rid, h in team.hosts.items() if rid != "base"}
-    assert result.transitions == moves
-    same = [
-        (c.cycle, c.pre.plan.horizon + (c.post.plan.horizon if c.post.plan else 0), *c.pre.plan.message_counts())
-        for c in team.base.cycles
-        if c.exploration
-    ]
-    assert [(p.cycle, p.horizon) for p in result.plans] == [s[:2] for s in same]
+    # the same scenario in the discrete-time simulator: the same result, plan for plan
+    scenario, base_dir = load_scenario(tmp_path / "calm.json")
+    mission = Mission.from_scenario(scenario, resolve_world(scenario, base_dir))
+    simulated = mission.run()
+    assert _comparable(result) == _comparable(simulated)
+    summary = json.loads((tmp_path / "calm" / "base.summary.json").read_text())
+    ran = [CyclePlan.model_validate(c) for c in summary["cycles"]]
+    for a, b in zip(ran, mission.station.cycles, strict=True):
+        for phase in ("pre", "post"):
+            pa, pb = getattr(a, phase).plan, getattr(b, phase).plan
+            assert (pa is None) == (pb is None)
+            if pa is not None:
+                assert pa.trajectories == pb.trajectories and pa.communications == pb.communications
+        assert a.exploration == b.exploration
     # no process is left behind
     leftover = subprocess.run(["pgrep", "-f", f"--log-dir {tmp_path}"], capture_output=True, text=True)
     assert leftover.stdout.strip() == ""

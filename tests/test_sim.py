@@ -19,8 +19,9 @@ from planner.cycle import plan_cycle
 from planner.network import Location, MobilityEdge, Network
 from planner.problem import MASTER
 from sim.cave import generate_cave
-from sim.homecoming import homecoming
-from sim.mission import BASE_ROBOT, Mission, MissionResult, planning_map
+from planner.homing import homecoming
+from executive.base_station import planning_map
+from sim.mission import BASE_ROBOT, Mission, MissionResult
 from sim.sweep import parse_counts, world_for
 
 
@@ -42,7 +43,7 @@ def test_mission_on_a_small_cave_completes(mission: Mission) -> None:
 
 
 def test_every_location_reaches_the_base(mission: Mission) -> None:
-    net, frontiers = mission._base_map()
+    net, frontiers = mission.station.known()
     assert set(net.ids) == set(mission.world.network.ids) and frontiers == []
     world_edges = {tuple(sorted(e)) for e in mission.world.network.mobility.edges}
     assert {tuple(sorted(e)) for e in net.mobility.edges} == world_edges

@@ -1,0 +1,324 @@
+"""The base station's side of a mission: what it knows, what it plans next, and the mission clock.
+
+Both ways of running a mission decide through one :class:`BaseStation`, so
+they decide alike: the robot runtime (one process per robot,
+:mod:`executive.runtime`) and the discrete-time simulator
+(:mod:`sim.mission`).
+
+Map. The base station's map is the merge of every map fragment it holds (its
+own sensing and what robots brought back, :func:`executive.store.merge_fragments`),
+cut to the locations somebody has seen (with coordinates): a location only an
+edge names is not on it yet. Its *frontiers* are the locations it knows of but
+that nobody has stood at and sensed from yet: only there can unknown
+neighbours hide, and a dead-end tip stays a frontier until somebody looks.
+
+Planning state. Each cycle is planned on the map cut to what matters
+(:func:`planning_map`: fully explored dead ends nobody stands in are left
+out), with every robot where the last cycle left it and ``max_horizon`` at
+least the distance from any robot to any frontier.
+
+Decisions. The next cycle is the homing plan (every robot drives home,
+:mod:`planner.homing`; only the base station holds it at first) once no
+frontier is open, after ``max_cycles`` exploration cycles, or when the mission
+makes no progress: a cycle in which the base learns nothing and nothing moves,
+or :data:`STALL_CYCLES` cycles in a row in which it learns nothing.
+
+Clock. Mission steps count mobility steps from the start of the first plan;
+cycles follow each other without gaps (a cycle starts at the step the last
+one ended, planning takes no mission time). A fragment that brings the base
+something new is a :class:`Delivery` at the step its label reached the base
+in the plan; the mission's ``steps`` is the step of the last delivery.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
+from typing import Literal
+
+from executive.store import MapFragment, merge_fragments
+from planner.check import holdings
+from planner.cycle import CyclePlan, MissionState, Phase, StateFrontier, StateRobot, Timing, plan_cycle
+from planner.homing import homecoming
+from planner.network import Network, location_order
+
+__all__ = ["STALL_CYCLES", "BaseStation", "Delivery", "planning_map"]
+
+STALL_CYCLES = 3
+"""Cycles in a row in which the base station learns nothing, after which the mission gives up."""
+
+
+def planning_map(network: Network, keep: set[str]) -> Network:
+    """The part of a map that matters for planning: dead ends nobody needs are cut off, repeatedly.
+
+    A location is cut when it has at most one neighbour (by mobility or
+    communication edges, either direction) and is not in ``keep`` (the base,
+    the frontiers, where robots stand). In a tree-shaped cave that removes every
+    fully explored side branch with no robot in it; no path between kept
+    locations is lost, so every plan on the cut map is a plan on the whole one.
+    """
+    nbrs: dict[str, set[str]] = {v: set() for v in network.ids}
+    for g in (network.mobility, network.communication):
+        for a, b in g.edges:
+            nbrs[a].add(b)
+            nbrs[b].add(a)
+    cut: set[str] = set()
+    todo = [v for v in network.ids if len(nbrs[v]) <= 1 and v not in keep]
+    while todo:
+        v = todo.pop()
+        if v in cut or v in keep or len(nbrs[v]) > 1:
+            continue
+        cut.add(v)
+        for w in nbrs.pop(v):
+            nbrs[w].discard(v)
+            if len(nbrs[w]) <= 1 and w not in keep:
+                todo.append(w)
+    if not cut:
+        return network
+    return Network(
+        locations=[loc for loc in network.locations if loc.id not in cut],
+        mobility_edges=[e for e in network.mobility_edges if e.u not in cut and e.v not in cut],
+        communication_edges=[e for e in network.communication_edges if e.u not in cut and e.v not in cut],
+    )
+
+
+@dataclass(frozen=True)
+class Delivery:
+    """A fragment that brought the base station something new: whose, in which cycle, at which mission step."""
+
+    label: str
+    cycle: int
+    step: int
+
+
+def _moves(cyc: CyclePlan) -> int:
+    return sum(
+        1
+        for phase in (cyc.pre, cyc.post)
+        if phase.plan is not None
+        for path in phase.plan.trajectories.values()
+        for a, b in zip(path, path[1:])
+        if a != b
+    )
+
+
+def cycle_length(cyc: CyclePlan) -> int:
+    """Steps a cycle lasts: to the end of post-exploration, or of its only plan."""
+    return cyc.timing.post_end if cyc.post.plan is not None else cyc.timing.pre_end
+
+
+class BaseStation:
+    """The base station's knowledge and decisions between cycles (see the module docstring).
+
+    Parameters
+    ----------
+    robot
+        The base station's robot id.
+    team
+        The mobile robots' ids.
+    home
+        The base location: where the base station stands and everybody starts.
+    name
+        The mission's name (problems and plans are named after it).
+    exploration_steps, solver, time_limit, clusters
+        Passed on to the cycle planner.
+    max_cycles
+        Exploration cycles after which the robots are sent home.
+    planner
+        The cycle planner, called like :func:`planner.cycle.plan_cycle`.
+    """
+
+    def __init__(
+        self,
+        robot: str,
+        team: Iterable[str],
+        home: str,
+        *,
+        name: str = "mission",
+        exploration_steps: int = 6,
+        solver: str = "highs",
+        time_limit: float | None = 10.0,
+        max_cycles: int = 50,
+        clusters: Literal["auto", "off"] | int = "auto",
+        planner: Callable[..., CyclePlan] = plan_cycle,
+    ) -> None:
+        self.robot = robot
+        self.team = sorted(team, key=location_order)
+        self.home = home
+        self.name = name
+        self.exploration_steps = exploration_steps
+        self.solver = solver
+        self.time_limit = time_limit
+        self.max_cycles = max_cycles
+        self.clusters = clusters
+        self.planner = planner
+        self.fragments: list[MapFragment] = []
+        self.positions: dict[str, str] = {r: home for r in [robot, *self.team]}
+        self.cycles: list[CyclePlan] = []
+        """The exploration cycles planned so far (the homing plan is not one)."""
+        self.homing: CyclePlan | None = None
+        self.stranded: list[str] = []
+        """Robots the homing plan cannot reach: they stay where they are."""
+        self.deliveries: list[Delivery] = []
+        self.planning_seconds = 0.0
+        self.clock = 0
+        """Mission step at which the next cycle starts."""
+        self.reason = ""
+        """Why the robots were sent home (empty while the mission explores)."""
+        self._stalled = 0
+
+    # ------------------------------------------------------------- the map
+    def sense(self, fragment: MapFragment) -> None:
+        """What the base station sees from where it stands."""
+        self.fragments.append(fragment)
+
+    def known(self) -> tuple[Network, list[str]]:
+        """The base station's map (locations somebody has seen) and its open frontiers."""
+        merged = merge_fragments(self.fragments)
+        located = {loc.id for f in self.fragments for loc in f.locations}
+        net = merged.network
+        if len(located) < len(net.ids):
+            net = Network(
+                locations=[loc for loc in net.locations if loc.id in located],
+                mobility_edges=[e for e in net.mobility_edges if e.u in located and e.v in located],
+                communication_edges=[e for e in net.communication_edges if e.u in located and e.v in located],
+            )
+        return net, [f for f in merged.frontiers if f in located]
+
+    def news(self, fragment: MapFragment) -> bool:
+        """Whether ``fragment`` tells the base station anything it does not know yet."""
+        ids = {loc.id for f in self.fragments for loc in f.locations}
+        explored = {x for f in self.fragments for x in f.explored}
+        arcs = {a for f in self.fragments for e in f.mobility_edges for a in e.arcs()}
+        return (
+            any(loc.id not in ids for loc in fragment.locations)
+            or any(x not in explored for x in fragment.explored)
+            or any(a not in arcs for e in fragment.mobility_edges for a in e.arcs())
+        )
+
+    # ------------------------------------------------------------- planning
+    @property
+    def cycle(self) -> int:
+        """Number of the next cycle to plan."""
+        return len(self.cycles) + 1
+
+    def state(self) -> MissionState:
+        """The next cycle's planning state: the map cut to what matters, every robot, every frontier."""
+        net, frontiers = self.known()
+        net = planning_map(net, {self.home, *frontiers, *self.positions.values()})
+        hops = net.hops
+        reach = [d for r in self.team for f in frontiers if (d := hops[self.positions[r]].get(f)) is not None]
+        return MissionState(
+            name=self.name,
+            cycle=self.cycle,
+            network=net,
+            base_robot=self.robot,
+            robots=[StateRobot(id=self.robot, at=self.positions[self.robot], static=True, explorer=False)]
+            + [StateRobot(id=r, at=self.positions[r]) for r in self.team],
+            frontiers=[StateFrontier(location=f) for f in frontiers],
+            exploration_steps=self.exploration_steps,
+            max_horizon=max(24, max(reach, default=1)),
+        )
+
+    def next_cycle(self) -> CyclePlan:
+        """Plan the next cycle, or the homing plan once the mission should stop (then :attr:`homing` is set)."""
+        _net, frontiers = self.known()
+        if not self.reason:
+            if not frontiers:
+                self.reason = "every frontier explored"
+            elif len(self.cycles) >= self.max_cycles:
+                self.reason = f"stopped after max_cycles={self.max_cycles} with {len(frontiers)} frontier(s) open"
+        if self.reason:
+            return self._homing()
+        cyc = self.planner(self.state(), solver=self.solver, time_limit=self.time_limit, clusters=self.clusters)
+        self.planning_seconds += cyc.planning_seconds
+        self.cycles.append(cyc)
+        return cyc
+
+    def _homing(self) -> CyclePlan:
+        net, _ = self.known()
+        home = homecoming(net, dict(self.positions), {self.robot}, {self.robot}, self.home, name=self.name)
+        self.planning_seconds += home.seconds
+        self.stranded = home.stranded
+        T = home.plan.horizon
+        self.homing = CyclePlan(
+            name=self.name,
+            cycle=self.cycle,
+            base_robot=self.robot,
+            pre=Phase(problem=home.problem, plan=home.plan),
+            exploration=[],
+            post=Phase(problem=home.problem, plan=None),
+            timing=Timing(pre_end=T, exploration_start=T, exploration_end=T, post_start=T, post_end=T),
+            planning_seconds=home.seconds,
+            notes=[f"homing: {self.reason}"] + ([f"stranded: {', '.join(home.stranded)}"] if home.stranded else []),
+        )
+        return self.homing
+
+    # ------------------------------------------------------------- end of a cycle
+    def absorb(self, cyc: CyclePlan, received: Mapping[str, MapFragment]) -> list[Delivery]:
+        """End of cycle ``cyc``: merge the fragments that came back, note where robots are, move the clock.
+
+        ``received`` maps each label the base station holds at the cycle's end
+        to its fragment. Returns the deliveries (fragments with news), in the
+        order they reached the base.
+        """
+        before = self._outlook()
+        arrival = self._arrivals(cyc)
+        got: list[Delivery] = []
+        for label in sorted(received, key=location_order):
+            fragment = received[label]
+            if label == self.robot or not self.news(fragment):
+                continue
+            self.fragments.append(fragment)
+            got.append(Delivery(label, cyc.cycle, self.clock + arrival.get(label, cycle_length(cyc))))
+        got.sort(key=lambda d: (d.step, location_order(d.label)))
+        self.deliveries += got
+        last = cyc.post.plan if cyc.post.plan is not None else cyc.pre.plan
+        if last is not None:
+            self.positions.update({r: path[-1] for r, path in last.trajectories.items()})
+        self.clock += cycle_length(cyc)
+        if cyc is not self.homing and not self.reason:
+            learned = self._outlook() != before
+            self._stalled = 0 if learned else self._stalled + 1
+            _net, frontiers = self.known()
+            if not learned and not _moves(cyc) and not cyc.exploration:
+                self.reason = (
+                    f"no progress in cycle {cyc.cycle}: the base station learned nothing and no robot moved "
+                    f"({len(frontiers)} frontier(s) open, {len(cyc.exploration)} explorer(s) assigned)"
+                )
+            elif self._stalled >= STALL_CYCLES:
+                self.reason = (
+                    f"no progress: the base station learned nothing in {self._stalled} cycles in a row "
+                    f"(up to cycle {cyc.cycle})"
+                )
+        return got
+
+    def _outlook(self) -> tuple[frozenset[str], frozenset[str], frozenset[tuple[str, str]]]:
+        net, frontiers = self.known()
+        return frozenset(net.ids), frozenset(frontiers), frozenset(net.mobility.edges)
+
+    def _arrivals(self, cyc: CyclePlan) -> dict[str, int]:
+        """Cycle step at which each label first reaches the base station, in post-exploration if it does there.
+
+        What robots explore travels in post-exploration; a label that reaches
+        the base only in pre-exploration counts from there.
+        """
+        out: dict[str, int] = {}
+        for phase, offset in ((cyc.post, cyc.timing.post_start), (cyc.pre, 0)):
+            if phase.plan is None:
+                continue
+            for t, held in enumerate(holdings(phase.problem, phase.plan)):
+                for label in held.get(self.robot, ()):
+                    out.setdefault(label, offset + t)
+        return out
+
+    # ------------------------------------------------------------- the outcome
+    @property
+    def steps(self) -> int:
+        """Mission step at which the last fragment with news reached the base (0 if none)."""
+        return max((d.step for d in self.deliveries), default=0)
+
+    @property
+    def over(self) -> bool:
+        """Whether the homing plan has been made."""
+        return self.homing is not None
