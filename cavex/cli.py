@@ -320,6 +320,9 @@ def robot(
     zenoh_file: Optional[Path] = typer.Option(None, "--zenoh-config", help="JSON5 Zenoh config to start from."),
     diagram_file: Optional[Path] = typer.Option(None, "--diagram", help="A BPMN diagram to run instead of bpmn/robot.bpmn."),
     key_file: Optional[Path] = typer.Option(None, help="The mission key (else $CAVEX_MISSION_KEY); messages are signed with it."),
+    checkpoint_dir: Optional[Path] = typer.Option(
+        None, help="Keep the checkpoint here (default: LOG_DIR/checkpoints); the same command resumes from it after a crash."
+    ),
 ) -> None:
     """Run one robot (or the base station) of a mission in this process."""
     from executive.process import run_robot_process
@@ -327,7 +330,7 @@ def robot(
     raise typer.Exit(
         run_robot_process(robot_id, str(scenario), mission, connect, str(log_dir) if log_dir else None,
                           str(zenoh_file) if zenoh_file else None, str(diagram_file) if diagram_file else None,
-                          str(key_file) if key_file else None)
+                          str(key_file) if key_file else None, str(checkpoint_dir) if checkpoint_dir else None)
     )
 
 

@@ -11,7 +11,8 @@ message and an exit status instead of a traceback::
     ├── InfeasibleProblem ....... no valid plan exists for the horizon tried (exit 3)
     ├── SolverError ............. the MILP solver failed or found no plan in time (exit 4)
     ├── ExecutiveError .......... a robot's engine cannot run its mission
-    │   └── UnknownOperation .... a diagram names a service task nobody registered
+    │   ├── UnknownOperation .... a diagram names a service task nobody registered
+    │   └── CheckpointError ..... a checkpoint cannot be written, or none on disk is good
     └── TransportError .......... a message could not be sent or understood
         └── DecodeError ......... bytes on the wire are not a valid message
 """
@@ -32,6 +33,7 @@ __all__ = [
     "SolverError",
     "ExecutiveError",
     "UnknownOperation",
+    "CheckpointError",
     "TransportError",
     "DecodeError",
 ]
@@ -141,6 +143,15 @@ class UnknownOperation(ExecutiveError):
             f"service task {element!r} names unknown operation {operation!r}; "
             f"known operations: {', '.join(self.known)}"
         )
+
+
+class CheckpointError(ExecutiveError):
+    """A robot's checkpoint cannot be written, or is corrupt; names the file and the reason."""
+
+    def __init__(self, path: str, reason: str) -> None:
+        self.path = path
+        self.reason = reason
+        super().__init__(f"{path}: {reason}")
 
 
 class TransportError(CavexError):

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 from executive.store import MapFragment, merge_fragments
 from planner.check import holdings
@@ -311,6 +311,35 @@ class BaseStation:
                 for label in held.get(self.robot, ()):
                     out.setdefault(label, offset + t)
         return out
+
+    # ------------------------------------------------------------- checkpoints
+    def snapshot(self) -> dict[str, Any]:
+        """Everything the base station knows and decided, as JSON data (for checkpoints)."""
+        return {
+            "fragments": [f.model_dump(mode="json") for f in self.fragments],
+            "positions": self.positions,
+            "cycles": [c.model_dump(mode="json", by_alias=True) for c in self.cycles],
+            "homing": self.homing.model_dump(mode="json", by_alias=True) if self.homing is not None else None,
+            "stranded": self.stranded,
+            "deliveries": [[d.label, d.cycle, d.step] for d in self.deliveries],
+            "planning_seconds": self.planning_seconds,
+            "clock": self.clock,
+            "reason": self.reason,
+            "stalled": self._stalled,
+        }
+
+    def restore(self, data: Mapping[str, Any]) -> None:
+        """Take the state :meth:`snapshot` saved."""
+        self.fragments = [MapFragment.model_validate(f) for f in data["fragments"]]
+        self.positions = dict(data["positions"])
+        self.cycles = [CyclePlan.model_validate(c) for c in data["cycles"]]
+        self.homing = CyclePlan.model_validate(data["homing"]) if data.get("homing") is not None else None
+        self.stranded = list(data.get("stranded", []))
+        self.deliveries = [Delivery(str(a), int(b), int(c)) for a, b, c in data.get("deliveries", [])]
+        self.planning_seconds = float(data.get("planning_seconds", 0.0))
+        self.clock = int(data.get("clock", 0))
+        self.reason = str(data.get("reason", ""))
+        self._stalled = int(data.get("stalled", 0))
 
     # ------------------------------------------------------------- the outcome
     @property

@@ -105,10 +105,23 @@ class WorldMotion:
         return self.client.position().location  # type: ignore[attr-defined]
 
     def move(self, to: str, step: int | None = None) -> None:
-        if to == self.position():
+        """Drive to ``to``; already there (a move a restarted robot made before its crash) is a move done."""
+        report = self.client.position()  # type: ignore[attr-defined]
+        if report.moving_to is not None:  # still driving the move it began before a restart
+            self.settle()
+            report = self.client.position()  # type: ignore[attr-defined]
+        if to == report.location:
             return
         self.client.move(to, step or 0)  # type: ignore[attr-defined]
         self.moves += 1
+
+    def settle(self, timeout: float = 60.0) -> None:
+        """Wait until a move the world is still driving (begun before a restart) has ended."""
+        deadline = time.monotonic() + timeout
+        while self.client.position().moving_to is not None:  # type: ignore[attr-defined]
+            if time.monotonic() > deadline:
+                raise ExecutiveError(f"robot {getattr(self.client, 'robot', '?')!r} is still moving after {timeout:g} s")
+            time.sleep(0.02)
 
     def sense(self) -> MapFragment:
         seen = self.client.sense()  # type: ignore[attr-defined]

@@ -19,6 +19,7 @@ from typing import Any
 
 from cavex.errors import ExecutiveError
 from executive.auth import AuthenticatedTransport, with_mission_key
+from executive.checkpoint import CheckpointFile
 from executive.motion import WorldMotion
 from executive.registry import Registry
 from executive.runtime import OPERATIONS, RobotConfig, RobotHost, RobotRuntime
@@ -32,11 +33,13 @@ def summary_of(runtime: RobotRuntime, completed: bool, error: str | None = None)
         "robot": runtime.robot,
         "completed": completed,
         "error": error,
-        "moves": getattr(runtime.motion, "moves", None),
+        "moves": runtime.moves,
         "at": runtime.motion.position(),
         "trace": runtime.trace,
         "sent": runtime.sent,
         "resent": runtime.courier.stats().resends if runtime.courier is not None else 0,
+        "restarts": runtime.restarts,
+        "checkpoints": runtime.checkpoint.writes if runtime.checkpoint is not None else 0,
         "auth": runtime.transport.stats.rejections() if isinstance(runtime.transport, AuthenticatedTransport) else None,
     }
     station = runtime.station
@@ -61,8 +64,13 @@ def run_robot_process(
     zenoh_file: str | None = None,
     diagram: str | None = None,
     key_file: str | None = None,
+    checkpoint_dir: str | None = None,
 ) -> int:
-    """Run one robot until the mission ends; returns the process exit status."""
+    """Run one robot until the mission ends; returns the process exit status.
+
+    Its checkpoint lives in ``checkpoint_dir`` (default ``<log_dir>/checkpoints``);
+    started again with the same command after a crash, it resumes from there.
+    """
     from executive.zenoh_config import open_session, zenoh_config
     from executive.zenoh_transport import ZenohTransport, install_signal_handlers
     from sim.scenario import load_scenario, resolve_world
@@ -76,8 +84,11 @@ def run_robot_process(
     logs = Path(log_dir) if log_dir else None
     if logs is not None:
         logs.mkdir(parents=True, exist_ok=True)
+    folder = Path(checkpoint_dir) if checkpoint_dir else (logs / "checkpoints" if logs is not None else None)
+    checkpoint = CheckpointFile(folder, robot, mission) if folder is not None else None
+    resuming = checkpoint is not None and (checkpoint.path.exists() or checkpoint.previous.exists())
     session = open_session(zenoh_config("client", connect=connect, config_file=zenoh_file), f"robot {robot}")
-    log_file = open(logs / f"{robot}.jsonl", "w", encoding="utf-8") if logs is not None else None
+    log_file = open(logs / f"{robot}.jsonl", "a" if resuming else "w", encoding="utf-8") if logs is not None else None
     host: RobotHost | None = None
     parent = os.getppid()
     try:
@@ -102,7 +113,7 @@ def run_robot_process(
         registry = Registry()
         registry.update(OPERATIONS)
         registry.load_entry_points()  # users' own operations (entry point group cavex.operations)
-        host = RobotHost(runtime, diagram=diagram, registry=registry)
+        host = RobotHost(runtime, diagram=diagram, registry=registry, checkpoint=checkpoint)
         restore = install_signal_handlers(host.stop.set)
 
         def watch_parent() -> None:

@@ -50,11 +50,11 @@ import logging
 import threading
 import time
 import weakref
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, fields
 from typing import Literal
 
-from cavex.errors import ExecutiveError, InvalidInput, TransportError, UnknownRobot
+from cavex.errors import CavexError, ExecutiveError, InvalidInput, TransportError, UnknownRobot
 from executive.messages import (
     BROADCAST,
     AckMessage,
@@ -207,6 +207,22 @@ class Ledger:
         with self._lock:
             return (step, sender, label) in self.arrivals
 
+    def snapshot(self) -> dict[str, list[list[object]]]:
+        """The ledger as JSON data, for checkpoints."""
+        with self._lock:
+            return {
+                "seen": [list(x) for x in sorted(self.seen)],
+                "arrivals": [list(x) for x in sorted(self.arrivals, key=lambda a: (a[0] is not None, a[0] or 0, a[1], a[2]))],
+            }
+
+    @classmethod
+    def from_snapshot(cls, data: Mapping[str, Iterable[Iterable[object]]]) -> "Ledger":
+        """A ledger from :meth:`snapshot` output."""
+        ledger = cls()
+        ledger.seen = {(str(a), int(b)) for a, b in data.get("seen", [])}  # type: ignore[call-overload, misc]
+        ledger.arrivals = {(None if t is None else int(t), str(s), str(x)) for t, s, x in data.get("arrivals", [])}  # type: ignore[call-overload, misc]
+        return ledger
+
 
 def _transmit(transport: Transport, msg: Message, stats: ExchangeStats) -> bool:
     """Send ``msg``; a failure is logged and counted (the re-send timer retries)."""
@@ -226,8 +242,15 @@ def _accept(
     factory: MessageFactory,
     transport: Transport,
     stats: ExchangeStats,
+    persist: Callable[[], None] | None = None,
 ) -> bool:
-    """Store the information of ``msg`` once and acknowledge it; ``True`` if a new label is now held."""
+    """Store the information of ``msg`` once and acknowledge it; ``True`` if a new label is now held.
+
+    ``persist`` (a checkpoint write) runs after the information is stored and
+    before the acknowledgement goes out: an acknowledged message is never lost
+    in a crash. When it fails, nothing is acknowledged and the message counts as
+    not received, so the sender's re-send is applied again.
+    """
     new = False
     if not ledger.first_time(msg.sender, msg.seq):
         stats.duplicates += 1
@@ -242,6 +265,15 @@ def _accept(
             stats.received += 1
             if not new:
                 stats.already_held += 1
+            if persist is not None:
+                try:
+                    persist()
+                except CavexError as exc:
+                    with ledger._lock:
+                        ledger.seen.discard((msg.sender, msg.seq))
+                        ledger.arrivals.discard((msg.step, msg.sender, msg.label))
+                    log.error("%s could not save %s from %s (#%d), not acknowledged: %s", store.owner, msg.label, msg.sender, msg.seq, exc)
+                    return False
     if _transmit(transport, factory.ack(msg), stats):
         stats.acks_sent += 1
     return new
@@ -324,6 +356,8 @@ class StepExchange:
         to order sends by phase; without positions every message counts as ``"ext"``.
     step
         the step number on the wire (default ``t``; see the module docstring).
+    persist
+        called after each newly stored message and before its acknowledgement (see :func:`_accept`).
 
     Raises
     ------
@@ -349,6 +383,7 @@ class StepExchange:
         positions: Mapping[str, str] | None = None,
         leaders: Mapping[str, str] | None = None,
         step: int | None = None,
+        persist: Callable[[], None] | None = None,
     ) -> None:
         if resend_interval <= 0:
             raise ExecutiveError(f"resend_interval must be positive, got {resend_interval}")
@@ -371,6 +406,7 @@ class StepExchange:
             factory, ledger = factory or shared_factory, ledger or shared_ledger
         self.factory = factory
         self.ledger = ledger
+        self.persist = persist
         self.stats = ExchangeStats()
         self.started_at = clock()
         self.finished_at: float | None = None
@@ -516,7 +552,7 @@ class StepExchange:
             elif isinstance(msg, (PlanMessage, InfoMessage)):
                 if msg.step != self.step:
                     self.stats.other_step += 1
-                if _accept(msg, self.store, self.ledger, self.factory, self.transport, self.stats):
+                if _accept(msg, self.store, self.ledger, self.factory, self.transport, self.stats, self.persist):
                     self._send_ready(self.clock())
             else:
                 self.stats.ignored += 1
@@ -572,6 +608,11 @@ class Courier:
         the mission id.
     first_seq
         the first sequence number (the saved one after a restart).
+    ledger
+        what it has received (the saved one after a restart; default: a new one).
+    persist
+        called after each newly stored message and before its acknowledgement
+        (a checkpoint write; see :func:`_accept`).
     """
 
     def __init__(
@@ -585,6 +626,8 @@ class Courier:
         clock: Clock = time.monotonic,
         resend_interval: float = 0.5,
         first_seq: int = 0,
+        ledger: Ledger | None = None,
+        persist: Callable[[], None] | None = None,
     ) -> None:
         self.robot = robot
         self.store = store
@@ -594,7 +637,8 @@ class Courier:
         self.clock = clock
         self.resend_interval = resend_interval
         self.factory = MessageFactory(mission, robot, clock=clock, first_seq=first_seq)
-        self.ledger = Ledger()
+        self.ledger = ledger if ledger is not None else Ledger()
+        self.persist = persist
         self.current: StepExchange | None = None
         self.history: list[StepExchange] = []
         self.idle_stats = ExchangeStats()
@@ -639,6 +683,7 @@ class Courier:
                 positions=positions,
                 leaders=leaders,
                 step=step,
+                persist=self.persist,
             )
             self.history.append(self.current)
             self.current.poll()
@@ -666,7 +711,7 @@ class Courier:
             if msg.mission != self.mission or msg.receiver not in (self.robot, BROADCAST):
                 stats.ignored += 1
             elif isinstance(msg, (PlanMessage, InfoMessage)):
-                _accept(msg, self.store, self.ledger, self.factory, self.transport, stats)
+                _accept(msg, self.store, self.ledger, self.factory, self.transport, stats, self.persist)
             elif isinstance(msg, AckMessage):
                 stats.stale_acks += 1
             else:

@@ -34,20 +34,21 @@ import json
 import logging
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Literal, TextIO
 
 import networkx as nx
 
-from cavex.errors import ExecutiveError
+from cavex.errors import ExecutiveError, TransportError
 from executive.base_station import BaseStation
 from executive.engine import MISSION_OPERATIONS, RobotEngine
 from executive.exploration import Exploration, Explorer, Sighting, location_order
-from executive.messages import Message, MessageFactory
+from executive.messages import InfoMessage, Message, MessageFactory, PlanMessage
 from executive.motion import Motion
 from executive.protocol import Courier, plan_leaders, plan_positions
 from executive.registry import BpmnError, Pending, Registry
+from executive.checkpoint import CheckpointFile
 from executive.store import InformationStore, MapFragment, union_fragments
 from executive.transport import Transport
 from planner.cycle import CyclePlan
@@ -145,19 +146,35 @@ def _sighting(seen: MapFragment, location: str) -> Sighting:
 
 @dataclass
 class _Exploring:
-    """An exploration running on its worker thread."""
+    """An exploration running on its worker thread, with the log that lets a restart replay it.
+
+    ``sightings`` (``{"at", "seen"}``) and ``moves`` (``[to, step, done]``) are
+    what the walk sensed and drove so far; Algorithm 1 is deterministic, so a
+    new walker fed the same sightings takes the same moves.
+    """
 
     frontier: str
-    thread: threading.Thread
+    index: int
+    budget: int
+    start_step: int
+    thread: threading.Thread | None = None
+    sightings: list[dict[str, Any]] = field(default_factory=list)
+    moves: list[list[Any]] = field(default_factory=list)
     result: Exploration | None = None
     error: BaseException | None = None
     done: bool = False
+
+    def log(self) -> dict[str, Any]:
+        return {"frontier": self.frontier, "index": self.index, "budget": self.budget, "start_step": self.start_step,
+                "sightings": list(self.sightings), "moves": [list(m) for m in self.moves]}
 
 
 @dataclass
 class _Move:
     to: str
-    thread: threading.Thread
+    origin: str
+    step: int
+    thread: threading.Thread | None = None
     error: BaseException | None = None
     done: bool = False
 
@@ -202,6 +219,12 @@ class RobotRuntime:
         """Every fragment this robot explored: its label carries all of them, every cycle."""
         self.station: BaseStation | None = None
         """The base station's knowledge and decisions (the base station only)."""
+        self.checkpoint: CheckpointFile | None = None
+        self.engine_text: str | None = None
+        """The workflow as last serialized by the host (the engine part of every checkpoint)."""
+        self.restarts = 0
+        self.moves = 0
+        """Moves this robot made; counted when a move request completes (also one a crash interrupted)."""
 
     # ----------------------------------------------------------------- logging
     def event(self, kind: str, **fields: Any) -> None:
@@ -230,6 +253,7 @@ class RobotRuntime:
             clock=self.clock,
             resend_interval=self.config.resend_interval,
             first_seq=self.seq,
+            persist=self.save,
         )
         # one numbering for the whole mission: couriers of earlier cycles still re-send and re-ack
         if self.factory is None:
@@ -259,6 +283,7 @@ class RobotRuntime:
                 self.courier.on_message(msg)  # this cycle, also once its last step is behind us
                 return
             if self.courier is None or step < self.next_start:
+                self._ack_finished(msg)
                 return
             if self.schedule is not None and step > self.schedule.end:
                 return  # a later cycle: not acknowledged, its sender re-sends
@@ -267,21 +292,38 @@ class RobotRuntime:
                 self.adopt(self.store.get(MASTER))
                 self.received_plan_at = self.schedule.cycle_step(step) if self.schedule else 0
 
+    def _ack_finished(self, msg: Message) -> None:
+        """Acknowledge a re-send of a cycle this robot has finished (and whose courier it no longer has).
+
+        Having finished that cycle, it got everything it expected then; the
+        sender, whose acknowledgement was lost, only needs one to go on.
+        """
+        if self.factory is None or msg.receiver != self.robot or not isinstance(msg, (PlanMessage, InfoMessage)):
+            return
+        try:
+            self.transport.send(self.factory.ack(msg))
+        except TransportError as exc:
+            log.warning("%s could not acknowledge %s #%d of a finished cycle: %s", self.robot, msg.kind, msg.seq, exc)
+
     # ----------------------------------------------------------------- moves
-    def start_move(self, to: str) -> None:
-        job = _Move(to=to, thread=threading.Thread(target=lambda: None))
+    def start_move(self, to: str, origin: str) -> None:
+        """Drive from ``origin`` to ``to`` on a worker thread; the host loop sees when it is done."""
         if self.explorer is not None:
             step = self.explore_step  # exploration moves take one step each, from the step after the frontier
             self.explore_step += 1
         else:
             step = self.global_step()
+        job = _Move(to=to, origin=origin, step=step)
 
         def run() -> None:
             try:
                 self.motion.move(to, step)
+                with self.lock:
+                    self.moves += 1
+                    job.done = True
             except BaseException as exc:  # reported by the host loop
                 job.error = exc
-            job.done = True
+                job.done = True
 
         job.thread = threading.Thread(target=run, name=f"{self.robot}-move", daemon=True)
         self.move_job = job
@@ -300,12 +342,160 @@ class RobotRuntime:
         self.event("move_finished", at=job.to, step=self.global_step())
         return True
 
+    def resume_move(self, to: str, origin: str, step: int) -> None:
+        """After a restart: finish a move the checkpoint says had begun (the caller counts it).
+
+        The world may have completed it while this process was down, or be still
+        driving it (``motion.move`` waits for the arrival then).
+        """
+        here = self.motion.position()
+        if here not in (to, origin):
+            settle = getattr(self.motion, "settle", None)
+            if settle is not None:
+                settle()
+                here = self.motion.position()
+        if here not in (to, origin):
+            raise ExecutiveError(f"robot {self.robot!r} was driving {origin!r} -> {to!r} at step {step}, but is at {here!r}")
+        self.motion.move(to, step)
+
     def global_step(self) -> int:
         return self.schedule.global_step(self.k) if self.schedule else self.next_start
 
     def record_position(self) -> None:
         if self.schedule is not None:
             self.trace.append({"cycle": self.cycle, "k": self.k, "at": self.motion.position()})
+
+    def explore_beyond(self, job: _Exploring) -> None:
+        """Algorithm 1 beyond the frontier (on the exploration thread); replays ``job``'s log first."""
+        sch = self.schedule
+        assert sch is not None
+        problem = sch.cycle.pre.problem
+        frontiers = [f.location for f in problem.frontiers]
+        sightings, moves = list(job.sightings), list(job.moves)
+        try:
+            walker = Explorer(self.robot, job.frontier, job.index, job.budget, problem.network, frontiers)
+            self.explore_step = job.start_step
+            while True:
+                if walker.needs_sighting:
+                    if sightings:
+                        seen = sightings.pop(0)
+                        walker.see(_sighting(MapFragment.model_validate(seen["seen"]), seen["at"]))
+                    else:
+                        fragment = self.motion.sense()
+                        with self.lock:
+                            job.sightings.append({"at": walker.position, "seen": fragment.model_dump(mode="json")})
+                        self.save()
+                        walker.see(_sighting(fragment, walker.position))
+                if walker.done:
+                    break
+                here = walker.position
+                nxt = walker.step()
+                if nxt != here:
+                    if moves:
+                        to, step, done = moves.pop(0)
+                        if to != nxt or step != self.explore_step:
+                            raise ExecutiveError(f"robot {self.robot!r}: the replayed walk goes to {nxt!r} at step "
+                                                 f"{self.explore_step}, the log says {to!r} at step {step}")
+                        if not done:
+                            self.resume_move(nxt, here, step)
+                            self._moved(job, len(job.moves) - len(moves) - 1)
+                    else:
+                        with self.lock:
+                            job.moves.append([nxt, self.explore_step, False])
+                        self.save()
+                        self.motion.move(nxt, self.explore_step)
+                        self._moved(job, len(job.moves) - 1)
+                    self.event("explored", at=nxt)
+                self.explore_step += 1
+            job.result = walker.result()
+        except BaseException as exc:  # reported by the host loop
+            job.error = exc
+        job.done = True
+
+    def _moved(self, job: _Exploring, i: int) -> None:
+        with self.lock:
+            self.moves += 1
+            job.moves[i][2] = True
+        self.save()
+
+    def start_exploring(self, job: _Exploring) -> None:
+        job.thread = threading.Thread(target=self.explore_beyond, args=(job,), name=f"{self.robot}-explore", daemon=True)
+        self.explorer = job
+        job.thread.start()
+
+    # ----------------------------------------------------------------- checkpoints
+    RESTART_SEQ_GAP = 100_000
+    """Sequence numbers skipped after a restart: messages sent after the last checkpoint keep theirs."""
+
+    def snapshot(self) -> dict[str, Any]:
+        """This robot's mission state as JSON data (the runtime part of a checkpoint)."""
+        with self.lock:
+            sch, job, mv = self.schedule, self.explorer, self.move_job
+            return {
+                "cycle": self.cycle,
+                "next_start": self.next_start,
+                "k": self.k,
+                "seq": self.factory.next_seq if self.factory is not None else self.seq,
+                "schedule": None if sch is None else {"start": sch.start, "final": sch.final},
+                "received_plan_at": self.received_plan_at,
+                "mission_over": self.mission_over,
+                "store": self.store.snapshot().model_dump(mode="json") if self.store is not None else None,
+                "ledger": self.courier.ledger.snapshot() if self.courier is not None else None,
+                "collected": [f.model_dump(mode="json") for f in self.collected],
+                "trace": self.trace,
+                "sent": self.sent,
+                "moves": self.moves,
+                "explore_step": self.explore_step,
+                "exploring": job.log() if job is not None else None,
+                "move": None if mv is None else {"to": mv.to, "origin": mv.origin, "step": mv.step, "done": mv.done},
+                "station": self.station.snapshot() if self.station is not None else None,
+                "restarts": self.restarts,
+            }
+
+    def save(self) -> None:
+        """Write the checkpoint (engine as last serialized, runtime as now); nothing without a checkpoint file."""
+        if self.checkpoint is None or self.engine_text is None:
+            return
+        with self.lock:
+            body = {"engine": self.engine_text, "runtime": self.snapshot()}
+            self.checkpoint.write(body)
+
+    def restore(self, data: dict[str, Any]) -> dict[str, Any]:
+        """Take the runtime part of a checkpoint; returns what was under way (``move``, ``exploring``)."""
+        from executive.protocol import Ledger
+
+        with self.lock:
+            self.restarts = int(data.get("restarts", 0)) + 1
+            self.cycle = int(data["cycle"])
+            self.next_start = int(data["next_start"])
+            self.k = int(data["k"])
+            self.seq = int(data["seq"]) + self.RESTART_SEQ_GAP
+            self.received_plan_at = data.get("received_plan_at")
+            self.collected = [MapFragment.model_validate(f) for f in data.get("collected", [])]
+            self.trace = list(data.get("trace", []))
+            self.sent = list(data.get("sent", []))
+            self.explore_step = int(data.get("explore_step", 0))
+            self.moves = int(data.get("moves", 0))
+            if self.station is not None and data.get("station") is not None:
+                self.station.restore(data["station"])
+            if data.get("store") is not None:
+                self.store = InformationStore.from_json(data["store"], f"checkpoint of {self.robot}")
+                ledger = Ledger.from_snapshot(data["ledger"] or {})
+                self.courier = Courier(
+                    self.robot, self.store, self.transport, mission=self.config.mission, require_master=True,
+                    clock=self.clock, resend_interval=self.config.resend_interval, first_seq=self.seq,
+                    ledger=ledger, persist=self.save,
+                )
+                self.factory = self.courier.factory
+            self.schedule = None
+            if data.get("schedule") is not None and self.store is not None and self.store.holds(MASTER):
+                self.adopt(self.store.get(MASTER))
+            elif self.store is not None and self.store.holds(MASTER):  # m arrived after the engine's last save
+                self.adopt(self.store.get(MASTER))
+                held = next(h for h in self.store.snapshot().holdings if h.label == MASTER)
+                self.received_plan_at = self.schedule.cycle_step(held.step) if self.schedule and held.step is not None else 0
+            self.mission_over = bool(data.get("mission_over", self.mission_over))
+            return {"move": data.get("move"), "exploring": data.get("exploring")}
 
     def own_fragment(self) -> MapFragment:
         """What this robot offers under its own label: everything it has explored so far."""
@@ -397,38 +587,11 @@ def should_explore(ctx: RobotRuntime, step: int) -> dict[str, Any]:
         raise BpmnError("NOT_EXPLORING", f"{ctx.robot} follows the plan at step {ctx.k}")
     # out and back within the budget, one move per step from the step at which it stands at the frontier
     # (that step's messages are behind it), so it stands at its frontier again when post-exploration starts
-    budget = a.steps
     assert sch is not None
-    ctx.explore_step = sch.global_step(a.start)
-    problem = sch.cycle.pre.problem
-    frontiers = [f.location for f in problem.frontiers]
-
-    def run(job: _Exploring) -> None:
-        try:
-            walker = Explorer(ctx.robot, a.frontier, a.index, budget, problem.network, frontiers)
-            while True:
-                if walker.needs_sighting:
-                    walker.see(_sighting(ctx.motion.sense(), walker.position))
-                if walker.done:
-                    break
-                here = walker.position
-                nxt = walker.step()
-                if nxt != here:
-                    ctx.motion.move(nxt, ctx.explore_step)
-                    ctx.event("explored", at=nxt)
-                ctx.explore_step += 1
-            job.result = walker.result()
-        except BaseException as exc:  # reported by the host loop
-            job.error = exc
-        job.done = True
-
-    job = _Exploring(frontier=a.frontier, thread=threading.Thread(target=lambda: None))
-    job.thread = threading.Thread(target=run, args=(job,), name=f"{ctx.robot}-explore", daemon=True)
-    ctx.explorer = job
-    job.thread.start()
+    ctx.start_exploring(_Exploring(frontier=a.frontier, index=a.index, budget=a.steps, start_step=sch.global_step(a.start)))
     # The Exploration Timer lasts the budget's nominal time; when it ends the exploration action, the
     # walk (which keeps to its budget and ends at the frontier) finishes during Transit to Return Node.
-    seconds = budget * ctx.config.step_seconds
+    seconds = a.steps * ctx.config.step_seconds
     return {"exploration_timer": f"PT{seconds:.3f}S", "step": ctx.k}
 
 
@@ -464,7 +627,7 @@ def transition(ctx: RobotRuntime, step: int) -> dict[str, Any] | Pending:
     to = sch.move(ctx.robot, ctx.k)
     if to is None:
         return {}
-    ctx.start_move(to)
+    ctx.start_move(to, sch.position(ctx.robot, ctx.k))
     return Pending(kind="move", to=to)
 
 
@@ -487,17 +650,72 @@ def plan_finished(ctx: RobotRuntime, step: int) -> dict[str, Any]:
 class RobotHost:
     """Drives one robot's engine on the real diagram: pump, complete pending tasks, handle messages."""
 
-    def __init__(self, runtime: RobotRuntime, diagram: str | Path | None = None, registry: Registry | None = None) -> None:
+    def __init__(
+        self,
+        runtime: RobotRuntime,
+        diagram: str | Path | None = None,
+        registry: Registry | None = None,
+        checkpoint: CheckpointFile | None = None,
+    ) -> None:
+        """With ``checkpoint``, resume from it when it holds one (a restart), and keep it up to date."""
         self.runtime = runtime
-        self.engine = RobotEngine(
-            registry or OPERATIONS,
-            runtime,
-            diagram=diagram,
-            required=MISSION_OPERATIONS,
-            on_event=lambda e: runtime.event("task", **{("task_event" if k == "kind" else k): v for k, v in e.items()}),
-        )
+
+        def on_event(e: dict[str, Any]) -> None:
+            runtime.event("task", **{("task_event" if k == "kind" else k): v for k, v in e.items()})
+
+        saved = checkpoint.load() if checkpoint is not None else None
+        self._underway: dict[str, Any] | None = None
+        if saved is not None:
+            self.engine = RobotEngine.restore(
+                saved.body["engine"], registry or OPERATIONS, runtime, required=MISSION_OPERATIONS, on_event=on_event
+            )
+            self._underway = runtime.restore(saved.body["runtime"])
+            runtime.engine_text = saved.body["engine"]
+            runtime.event("restored", file=str(saved.path), sequence=saved.sequence, restarts=runtime.restarts,
+                          rejected=list(saved.rejected), cycle=runtime.cycle, k=runtime.k)
+            for why in saved.rejected:
+                log.error("%s: checkpoint %s; resumed from %s", runtime.robot, why, saved.path)
+        else:
+            self.engine = RobotEngine(
+                registry or OPERATIONS, runtime, diagram=diagram, required=MISSION_OPERATIONS, on_event=on_event
+            )
+        runtime.checkpoint = checkpoint
         self.stop = threading.Event()
         runtime.transport.on_receive(runtime.on_message)
+
+    def _resume(self) -> None:
+        """After a restart: take up again what the checkpoint says was under way."""
+        rt = self.runtime
+        underway, self._underway = self._underway, None
+        assert underway is not None
+        kinds = {t.info.get("kind") for t in self.engine.pending()}
+        sch = rt.schedule
+        if "comm" in kinds and sch is not None and rt.courier is not None:
+            comms, positions, leaders = sch.communications(rt.k)
+            rt.courier.begin(rt.k, comms, positions=positions, leaders=leaders, step=sch.global_step(rt.k), abandon=True)
+        mv = underway.get("move")
+        if mv is not None:
+            job = _Move(to=mv["to"], origin=mv["origin"], step=int(mv["step"]), done=bool(mv["done"]))
+            if not job.done:
+                def finish() -> None:
+                    try:
+                        rt.resume_move(job.to, job.origin, job.step)
+                        with rt.lock:
+                            rt.moves += 1
+                            job.done = True
+                    except BaseException as exc:  # reported by the host loop
+                        job.error = exc
+                        job.done = True
+
+                job.thread = threading.Thread(target=finish, name=f"{rt.robot}-move", daemon=True)
+                job.thread.start()
+            rt.move_job = job
+        ex = underway.get("exploring")
+        if ex is not None and kinds & {"explore", "return"}:
+            rt.start_exploring(_Exploring(
+                frontier=ex["frontier"], index=int(ex["index"]), budget=int(ex["budget"]), start_step=int(ex["start_step"]),
+                sightings=list(ex["sightings"]), moves=[list(m) for m in ex["moves"]],
+            ))
 
     def start(self) -> None:
         cfg = self.runtime.config
@@ -533,52 +751,57 @@ class RobotHost:
             time.sleep(0.05)
 
     def step(self) -> None:
+        """One turn of the loop: pump the engine, complete what is done, save the checkpoint if anything changed.
+
+        It holds the runtime's lock throughout, so a message is applied (and
+        checkpointed) between two turns, never in the middle of one.
+        """
         rt = self.runtime
-        self.engine.pump()
         with rt.lock:
+            if self._underway is not None:
+                self._resume()
+            changed = bool(self.engine.pump())
             if rt.courier is not None:
                 rt.courier.poll()
-        for task in self.engine.pending():
-            kind = task.info.get("kind")
-            if kind == "plan":
-                with rt.lock:
-                    ready = rt.schedule is not None
-                    if ready:
+            for task in self.engine.pending():
+                kind = task.info.get("kind")
+                if kind == "plan":
+                    if rt.schedule is not None:
                         rt.k = rt.received_plan_at or 0
-                        data = {"cycle": rt.cycle, "step": rt.k, "mission_over": rt.mission_over}
-                if ready:
-                    rt.event("plan_received", cycle=rt.cycle, k=rt.k)
-                    self.engine.complete(task.task_id, data)
-            elif kind == "comm":
-                with rt.lock:
-                    done = rt.courier is not None and rt.courier.done
-                    if done and rt.courier.current is not None:
-                        for o in rt.courier.current.outgoing:
-                            rt.sent.append({"cycle": rt.cycle, "k": rt.k, "to": o[0], "info": o[1]})
-                if done:
-                    self.engine.complete(task.task_id, {"step": rt.k})
-            elif kind == "move":
-                if rt.move_finished():
-                    self.engine.complete(task.task_id, {"step": rt.k})
-            elif kind == "explore":
-                self._explore(task.task_id)
-            elif kind == "return":
-                self._return(task.task_id)
+                        rt.event("plan_received", cycle=rt.cycle, k=rt.k)
+                        changed |= self.engine.complete(task.task_id, {"cycle": rt.cycle, "step": rt.k, "mission_over": rt.mission_over})
+                elif kind == "comm":
+                    if rt.courier is not None and rt.courier.done:
+                        if rt.courier.current is not None:
+                            for o in rt.courier.current.outgoing:
+                                rt.sent.append({"cycle": rt.cycle, "k": rt.k, "to": o[0], "info": o[1]})
+                        changed |= self.engine.complete(task.task_id, {"step": rt.k})
+                elif kind == "move":
+                    if rt.move_finished():
+                        changed |= self.engine.complete(task.task_id, {"step": rt.k})
+                elif kind == "explore":
+                    changed |= self._explore(task.task_id)
+                elif kind == "return":
+                    changed |= self._return(task.task_id)
+            if changed and rt.checkpoint is not None:
+                rt.engine_text = self.engine.serialize()
+                rt.save()
 
-    def _explore(self, task_id: str) -> None:
+    def _explore(self, task_id: str) -> bool:
         """Exploration Action: done when Algorithm 1's walk (out and back) has ended."""
         job = self.runtime.explorer
         if job is not None and job.done:
             if job.error is not None:
                 raise ExecutiveError(f"robot {self.runtime.robot!r} failed exploring: {job.error}")
-            self.engine.complete(task_id, {"step": self.runtime.k})
+            return self.engine.complete(task_id, {"step": self.runtime.k})
+        return False
 
-    def _return(self, task_id: str) -> None:
+    def _return(self, task_id: str) -> bool:
         """Transit to Return Node: wait for the walk to end, drive to the frontier if it is not there, store the data."""
         rt = self.runtime
         job = rt.explorer
         if job is None or not job.done or not rt.move_finished():
-            return
+            return False
         if job.error is not None:
             raise ExecutiveError(f"robot {rt.robot!r} failed exploring: {job.error}")
         assert rt.schedule is not None and job.result is not None
@@ -587,8 +810,8 @@ class RobotHost:
             g = nx.Graph()
             g.add_edges_from((e.u, e.v) for e in job.result.fragment.mobility_edges)
             g.add_edges_from((e.u, e.v) for e in rt.schedule.cycle.pre.problem.network.mobility_edges)
-            rt.start_move(nx.shortest_path(g, here, job.frontier)[1])
-            return
+            rt.start_move(nx.shortest_path(g, here, job.frontier)[1], here)
+            return True
         fragment = job.result.fragment
         with rt.lock:
             assert rt.store is not None
@@ -597,4 +820,4 @@ class RobotHost:
             rt.k = rt.schedule.post_start
             rt.explorer = None
         rt.event("information", label=rt.robot, locations=len(fragment.locations), forks=len(job.result.forks))
-        self.engine.complete(task_id, {"step": rt.k})
+        return self.engine.complete(task_id, {"step": rt.k})

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -82,21 +83,104 @@ def _stop(procs: list[subprocess.Popen[bytes]], grace: float = 5.0) -> None:
             p.wait()
 
 
-def _cycles_planned(path: Path) -> int:
-    """How many cycles the base station has planned so far, from its event log."""
-    cycles = 0
-    try:
-        with open(path, encoding="utf-8") as f:
-            for line in f:
-                try:
-                    e = json.loads(line)
-                except json.JSONDecodeError:
-                    continue
-                if e.get("kind") == "planned":
-                    cycles = max(cycles, int(e.get("cycle", 0)))
-    except FileNotFoundError:
-        pass
-    return cycles
+class _LogFollower:
+    """The lines a JSON-lines log gained since the last look (a partly written last line waits)."""
+
+    def __init__(self, path: Path, from_end: bool = False) -> None:
+        self.path = path
+        self.offset = path.stat().st_size if from_end and path.exists() else 0
+
+    def new(self) -> list[dict[str, Any]]:
+        try:
+            with open(self.path, "rb") as f:
+                f.seek(self.offset)
+                data = f.read()
+        except FileNotFoundError:
+            return []
+        end = data.rfind(b"\n") + 1
+        self.offset += end
+        out = []
+        for line in data[:end].splitlines():
+            try:
+                out.append(json.loads(line))
+            except json.JSONDecodeError:
+                continue
+        return out
+
+
+class _Supervisor:
+    """Kills robot processes as the scenario's crashes say, and starts crashed ones again.
+
+    A robot process that dies of a signal (``kill -9`` by the scenario, by a
+    user, or a crash) is started again with the same command, up to
+    ``limits.max_restarts`` times, unless the scenario loses it for good.
+    Every kill and restart goes to ``launcher.jsonl``.
+    """
+
+    def __init__(self, scenario: Scenario, log: Path, launch: Callable[[str], None]) -> None:
+        self.crashes = list(scenario.crashes)
+        self.armed: dict[int, float] = {}
+        self.max_restarts = scenario.limits.max_restarts
+        self.restarts: dict[str, int] = {}
+        self.restart_at: dict[str, float] = {}
+        self.lost: set[str] = set()
+        self.log = log
+        self.folder = log.parent
+        self.follow: dict[int, _LogFollower] = {}
+        self.launch = launch
+
+    def _event(self, kind: str, **fields: Any) -> None:
+        with open(self.log, "a", encoding="utf-8") as f:
+            f.write(json.dumps({"time": round(time.time(), 3), "kind": kind, **fields}) + "\n")
+
+    def running(self, robots: dict[str, subprocess.Popen[bytes]]) -> bool:
+        """Whether the mission goes on: a robot (not lost for good) runs or is about to start again."""
+        return bool(self.restart_at) or any(p.poll() is None for r, p in robots.items() if r not in self.lost)
+
+    def inject(self, cycles: int, robots: dict[str, subprocess.Popen[bytes]]) -> None:
+        now = time.monotonic()
+        for i, c in enumerate(self.crashes):
+            if i in self.armed or cycles < c.cycle:
+                continue
+            if c.on is None:
+                self.armed[i] = now + c.after
+                continue
+            follow = self.follow.setdefault(i, _LogFollower(self.folder / f"{c.robot}.jsonl", from_end=True))
+            if any(e.get("kind") == c.on for e in follow.new()):
+                self.armed[i] = now + c.after
+        for i, c in enumerate(self.crashes):
+            due = self.armed.get(i)
+            if due is not None and due <= now and robots[c.robot].poll() is None:
+                robots[c.robot].kill()
+                robots[c.robot].wait()
+                self.armed[i] = float("inf")
+                self._event("killed", robot=c.robot, cycle=cycles, restart=c.restart)
+                if c.restart:
+                    self.restart_at[c.robot] = now + c.down
+                else:
+                    self.lost.add(c.robot)
+        for rid, at in list(self.restart_at.items()):
+            if at <= now:
+                del self.restart_at[rid]
+                self._start_again(rid, "scenario")
+
+    def _start_again(self, rid: str, why: str) -> None:
+        self.restarts[rid] = self.restarts.get(rid, 0) + 1
+        self._event("restarted", robot=rid, why=why, restarts=self.restarts[rid])
+        self.launch(rid)
+
+    def failed(self, robots: dict[str, subprocess.Popen[bytes]]) -> bool:
+        """Whether a robot failed for good (then the mission stops); crashed ones start again."""
+        for rid, p in robots.items():
+            rc = p.poll()
+            if rc is None or rc == 0 or rid in self.lost or rid in self.restart_at:
+                continue
+            if rc < 0 and self.restarts.get(rid, 0) < self.max_restarts:
+                self._event("crashed", robot=rid, signal=-rc)
+                self._start_again(rid, f"signal {-rc}")
+                continue
+            return True
+        return False
 
 
 def run_scenario(
@@ -111,6 +195,7 @@ def run_scenario(
     from sim.world_service import wait_for_world
 
     log_dir.mkdir(parents=True, exist_ok=True)
+    shutil.rmtree(log_dir / "checkpoints", ignore_errors=True)  # a new mission: no robot resumes an old one
     world = resolve_world(scenario, base_dir)
     world_file = log_dir / "world.json"
     write_json(world_file, world)
@@ -143,26 +228,34 @@ def run_scenario(
         procs.append(subprocess.Popen(world_cmd, stdout=out, stderr=subprocess.STDOUT))
         wait_for_world(session, mission, timeout=30.0)
         robots: dict[str, subprocess.Popen[bytes]] = {}
-        for rid in team:
-            cmd = _cavex("robot", "--id", rid, "--scenario", str(scenario_copy), "--mission", mission,
-                         "--connect", endpoint, "--log-dir", str(log_dir))
-            rout = open(log_dir / f"{rid}.out", "wb")
-            p = subprocess.Popen(cmd, stdout=rout, stderr=subprocess.STDOUT)
+        commands: dict[str, list[str]] = {}
+
+        def launch(rid: str) -> None:
+            rout = open(log_dir / f"{rid}.out", "ab")
+            p = subprocess.Popen(commands[rid], stdout=rout, stderr=subprocess.STDOUT)
             procs.append(p)
             robots[rid] = p
+
+        for rid in team:
+            commands[rid] = _cavex("robot", "--id", rid, "--scenario", str(scenario_copy), "--mission", mission,
+                                   "--connect", endpoint, "--log-dir", str(log_dir))
+            (log_dir / f"{rid}.out").write_bytes(b"")
+            launch(rid)
+        supervisor = _Supervisor(scenario, log_dir / "launcher.jsonl", launch)
         deadline = began + scenario.limits.max_wall_seconds + 30
-        last = -1
-        while any(p.poll() is None for p in robots.values()):
+        last = cycles = -1
+        base_log = _LogFollower(log_dir / "base.jsonl")
+        while supervisor.running(robots):
             if time.monotonic() > deadline:
                 raise ExecutiveError(f"mission {scenario.name!r} exceeded {scenario.limits.max_wall_seconds} s")
-            failed = [r for r, p in robots.items() if p.poll() not in (None, 0)]
-            if failed:
+            cycles = max([cycles, 0] + [int(e.get("cycle", 0)) for e in base_log.new() if e.get("kind") == "planned"])
+            supervisor.inject(cycles, robots)
+            if supervisor.failed(robots):
                 break
-            cycles = _cycles_planned(log_dir / "base.jsonl")
             if progress is not None and cycles != last:
                 progress(cycles, f"cycle {cycles}")
                 last = cycles
-            time.sleep(0.2)
+            time.sleep(0.1)
         # a robot that failed takes the mission down: stop the others, keep what they wrote
         for r, p in robots.items():
             if p.poll() is None:

@@ -18,15 +18,15 @@ import re
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from cavex.errors import FieldError, InvalidInput
-from planner.validation import Strict, parse_json, parse_model, read_text
+from planner.validation import ID_PATTERN, Strict, parse_json, parse_model, raise_if, read_text
 from sim.cave import generate_cave
 from sim.radio import RadioFaults
 from sim.world import World, load_world
 
-__all__ = ["PlannerSettings", "Limits", "Scenario", "load_scenario", "resolve_world", "BUILTIN"]
+__all__ = ["PlannerSettings", "Limits", "Crash", "Scenario", "load_scenario", "resolve_world", "BUILTIN"]
 
 BUILTIN = re.compile(r"^cave(\d{1,4})$")
 
@@ -45,6 +45,26 @@ class Limits(Strict):
 
     max_cycles: int = Field(default=60, ge=1)
     max_wall_seconds: float = Field(default=900.0, gt=0)
+    max_restarts: int = Field(default=3, ge=0)
+    """How often ``cavex run`` starts a robot process again that died of a signal (``kill -9``, a crash)."""
+
+
+class Crash(Strict):
+    """A robot process killed with SIGKILL during the mission (fault injection by ``cavex run``).
+
+    It is killed ``after`` seconds after the base station planned cycle
+    ``cycle`` (with ``on``: after the robot's next event of that kind from
+    then on, e.g. ``explored`` to kill it while it explores); with ``restart``
+    the same command starts it again ``down`` seconds later (it resumes from
+    its checkpoint), without it is lost for good.
+    """
+
+    robot: str = Field(pattern=ID_PATTERN)
+    cycle: int = Field(default=1, ge=1)
+    on: Literal["explored", "move_started", "plan_received", "information"] | None = None
+    after: float = Field(default=1.0, ge=0)
+    down: float = Field(default=1.0, ge=0)
+    restart: bool = True
 
 
 class Scenario(Strict):
@@ -62,6 +82,20 @@ class Scenario(Strict):
     faults: RadioFaults | None = None
     limits: Limits = Limits()
     resend_interval: float = Field(default=0.2, gt=0)
+    crashes: list[Crash] = Field(default_factory=list)
+
+    @model_validator(mode="after")
+    def _known_robots(self) -> "Scenario":
+        team = self.team()
+        errors = [
+            FieldError(f"crashes[{i}].robot", f"unknown robot {c.robot!r}; the robots are {', '.join(team)}")
+            for i, c in enumerate(self.crashes)
+            if c.robot not in team
+        ]
+        errors += [FieldError(f"crashes[{i}].robot", "the base station cannot be lost for good")
+                   for i, c in enumerate(self.crashes) if c.robot == "base" and not c.restart]
+        raise_if(errors)
+        return self
 
     def step_seconds(self, world: World) -> float:
         """Wall-clock length of one plan step (one move)."""

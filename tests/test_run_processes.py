@@ -57,7 +57,7 @@ def test_mission_over_zenoh_gives_the_simulator_s_result(tmp_path: Path) -> None
                 assert pa.trajectories == pb.trajectories and pa.communications == pb.communications
         assert a.exploration == b.exploration
     # no process is left behind
-    leftover = subprocess.run(["pgrep", "-f", f"--log-dir {tmp_path}"], capture_output=True, text=True)
+    leftover = subprocess.run(["pgrep", "-f", "--", f"--log-dir {tmp_path}"], capture_output=True, text=True)
     assert leftover.stdout.strip() == ""
 
 
@@ -86,5 +86,5 @@ def test_sigterm_to_the_launcher_leaves_no_process(tmp_path: Path) -> None:
     os.kill(p.pid, signal.SIGTERM)
     p.wait(30)
     time.sleep(1.0)
-    leftover = subprocess.run(["pgrep", "-f", f"--log-dir {logs}"], capture_output=True, text=True)
+    leftover = subprocess.run(["pgrep", "-f", "--", f"--log-dir {logs}"], capture_output=True, text=True)
     assert leftover.stdout.strip() == "", "world or robot processes outlived the launcher"

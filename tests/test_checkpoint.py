@@ -1,0 +1,68 @@
+"""Checkpoint files: atomic, checked on load, the last good one used when the newest is bad."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from cavex.errors import CheckpointError
+from executive.checkpoint import CheckpointFile
+
+
+def _two(tmp_path: Path) -> CheckpointFile:
+    cp = CheckpointFile(tmp_path, "r1", "m1")
+    cp.write({"k": 1, "store": ["a"]})
+    cp.write({"k": 2, "store": ["a", "b"]})
+    return cp
+
+
+def test_the_newest_is_loaded_and_no_temporary_file_is_left(tmp_path: Path) -> None:
+    cp = _two(tmp_path)
+    got = CheckpointFile(tmp_path, "r1", "m1").load()
+    assert got is not None and got.body == {"k": 2, "store": ["a", "b"]} and got.sequence == 2 and got.rejected == ()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r1.ckpt", "r1.ckpt.prev"]
+    assert cp.writes == 2
+
+
+def test_a_changed_byte_fails_the_checksum_and_the_previous_one_is_used(tmp_path: Path) -> None:
+    cp = _two(tmp_path)
+    doc = json.loads(cp.path.read_text())
+    doc["body"]["k"] = 7  # bit rot or tampering: still JSON, no longer what was written
+    cp.path.write_text(json.dumps(doc))
+    got = CheckpointFile(tmp_path, "r1", "m1").load()
+    assert got is not None and got.body["k"] == 1 and got.path.name == "r1.ckpt.prev"
+    assert "r1.ckpt: checksum does not match" in got.rejected[0]
+
+
+def test_a_truncated_checkpoint_is_reported(tmp_path: Path) -> None:
+    cp = _two(tmp_path)
+    cp.path.write_bytes(cp.path.read_bytes()[:40])
+    got = CheckpointFile(tmp_path, "r1", "m1").load()
+    assert got is not None and got.body["k"] == 1 and "truncated or corrupt" in got.rejected[0]
+
+
+def test_no_good_checkpoint_is_an_error_naming_each_file(tmp_path: Path) -> None:
+    cp = _two(tmp_path)
+    cp.path.write_text("")
+    cp.previous.write_bytes(b"\xff\xfe")
+    with pytest.raises(CheckpointError) as info:
+        CheckpointFile(tmp_path, "r1", "m1").load()
+    text = str(info.value)
+    assert "no good checkpoint" in text and "r1.ckpt:" in text and "r1.ckpt.prev:" in text
+
+
+def test_another_robot_s_or_mission_s_checkpoint_is_not_taken(tmp_path: Path) -> None:
+    _two(tmp_path)
+    (tmp_path / "r1.ckpt.prev").unlink()
+    with pytest.raises(CheckpointError, match="is for mission 'm1', not 'm2'"):
+        CheckpointFile(tmp_path, "r1", "m2").load()
+    assert CheckpointFile(tmp_path, "r2", "m1").load() is None  # nothing of its own there
+
+
+def test_an_unwritable_folder_is_a_checkpoint_error(tmp_path: Path) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(CheckpointError, match="cannot write"):
+        CheckpointFile(blocker / "sub", "r1", "m1").write({"k": 1})

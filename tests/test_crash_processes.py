@@ -1,0 +1,87 @@
+"""Robot processes killed with SIGKILL mid-mission resume from their checkpoints (real stack)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from sim.mission import Mission, MissionResult
+from sim.scenario import load_scenario, resolve_world
+
+pytestmark = pytest.mark.slow
+
+CAVEX = Path(sys.executable).with_name("cavex")
+
+
+def _comparable(result: MissionResult) -> dict:
+    data = result.model_dump(mode="json", exclude={"wall_seconds", "planning_seconds_total", "events"})
+    for p in data["plans"]:
+        del p["planning_seconds"]
+    return data
+
+
+def _events(path: Path) -> list[dict]:
+    return [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
+
+
+def _kill_by_hand(log_dir: Path, robot: str, after: str, killed: list[int]) -> None:
+    """What a user does in another terminal: wait for the robot to be under way, then kill -9 it."""
+    log = log_dir / f"{robot}.jsonl"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        if log.exists() and f'"kind": "{after}"' in log.read_text():
+            break
+        time.sleep(0.05)
+    pids = subprocess.run(["pgrep", "-f", "--", f"--id {robot} .*--log-dir {log_dir}"], capture_output=True, text=True).stdout.split()
+    for pid in pids:
+        os.kill(int(pid), signal.SIGKILL)
+        killed.append(int(pid))
+
+
+def test_killed_robots_resume_and_the_mission_ends_as_without_crashes(tmp_path: Path) -> None:
+    scenario = {
+        "format": "cavex-scenario/1", "name": "crashy", "world": "cave20", "seed": 3, "robots": 3,
+        "time_scale": 0.02, "planner": {"time_limit": 30}, "limits": {"max_wall_seconds": 240},
+        "crashes": [
+            {"robot": "base", "cycle": 2, "after": 0.3, "down": 0.5},  # while it plans or sends the plan
+            {"robot": "r1", "cycle": 2, "on": "explored", "after": 0.0, "down": 0.3},  # while it explores
+            {"robot": "r3", "cycle": 3, "on": "move_started", "after": 0.0, "down": 0.2},  # while it drives
+        ],
+    }
+    f = tmp_path / "crashy.json"
+    f.write_text(json.dumps(scenario))
+    log_dir, out = tmp_path / "logs", tmp_path / "result.json"
+    killed: list[int] = []
+    by_hand = threading.Thread(target=_kill_by_hand, args=(log_dir, "r2", "plan_received", killed), daemon=True)
+    by_hand.start()
+    r = subprocess.run([str(CAVEX), "run", str(f), "--json", str(out), "--log-dir", str(log_dir)],
+                       capture_output=True, text=True, timeout=400)
+    by_hand.join(5)
+    assert r.returncode == 0, r.stdout + r.stderr
+    result = MissionResult.model_validate_json(out.read_text())
+    assert result.complete and result.robots_home and result.lost_data == []
+
+    launcher = _events(log_dir / "launcher.jsonl")
+    assert {e["robot"] for e in launcher if e["kind"] == "killed"} == {"base", "r1", "r3"}
+    assert killed and any(e["kind"] == "crashed" and e["robot"] == "r2" for e in launcher), "the launcher restarted r2"
+    for robot in ("base", "r1", "r2", "r3"):
+        restored = [e for e in _events(log_dir / f"{robot}.jsonl") if e["kind"] == "restored"]
+        assert len(restored) == 1 and restored[0]["rejected"] == [], robot
+        assert json.loads((log_dir / f"{robot}.summary.json").read_text())["restarts"] == 1
+    r1 = _events(log_dir / "r1.jsonl")
+    i = next(i for i, e in enumerate(r1) if e["kind"] == "restored")
+    assert any(e["kind"] == "explored" for e in r1[i:]), "r1 went on exploring after its restart"
+
+    # nothing lost, nothing applied twice: the very mission the fault-free simulator runs
+    scn, base_dir = load_scenario(f)
+    assert _comparable(result) == _comparable(Mission.from_scenario(scn, resolve_world(scn, base_dir)).run())
+    leftover = subprocess.run(["pgrep", "-f", "--", f"--log-dir {log_dir}"], capture_output=True, text=True)
+    assert leftover.stdout.strip() == ""
