@@ -165,6 +165,8 @@ class BaseStation:
         """Mission step at which the next cycle starts."""
         self.reason = ""
         """Why the robots were sent home (empty while the mission explores)."""
+        self.lost: dict[str, tuple[int, str]] = {}
+        """Robots gone for good: the cycle in which they were lost, and why."""
         self._stalled = 0
 
     # ------------------------------------------------------------- the map
@@ -254,13 +256,36 @@ class BaseStation:
         )
         return self.homing
 
+    # ------------------------------------------------------------- losses
+    def lose(self, robots: Iterable[str], cycle: int, reason: str) -> None:
+        """Robots gone for good: later cycles are planned without them."""
+        for r in sorted(robots, key=location_order):
+            if r in self.team:
+                self.team.remove(r)
+                self.positions.pop(r, None)
+                self.lost[r] = (cycle, reason)
+
+    def received_from(self, robot: str) -> MapFragment:
+        """Everything the base station got under ``robot``'s label."""
+        from executive.store import union_fragments
+
+        return union_fragments(robot, [f for f in self.fragments if f.robot == robot])
+
     # ------------------------------------------------------------- end of a cycle
-    def absorb(self, cyc: CyclePlan, received: Mapping[str, MapFragment]) -> list[Delivery]:
+    def absorb(
+        self,
+        cyc: CyclePlan,
+        received: Mapping[str, MapFragment],
+        positions: Mapping[str, str] | None = None,
+        length: int | None = None,
+    ) -> list[Delivery]:
         """End of cycle ``cyc``: merge the fragments that came back, note where robots are, move the clock.
 
         ``received`` maps each label the base station holds at the cycle's end
-        to its fragment. Returns the deliveries (fragments with news), in the
-        order they reached the base.
+        to its fragment. A cycle given up after a loss passes where the robots
+        are (``positions``) and how many steps it lasted (``length``); otherwise
+        the plan says both. Returns the deliveries (fragments with news), in
+        the order they reached the base.
         """
         before = self._outlook()
         arrival = self._arrivals(cyc)
@@ -270,13 +295,15 @@ class BaseStation:
             if label == self.robot or not self.news(fragment):
                 continue
             self.fragments.append(fragment)
-            got.append(Delivery(label, cyc.cycle, self.clock + arrival.get(label, cycle_length(cyc))))
+            got.append(Delivery(label, cyc.cycle, self.clock + min(arrival.get(label, cycle_length(cyc)), length or cycle_length(cyc))))
         got.sort(key=lambda d: (d.step, location_order(d.label)))
         self.deliveries += got
         last = cyc.post.plan if cyc.post.plan is not None else cyc.pre.plan
-        if last is not None:
-            self.positions.update({r: path[-1] for r, path in last.trajectories.items()})
-        self.clock += cycle_length(cyc)
+        if positions is not None:
+            self.positions.update({r: at for r, at in positions.items() if r in self.positions})
+        elif last is not None:
+            self.positions.update({r: path[-1] for r, path in last.trajectories.items() if r in self.positions})
+        self.clock += cycle_length(cyc) if length is None else length
         if cyc is not self.homing and not self.reason:
             learned = self._outlook() != before
             self._stalled = 0 if learned else self._stalled + 1
@@ -326,6 +353,8 @@ class BaseStation:
             "clock": self.clock,
             "reason": self.reason,
             "stalled": self._stalled,
+            "team": self.team,
+            "lost": {r: list(v) for r, v in self.lost.items()},
         }
 
     def restore(self, data: Mapping[str, Any]) -> None:
@@ -340,6 +369,8 @@ class BaseStation:
         self.clock = int(data.get("clock", 0))
         self.reason = str(data.get("reason", ""))
         self._stalled = int(data.get("stalled", 0))
+        self.team = list(data.get("team", self.team))
+        self.lost = {r: (int(c), str(why)) for r, (c, why) in data.get("lost", {}).items()}
 
     # ------------------------------------------------------------- the outcome
     @property

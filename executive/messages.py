@@ -144,10 +144,11 @@ class AckMessage(_Envelope):
 
 
 class PositionMessage(_Envelope):
-    """Where the sender stands (at plan step ``step``)."""
+    """Where the sender stands (at plan step ``step``); ``idle``: it has no plan to follow and waits for one."""
 
     kind: Literal["position"] = "position"
     location: str = Field(pattern=ID_PATTERN)
+    idle: bool = False
 
 
 class HeartbeatMessage(_Envelope):
@@ -341,9 +342,9 @@ class MessageFactory:
         """The acknowledgement of ``msg``, addressed to its sender."""
         return self._build(AckMessage, msg.sender, msg.step, acked=msg.ref)
 
-    def position(self, location: str, step: int | None, receiver: str = BROADCAST) -> PositionMessage:
-        """A message telling ``receiver`` (default everyone) where this robot is."""
-        return self._build(PositionMessage, receiver, step, location=location)
+    def position(self, location: str, step: int | None, receiver: str = BROADCAST, idle: bool = False) -> PositionMessage:
+        """A message telling ``receiver`` (default everyone) where this robot is (and whether it waits for a plan)."""
+        return self._build(PositionMessage, receiver, step, location=location, idle=idle)
 
     def heartbeat(self, receiver: str = BROADCAST, step: int | None = None) -> HeartbeatMessage:
         """A message telling ``receiver`` (default everyone) that this robot is alive."""

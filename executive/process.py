@@ -50,6 +50,8 @@ def summary_of(runtime: RobotRuntime, completed: bool, error: str | None = None)
         out["steps"] = station.steps
         out["reason"] = station.reason
         out["stranded"] = station.stranded
+        out["lost"] = {r: {"cycle": c, "reason": why, "delivered": station.received_from(r).model_dump(mode="json")}
+                       for r, (c, why) in station.lost.items()}
         out["planning_seconds"] = station.planning_seconds
         out["cycles"] = [c.model_dump(mode="json", by_alias=True) for c in station.cycles]
     return out
@@ -106,6 +108,8 @@ def run_robot_process(
             time_limit=scenario.planner.time_limit,
             max_cycles=scenario.limits.max_cycles,
             clusters=scenario.planner.clusters,
+            team=tuple(team),
+            lost_after=scenario.limits.lost_after,
         )
         runtime = RobotRuntime(cfg, transport, motion, log_file=log_file)
         if runtime.is_base:

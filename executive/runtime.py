@@ -40,11 +40,11 @@ from typing import Any, Callable, Literal, TextIO
 
 import networkx as nx
 
-from cavex.errors import ExecutiveError, TransportError
+from cavex.errors import CavexError, ExecutiveError, TransportError
 from executive.base_station import BaseStation
 from executive.engine import MISSION_OPERATIONS, RobotEngine
 from executive.exploration import Exploration, Explorer, Sighting, location_order
-from executive.messages import InfoMessage, Message, MessageFactory, PlanMessage
+from executive.messages import InfoMessage, Message, MessageFactory, PlanMessage, PositionMessage
 from executive.motion import Motion
 from executive.protocol import Courier, plan_leaders, plan_positions
 from executive.registry import BpmnError, Pending, Registry
@@ -76,6 +76,14 @@ class RobotConfig:
     max_cycles: int = 50
     clusters: Literal["auto", "off"] | int = "auto"
     poll_seconds: float = 0.005
+    team: tuple[str, ...] = ()
+    """Every robot of the mission, this one included (whom to watch for signs of life)."""
+    lost_after: float = 15.0
+    """Seconds without a sign of life (liveliness, any message) after which a teammate counts as lost."""
+    heartbeat_interval: float = 1.0
+    """Seconds between position reports broadcast over the radio (heartbeats)."""
+    regroup_timeout: float = 120.0
+    """Seconds the base station waits for the survivors to come home after a loss."""
 
 
 class Schedule:
@@ -225,6 +233,22 @@ class RobotRuntime:
         self.restarts = 0
         self.moves = 0
         """Moves this robot made; counted when a move request completes (also one a crash interrupted)."""
+        self.lost: set[str] = set()
+        """Teammates gone for good (no sign of life for ``lost_after`` seconds)."""
+        self.regroup = False
+        """A teammate was lost this cycle: everybody drives home, the base replans without it."""
+        self.regroup_since: float | None = None
+        self.reports: dict[str, tuple[str, int | None, bool, float]] = {}
+        """Teammates' last position reports: location, step, idle (waiting for a plan), when received."""
+        self.last_seen: dict[str, float] = {}
+        self.last_network: Any = None
+        """The map of the last plan this robot held (to find its way home on known locations)."""
+        self.home_location: str | None = None
+        self.home_walk: threading.Thread | None = None
+        self.walk_step = 0
+        self._next_watch = 0.0
+        self._next_heartbeat = 0.0
+        self._born = time.monotonic()
 
     # ----------------------------------------------------------------- logging
     def event(self, kind: str, **fields: Any) -> None:
@@ -242,6 +266,8 @@ class RobotRuntime:
             self.old_couriers.append((self.schedule.start, self.schedule.end, self.courier))
             self.old_couriers = self.old_couriers[-2:]
         self.cycle = cycle
+        self.regroup = False
+        self.regroup_since = None
         self.store = InformationStore(self.robot)
         self.store.add(self.robot, self.own_fragment().model_dump(mode="json"), source=self.robot)
         self.courier = Courier(
@@ -265,6 +291,11 @@ class RobotRuntime:
     def adopt(self, payload: dict[str, Any]) -> None:
         """Take the plan ``m`` of the current cycle (a robot's own copy, or one received)."""
         cyc = CyclePlan.model_validate(payload["plan"])
+        if self.regroup and self.lost <= set(payload.get("lost", [])):
+            self.regroup = False  # planned after the losses we know of: follow it
+            self.regroup_since = None
+        self.last_network = cyc.pre.problem.network
+        self.home_location = next(r.start for r in cyc.pre.problem.robots if r.id == cyc.base_robot)
         self.cycle = cyc.cycle  # a robot the last plans could not reach joins at this cycle
         self.schedule = Schedule(cyc, int(payload["start"]), bool(payload.get("final")))
         self.mission_over = self.schedule.final
@@ -273,6 +304,10 @@ class RobotRuntime:
         """Route a received message to the courier of the cycle its step belongs to."""
         with self.lock:
             self.last_message_at = time.monotonic()
+            self.last_seen[msg.sender] = self.last_message_at
+            if isinstance(msg, PositionMessage):
+                self.reports[msg.sender] = (msg.location, msg.step, msg.idle, self.last_message_at)
+                return
             step = msg.step if msg.step is not None else self.next_start
             for start, end, courier in self.old_couriers:
                 if start <= step <= end:
@@ -365,6 +400,118 @@ class RobotRuntime:
         if self.schedule is not None:
             self.trace.append({"cycle": self.cycle, "k": self.k, "at": self.motion.position()})
 
+    # ----------------------------------------------------------------- lost robots
+    def watch(self) -> None:
+        """Signs of life: liveliness tokens and messages; report where we are; notice teammates gone."""
+        now = time.monotonic()
+        if now < self._next_watch:
+            return
+        self._next_watch = now + 0.25
+        peers = getattr(self.transport, "peers", None)
+        alive = peers() if callable(peers) else set()
+        for r in alive:
+            self.last_seen[r] = now
+        if now >= self._next_heartbeat and self.factory is not None:
+            self._next_heartbeat = now + self.config.heartbeat_interval
+            try:
+                idle = self.schedule is None and not (self.home_walk is not None and self.home_walk.is_alive())
+                self.transport.send(self.factory.position(self.motion.position(), self.global_step(), idle=idle))
+            except CavexError as exc:  # no radio for a moment; the next report will do
+                log.debug("%s: position report not sent: %s", self.robot, exc)
+        gone = {
+            r
+            for r in self.config.team
+            if r != self.robot and r not in self.lost and now - self.last_seen.get(r, self._born) > self.config.lost_after
+        }
+        if gone:
+            self.lose(gone)
+
+    def lose(self, robots: set[str]) -> None:
+        """Teammates gone for good: give up the cycle, drive home on known locations, keep the data."""
+        with self.lock:
+            self.lost |= robots
+            for r in sorted(robots):
+                self.event("lost", teammate=r, cycle=self.cycle, after=self.config.lost_after)
+                log.warning("%s: robot %s is lost (no sign of life for %g s)", self.robot, r, self.config.lost_after)
+            if self.station is not None:
+                self.station.lose(robots, self.cycle, f"no sign of life for {self.config.lost_after:g} s")
+            if not self.regroup:
+                self.regroup = True
+                self.regroup_since = time.monotonic()
+                self.event("regroup", cycle=self.cycle, k=self.k)
+            if self.schedule is None and not self.is_base:
+                self.walk_home()
+
+    def home(self) -> str:
+        """The base location, where every robot started (the base station's, from the last plan held)."""
+        if self.station is not None:
+            return self.station.home
+        return self.home_location if self.home_location is not None else self.motion.position()
+
+    def next_hop_home(self) -> str | None:
+        """The next location on a shortest known way home, or None at home (or with no known way)."""
+        here = self.motion.position()
+        home = self.home()
+        if here == home:
+            return None
+        g = nx.DiGraph()
+        for net in [self.last_network, *self.collected]:
+            if net is None:
+                continue
+            for e in net.mobility_edges:
+                g.add_edges_from(e.arcs())
+        try:
+            return nx.shortest_path(g, here, home)[1]
+        except (nx.NetworkXNoPath, nx.NodeNotFound):
+            return None
+
+    def walk_home(self) -> None:
+        """Drive home while waiting for a plan (the safe behaviour of a robot that lost its team mate)."""
+        if self.home_walk is not None and self.home_walk.is_alive():
+            return
+        self.walk_step = max(self.walk_step, self.next_start)
+
+        def walk() -> None:
+            try:
+                while not self.mission_over and self.schedule is None:
+                    hop = self.next_hop_home()
+                    if hop is None:
+                        return
+                    self.motion.move(hop, self.walk_step)
+                    with self.lock:
+                        self.moves += 1
+                        self.walk_step += 1
+                        self.next_start = max(self.next_start, self.walk_step)
+                    self.event("walked_home", at=hop)
+            except CavexError as exc:  # it stays where it is; the base station replans around it
+                log.error("%s could not drive home: %s", self.robot, exc)
+
+        self.home_walk = threading.Thread(target=walk, name=f"{self.robot}-home", daemon=True)
+        self.home_walk.start()
+
+    def regroup_end(self) -> int:
+        """The last global step of a regrouped cycle: ours, or the latest a survivor reported."""
+        assert self.schedule is not None
+        steps = [self.global_step(), self.schedule.end] + [r[1] for r in self.reports.values() if r[1] is not None]
+        return max(steps)
+
+    def regrouped(self) -> bool:
+        """Base station: whether every survivor reported from home (or the wait timed out)."""
+        assert self.station is not None and self.regroup_since is not None
+        home, since = self.station.home, self.regroup_since
+        missing = []
+        for r in self.station.team:
+            at, _step, idle, when = self.reports.get(r, ("", None, False, 0.0))
+            if not (at == home and idle and when >= since):  # home, done with the cycle, and said so since the loss
+                missing.append(r)
+        if not missing:
+            return True
+        if time.monotonic() - since > self.config.regroup_timeout:
+            self.event("regroup_timeout", missing=missing)
+            self.station.lose(set(missing), self.cycle, f"did not come home within {self.config.regroup_timeout:g} s after a loss")
+            return True
+        return False
+
     def explore_beyond(self, job: _Exploring) -> None:
         """Algorithm 1 beyond the frontier (on the exploration thread); replays ``job``'s log first."""
         sch = self.schedule
@@ -450,6 +597,9 @@ class RobotRuntime:
                 "move": None if mv is None else {"to": mv.to, "origin": mv.origin, "step": mv.step, "done": mv.done},
                 "station": self.station.snapshot() if self.station is not None else None,
                 "restarts": self.restarts,
+                "lost": sorted(self.lost),
+                "regroup": self.regroup,
+                "home_location": self.home_location,
             }
 
     def save(self) -> None:
@@ -476,6 +626,10 @@ class RobotRuntime:
             self.sent = list(data.get("sent", []))
             self.explore_step = int(data.get("explore_step", 0))
             self.moves = int(data.get("moves", 0))
+            self.lost = set(data.get("lost", []))
+            self.regroup = bool(data.get("regroup", False))
+            self.regroup_since = time.monotonic() if self.regroup else None
+            self.home_location = data.get("home_location")
             if self.station is not None and data.get("station") is not None:
                 self.station.restore(data["station"])
             if data.get("store") is not None:
@@ -526,17 +680,26 @@ class RobotRuntime:
         final = self.station.over
         self.event("planned", cycle=self.cycle, final=final, seconds=round(time.perf_counter() - began, 3),
                    explorers=[a.robot for a in cyc.exploration], reason=self.station.reason or None)
-        return {"plan": cyc.model_dump(mode="json", by_alias=True), "start": self.next_start, "final": final}
+        return {"plan": cyc.model_dump(mode="json", by_alias=True), "start": self.next_start, "final": final,
+                "lost": sorted(self.station.lost)}
 
     def absorb(self) -> None:
-        """End of a cycle at the base station: merge the fragments received, note where robots are."""
+        """End of a cycle at the base station: merge the fragments received, note where robots are.
+
+        After a regroup the survivors are home and the cycle lasted as long as
+        it took them to get there.
+        """
         assert self.store is not None and self.schedule is not None and self.station is not None
         received = {}
         for label in sorted(self.store.labels()):
             frag = self.store.fragment(label) if label not in (MASTER, self.robot) else None
-            if frag is not None:
+            if frag is not None and label not in self.lost:
                 received[label] = frag
-        for d in self.station.absorb(self.schedule.cycle, received):
+        options: dict[str, Any] = {}
+        if self.regroup:
+            options = {"positions": {r: self.station.home for r in self.station.team},
+                       "length": self.regroup_end() - self.schedule.start}
+        for d in self.station.absorb(self.schedule.cycle, received, **options):
             self.event("information", label=d.label, locations=len(received[d.label].locations), step=d.step)
 
 
@@ -582,7 +745,7 @@ def wait_for_plan(ctx: RobotRuntime, cycle: int) -> Pending:
 def should_explore(ctx: RobotRuntime, step: int) -> dict[str, Any]:
     """OK (explore) at the step after the robot reached its frontier; EBE otherwise."""
     sch = ctx.schedule
-    a = sch.cycle.explorer(ctx.robot) if sch is not None else None
+    a = sch.cycle.explorer(ctx.robot) if sch is not None and not ctx.regroup else None
     if a is None or a.steps <= 0 or ctx.k != a.start + 1 or ctx.explorer is not None:
         raise BpmnError("NOT_EXPLORING", f"{ctx.robot} follows the plan at step {ctx.k}")
     # out and back within the budget, one move per step from the step at which it stands at the frontier
@@ -609,8 +772,13 @@ def return_to_frontier(ctx: RobotRuntime, step: int) -> Pending:
 
 @OPERATIONS.operation()
 def communicate(ctx: RobotRuntime, step: int) -> Pending:
-    """Communication Action: this step's messages, PreIntCom, ExtCom, PostIntCom, until all are done."""
+    """Communication Action: this step's messages, PreIntCom, ExtCom, PostIntCom, until all are done.
+
+    After a loss (regroup) the cycle's remaining messages are given up.
+    """
     with ctx.lock:
+        if ctx.regroup:
+            return Pending(kind="comm", k=ctx.k)
         sch = ctx.schedule
         assert sch is not None and ctx.courier is not None
         ctx.record_position()
@@ -621,9 +789,18 @@ def communicate(ctx: RobotRuntime, step: int) -> Pending:
 
 @OPERATIONS.operation()
 def transition(ctx: RobotRuntime, step: int) -> dict[str, Any] | Pending:
-    """Transition Action: drive this step's mobility edge (the Action Timer runs beside it)."""
+    """Transition Action: drive this step's mobility edge (the Action Timer runs beside it).
+
+    After a loss (regroup) it drives one step home instead.
+    """
     sch = ctx.schedule
     assert sch is not None
+    if ctx.regroup:
+        hop = None if ctx.is_base else ctx.next_hop_home()
+        if hop is None:
+            return {}
+        ctx.start_move(hop, ctx.motion.position())
+        return Pending(kind="move", to=hop)
     to = sch.move(ctx.robot, ctx.k)
     if to is None:
         return {}
@@ -633,9 +810,23 @@ def transition(ctx: RobotRuntime, step: int) -> dict[str, Any] | Pending:
 
 @OPERATIONS.operation()
 def plan_finished(ctx: RobotRuntime, step: int) -> dict[str, Any]:
-    """OK after the cycle's last step; EBE (go on with the next step) before it."""
+    """OK after the cycle's last step; EBE (go on with the next step) before it.
+
+    After a loss (regroup) a robot is finished once it is home, the base
+    station once every survivor reported from home.
+    """
     sch = ctx.schedule
     assert sch is not None
+    if ctx.regroup:
+        done = ctx.regrouped() if ctx.is_base else ctx.next_hop_home() is None
+        if done:
+            if ctx.is_base:
+                ctx.absorb()
+            with ctx.lock:
+                ctx.next_start = ctx.regroup_end() + 1 if ctx.is_base else max(sch.end, ctx.global_step()) + 1
+            return {"step": ctx.k, "mission_over": False}
+        ctx.k += 1
+        raise BpmnError("PLAN_NOT_FINISHED", f"step {ctx.k}: driving home after a loss", step=ctx.k)
     if ctx.k >= sch.last:
         if ctx.is_base:
             ctx.absorb()
@@ -760,6 +951,7 @@ class RobotHost:
         with rt.lock:
             if self._underway is not None:
                 self._resume()
+            rt.watch()
             changed = bool(self.engine.pump())
             if rt.courier is not None:
                 rt.courier.poll()
@@ -771,7 +963,9 @@ class RobotHost:
                         rt.event("plan_received", cycle=rt.cycle, k=rt.k)
                         changed |= self.engine.complete(task.task_id, {"cycle": rt.cycle, "step": rt.k, "mission_over": rt.mission_over})
                 elif kind == "comm":
-                    if rt.courier is not None and rt.courier.done:
+                    if rt.regroup:
+                        changed |= self.engine.complete(task.task_id, {"step": rt.k})
+                    elif rt.courier is not None and rt.courier.done:
                         if rt.courier.current is not None:
                             for o in rt.courier.current.outgoing:
                                 rt.sent.append({"cycle": rt.cycle, "k": rt.k, "to": o[0], "info": o[1]})

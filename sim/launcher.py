@@ -24,6 +24,7 @@ from typing import Any
 
 from cavex.errors import CavexError, ExecutiveError
 from planner.cycle import CyclePlan
+from planner.network import location_order
 from planner.files import write_json
 from sim.mission import LostData, MissionResult, plan_summaries
 from sim.scenario import Scenario, resolve_world
@@ -35,34 +36,94 @@ def _cavex(*args: str) -> list[str]:
     return [sys.executable, "-m", "cavex", *args]
 
 
+def _lost_report(robot: str, lost: dict[str, Any], known: set[str], log_dir: Path, mission: str) -> LostData:
+    """What only a lost robot held, from its last checkpoint against what reached the base from it."""
+    from executive.checkpoint import CheckpointFile
+    from executive.store import MapFragment, union_fragments
+
+    why = f"robot {robot!r} lost for good in cycle {lost['cycle']} ({lost['reason']})"
+    try:
+        saved = CheckpointFile(log_dir / "checkpoints", robot, mission).load()
+    except CavexError as exc:
+        return LostData(label=robot, reason=f"{why}; what it held is unknown: {exc}")
+    if saved is None:
+        return LostData(label=robot, reason=f"{why}; it left no checkpoint, what it held is unknown")
+    runtime = saved.body["runtime"]
+    exploring = (runtime.get("exploring") or {}).get("sightings", [])  # what it sensed on the walk it never finished
+    held = union_fragments(robot, [MapFragment.model_validate(f) for f in runtime.get("collected", [])]
+                           + [MapFragment.model_validate(s["seen"]) for s in exploring])
+    delivered = MapFragment.model_validate(lost["delivered"])
+    only = sorted(set(held.explored) - set(delivered.explored), key=location_order)
+    if not only:
+        return LostData(label=robot, reason=f"{why}; everything it had explored had reached the base station")
+    later = [x for x in only if x in known]
+    mapped = (f"; the base station mapped {'all' if len(later) == len(only) else len(later)} of them later through other robots"
+              if later else "")
+    return LostData(label=robot, reason=f"{why}; {len(only)} location(s) it had explored never reached the base station "
+                                        f"from it: {', '.join(only)}{mapped}")
+
+
 def mission_result(
-    scenario: Scenario, world_name: str, total: int, base_at: str, summaries: dict[str, dict[str, Any]], wall: float, events: str | None
+    scenario: Scenario,
+    world_name: str,
+    total: int,
+    base_at: str,
+    summaries: dict[str, dict[str, Any]],
+    wall: float,
+    events: str | None,
+    log_dir: Path | None = None,
+    mission: str = "",
 ) -> MissionResult:
-    """The ``cavex-mission/1`` result from every robot's summary file (the base station's decides the numbers)."""
+    """The ``cavex-mission/1`` result from every robot's summary file (the base station's decides the numbers).
+
+    A robot the team lost for good is reported in ``lost_data`` with what only
+    it held (read from its last checkpoint); the mission is complete when the
+    others finished it.
+    """
     base = summaries.get("base", {})
     cycles = [CyclePlan.model_validate(c) for c in base.get("cycles", [])]
-    known = len(base.get("known", []))
-    lost = [LostData(label=r, reason=s.get("error") or "robot did not finish") for r, s in summaries.items() if not s.get("completed")]
+    known_ids = set(base.get("known", []))
+    known = len(known_ids)
+    gone: dict[str, Any] = base.get("lost", {})
+    lost = [_lost_report(r, gone[r], known_ids, log_dir, mission) for r in sorted(gone, key=location_order) if log_dir is not None]
+    survivors = {r: s for r, s in summaries.items() if r not in gone}
+    lost += [LostData(label=r, reason=s.get("error") or "robot did not finish") for r, s in survivors.items() if not s.get("completed")]
     for rid in scenario.team():
-        if rid not in summaries:
+        if rid not in summaries and rid not in gone:
             lost.append(LostData(label=rid, reason="robot process wrote no summary"))
+    moves = {r: int(s.get("moves") or 0) for r, s in summaries.items()}
+    for r in gone:
+        if r not in moves and log_dir is not None:
+            moves[r] = _saved_moves(log_dir, r, mission)
+    alive = [r for r in scenario.team() if r not in gone]
     return MissionResult(
         world=world_name,
         robots=scenario.robots,
         seed=scenario.seed,
         locations_total=total,
         locations_known_at_base=known,
-        complete=known == total and not base.get("frontiers", True) and all(s.get("completed") for s in summaries.values()),
-        robots_home=all(s.get("at") == base_at for r, s in summaries.items() if r != "base") and len(summaries) == len(scenario.team()),
+        complete=known == total and not base.get("frontiers", True) and all(survivors.get(r, {}).get("completed") for r in alive),
+        robots_home=all(survivors.get(r, {}).get("at") == base_at for r in alive if r != "base"),
         steps=int(base.get("steps", 0)),
         cycles=len(cycles),
-        transitions={r: int(s.get("moves") or 0) for r, s in sorted(summaries.items()) if r != "base"},
+        transitions={r: moves.get(r, 0) for r in sorted(scenario.team(), key=location_order) if r != "base"},
         plans=plan_summaries(cycles),
         planning_seconds_total=round(float(base.get("planning_seconds", 0.0)), 3),
         wall_seconds=round(wall, 3),
         lost_data=lost,
         events=events,
     )
+
+
+def _saved_moves(log_dir: Path, robot: str, mission: str) -> int:
+    """The moves a robot that left no summary had made, from its last checkpoint (0 if none is readable)."""
+    from executive.checkpoint import CheckpointFile
+
+    try:
+        saved = CheckpointFile(log_dir / "checkpoints", robot, mission).load()
+    except CavexError:
+        return 0
+    return int(saved.body["runtime"].get("moves", 0)) if saved is not None else 0
 
 
 def _stop(procs: list[subprocess.Popen[bytes]], grace: float = 5.0) -> None:
@@ -81,6 +142,7 @@ def _stop(procs: list[subprocess.Popen[bytes]], grace: float = 5.0) -> None:
         except subprocess.TimeoutExpired:
             p.kill()
             p.wait()
+
 
 
 class _LogFollower:
@@ -275,7 +337,7 @@ def run_scenario(
             summaries[rid] = json.loads(f.read_text())
     result = mission_result(
         scenario, world.name or scenario.world, len(world.network.locations), world.base, summaries,
-        time.monotonic() - began, str(log_dir / "base.jsonl"),
+        time.monotonic() - began, str(log_dir / "base.jsonl"), log_dir, mission,
     )
     if not summaries:
         raise CavexError(f"no robot of mission {scenario.name!r} reported; see the *.out files in {log_dir}")

@@ -47,6 +47,8 @@ class Limits(Strict):
     max_wall_seconds: float = Field(default=900.0, gt=0)
     max_restarts: int = Field(default=3, ge=0)
     """How often ``cavex run`` starts a robot process again that died of a signal (``kill -9``, a crash)."""
+    lost_after: float = Field(default=15.0, gt=0)
+    """Seconds without a sign of life after which the team gives a robot up for lost."""
 
 
 class Crash(Strict):

@@ -1,0 +1,63 @@
+"""A robot lost for good: the others give up the cycle, regroup at the base and finish the mission (real stack)."""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from planner.cycle import CyclePlan
+from sim.mission import MissionResult
+
+pytestmark = pytest.mark.slow
+
+CAVEX = Path(sys.executable).with_name("cavex")
+
+
+def _events(path: Path) -> list[dict]:
+    return [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
+
+
+def test_a_robot_killed_for_good_is_reported_and_the_others_complete_the_mission(tmp_path: Path) -> None:
+    scenario = {
+        "format": "cavex-scenario/1", "name": "lossy-team", "world": "cave20", "seed": 3, "robots": 4,
+        "time_scale": 0.02, "planner": {"time_limit": 30}, "limits": {"max_wall_seconds": 240, "lost_after": 5},
+        "crashes": [{"robot": "r2", "cycle": 2, "on": "explored", "after": 0.0, "restart": False}],
+    }
+    f = tmp_path / "s.json"
+    f.write_text(json.dumps(scenario))
+    logs, out = tmp_path / "logs", tmp_path / "result.json"
+    r = subprocess.run([str(CAVEX), "run", str(f), "--json", str(out), "--log-dir", str(logs)],
+                       capture_output=True, text=True, timeout=400)
+    result = MissionResult.model_validate_json(out.read_text())
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert result.complete and result.robots_home and result.locations_known_at_base == 20
+
+    # exactly one loss is reported: r2's, with the cycle and the locations only it had sensed
+    (lost,) = result.lost_data
+    assert lost.label == "r2" and "lost for good in cycle 2" in lost.reason
+    listed = re.search(r"explored never reached the base station from it: ([0-9, ]+)", lost.reason)
+    assert listed, lost.reason
+    only = set(listed.group(1).replace(" ", "").split(","))
+    r2 = _events(logs / "r2.jsonl")
+    last_plan = max(i for i, e in enumerate(r2) if e["kind"] == "plan_received")
+    walked = {e["at"] for e in r2[last_plan:] if e["kind"] == "explored"}
+    assert only and only <= walked | {a.frontier for a in _cycles(logs)[1].exploration if a.robot == "r2"}
+
+    # everybody noticed, gave up cycle 2, and later plans leave r2 out
+    for robot in ("base", "r1", "r3", "r4"):
+        kinds = [e for e in _events(logs / f"{robot}.jsonl") if e["kind"] in ("lost", "regroup")]
+        assert [e["kind"] for e in kinds][:2] == ["lost", "regroup"] and kinds[0]["teammate"] == "r2", robot
+    later = [c for c in _cycles(logs) if c.cycle > 2]
+    assert later and all("r2" not in {x.id for x in c.pre.problem.robots} for c in later)
+    leftover = subprocess.run(["pgrep", "-f", "--", f"--log-dir {logs}"], capture_output=True, text=True)
+    assert leftover.stdout.strip() == ""
+
+
+def _cycles(logs: Path) -> list[CyclePlan]:
+    summary = json.loads((logs / "base.summary.json").read_text())
+    return [CyclePlan.model_validate(c) for c in summary["cycles"]]
