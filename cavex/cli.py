@@ -295,18 +295,42 @@ def radio_cmd() -> None:
 @app.command("hub")
 @user_errors
 def hub_cmd(
-    port: Optional[int] = typer.Option(None, help="TCP port on 127.0.0.1 (default: a free one)."),
+    port: Optional[int] = typer.Option(None, help="TCP port on 127.0.0.1 (default: a free one, unless --listen is given)."),
+    listen: Optional[list[str]] = typer.Option(
+        None, "--listen", help="Endpoint to listen on, e.g. tcp/10.0.0.1:7447 or tcp/0.0.0.0:7447 (repeatable)."
+    ),
+    zenoh_file: Optional[Path] = typer.Option(None, "--zenoh-config", help="JSON5 Zenoh config to start from."),
 ) -> None:
-    """Run the Zenoh router every cavex process connects to, until Ctrl-C / SIGTERM; prints its endpoint."""
-    from sim.hub import start_router
+    """Run the Zenoh router every cavex process connects to, until Ctrl-C / SIGTERM; prints its endpoints.
 
-    session, endpoint = start_router(port)
+    Without --listen or --zenoh-config it listens on one loopback port (this host only). Across machines, give the
+    address the other hosts reach it at, e.g. --listen tcp/10.0.0.1:7447; --port adds a loopback endpoint beside it.
+    """
+    import threading
+
+    from executive.zenoh_config import local_endpoint
+    from executive.zenoh_transport import install_signal_handlers
+    from sim.hub import open_hub, start_router
+
+    stop = threading.Event()
+    restore = install_signal_handlers(stop.set)  # before the endpoints are printed: whoever reads them may signal at once
     try:
-        print(endpoint, flush=True)
-        _wait_for_signal()
+        if listen or zenoh_file is not None:
+            wanted = [*(listen or []), *([local_endpoint(port)] if port is not None else [])]
+            session, endpoints = open_hub(wanted, zenoh_file)
+        else:
+            session, endpoint = start_router(port)
+            endpoints = [endpoint]
+        try:
+            for endpoint in endpoints:
+                print(endpoint, flush=True)
+            while not stop.wait(0.5):
+                pass
+        finally:
+            session.close()
     finally:
-        session.close()
-    err_console.print(f"hub {endpoint} stopped", highlight=False)
+        restore()
+    err_console.print(f"hub {', '.join(endpoints)} stopped", highlight=False)
 
 
 @app.command()

@@ -9,15 +9,20 @@ on a real robot it would wrap the robot's driver.
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
-from typing import Protocol
+from collections.abc import Callable
+from typing import Any, Protocol, TypeVar
 
-from cavex.errors import ExecutiveError
+from cavex.errors import ExecutiveError, TransportError
 from executive.store import MapFragment
 from planner.network import CommunicationEdge, Location, MobilityEdge, Network
 
 __all__ = ["Motion", "SimulatedMotion", "WorldMotion", "sighting"]
+
+log = logging.getLogger("cavex.motion")
+_T = TypeVar("_T")
 
 
 class Motion(Protocol):
@@ -95,36 +100,67 @@ class SimulatedMotion:
 
 
 class WorldMotion:
-    """A robot of a multi-process mission: moves and senses through the world service over Zenoh."""
+    """A robot of a multi-process mission: moves and senses through the world service over Zenoh.
 
-    def __init__(self, client: "object") -> None:
+    A request the world does not answer (its link or ours is down for a
+    moment) is asked again until ``patience`` seconds have passed; a move is
+    asked again only after checking where the robot is, so it is never driven
+    twice. A refusal (no such edge, a stale step) is not retried.
+    """
+
+    def __init__(self, client: "object", patience: float = 60.0) -> None:
         self.client = client  # sim.world_service.WorldClient
         self.moves = 0
+        self.patience = patience
+
+    def _ask(self, what: Callable[[], _T]) -> _T:
+        deadline = time.monotonic() + self.patience
+        while True:
+            try:
+                return what()
+            except TransportError as exc:
+                if time.monotonic() > deadline:
+                    raise
+                log.warning("no answer from the world (%s); asking again", exc)
+                time.sleep(0.5)
+
+    def _report(self) -> Any:
+        return self._ask(self.client.position)  # type: ignore[attr-defined]
 
     def position(self) -> str:
-        return self.client.position().location  # type: ignore[attr-defined]
+        return self._report().location
 
     def move(self, to: str, step: int | None = None) -> None:
         """Drive to ``to``; already there (a move a restarted robot made before its crash) is a move done."""
-        report = self.client.position()  # type: ignore[attr-defined]
-        if report.moving_to is not None:  # still driving the move it began before a restart
-            self.settle()
-            report = self.client.position()  # type: ignore[attr-defined]
-        if to == report.location:
+        deadline = time.monotonic() + self.patience
+        while True:
+            report = self._report()
+            if report.moving_to is not None:  # still driving a move begun before a restart or a lost answer
+                self.settle()
+                report = self._report()
+            if to == report.location:
+                return
+            try:
+                self.client.move(to, step or 0)  # type: ignore[attr-defined]
+            except TransportError as exc:
+                if time.monotonic() > deadline:
+                    raise
+                log.warning("no answer to a move to %s (%s); checking where we are", to, exc)
+                time.sleep(0.5)
+                continue
+            self.moves += 1
             return
-        self.client.move(to, step or 0)  # type: ignore[attr-defined]
-        self.moves += 1
 
     def settle(self, timeout: float = 60.0) -> None:
         """Wait until a move the world is still driving (begun before a restart) has ended."""
         deadline = time.monotonic() + timeout
-        while self.client.position().moving_to is not None:  # type: ignore[attr-defined]
+        while self._report().moving_to is not None:
             if time.monotonic() > deadline:
                 raise ExecutiveError(f"robot {getattr(self.client, 'robot', '?')!r} is still moving after {timeout:g} s")
             time.sleep(0.02)
 
     def sense(self) -> MapFragment:
-        seen = self.client.sense()  # type: ignore[attr-defined]
+        seen = self._ask(self.client.sense)  # type: ignore[attr-defined]
         here = seen["location"]
         network = Network(
             locations=seen["locations"],

@@ -1,18 +1,25 @@
 """The hub: a plain Zenoh router every cavex process connects to as a client (no zenohd needed).
 
 A Python session opened in ``router`` mode routes between its clients by
-itself; nothing else has to be installed. The hub listens on one loopback
-port only, with multicast scouting off (see :mod:`executive.zenoh_config`).
+itself; nothing else has to be installed. By default the hub listens on one
+loopback port only; across machines it listens on the endpoints it is given
+(``cavex hub --listen tcp/10.0.0.1:7447``). Multicast scouting is off either
+way (see :mod:`executive.zenoh_config`).
 """
 
 from __future__ import annotations
 
+import json
+import re
+from collections.abc import Sequence
+from pathlib import Path
+
 import zenoh
 
-from cavex.errors import TransportError
+from cavex.errors import FieldError, InvalidInput, TransportError
 from executive.zenoh_config import free_port, local_endpoint, open_session, zenoh_config
 
-__all__ = ["start_router"]
+__all__ = ["start_router", "open_hub"]
 
 _ATTEMPTS = 5
 """How many free ports to try when another process takes the chosen one first."""
@@ -45,3 +52,45 @@ def start_router(port: int | None = None) -> tuple[zenoh.Session, str]:
             last = exc
     assert last is not None
     raise last
+
+
+def open_hub(endpoints: Sequence[str], config_file: str | Path | None = None) -> tuple[zenoh.Session, list[str]]:
+    """Open a router session for hosts on a network; returns it and the endpoints it listens on.
+
+    Parameters
+    ----------
+    endpoints
+        ``<protocol>/<address>:<port>`` each, e.g. ``tcp/10.0.0.1:7447`` (one
+        interface) or ``tcp/0.0.0.0:7447`` (every interface of this host).
+    config_file
+        a JSON5 Zenoh config to start from (see :func:`executive.zenoh_config.zenoh_config`);
+        without ``endpoints`` the hub listens where the file says.
+
+    The caller closes the session.
+
+    Raises
+    ------
+    InvalidInput
+        if there is nothing to listen on, an endpoint is malformed or the file is unreadable.
+    TransportError
+        if an endpoint cannot be bound (its port is taken, or the address is not this host's).
+    """
+    bad = [ep for ep in endpoints if not re.fullmatch(r"[a-z0-9]+/\S+:\d+", ep.split("?")[0].split("#")[0])]
+    if bad:
+        raise InvalidInput(
+            "hub",
+            [FieldError("listen", f"{ep!r} is not <protocol>/<address>:<port>, e.g. tcp/10.0.0.1:7447") for ep in bad],
+        )
+    if not endpoints and config_file is None:
+        raise InvalidInput("hub", [FieldError("listen", "no endpoint to listen on")])
+    conf = zenoh_config("router", listen=list(endpoints), config_file=config_file)
+    listening = list(endpoints) or _listen_endpoints(conf)
+    return open_session(conf, f"router on {', '.join(listening)}"), listening
+
+
+def _listen_endpoints(conf: zenoh.Config) -> list[str]:
+    """Where a router config listens: a list, or Zenoh's per-mode form ``{router: [...], peer: [...]}``."""
+    value = json.loads(conf.get_json("listen/endpoints"))
+    if isinstance(value, dict):
+        value = value.get("router", [])
+    return [str(e) for e in value]
