@@ -239,12 +239,16 @@ def world_cmd(
     log_dir: Optional[Path] = typer.Option(None, help="Write the radio's decision log (radio.jsonl) here."),
     robot: Optional[list[str]] = typer.Option(None, "--robot", help="Place this robot at the base now (repeatable)."),
     zenoh_file: Optional[Path] = typer.Option(None, "--zenoh-config", help="JSON5 Zenoh config to start from."),
+    state_dir: Optional[Path] = typer.Option(
+        None, "--state-dir", help="Keep the positions here (default: LOG_DIR); the same command carries on after a crash."
+    ),
 ) -> None:
     """Run the simulated world and its radio medium until Ctrl-C / SIGTERM.
 
     The radio lives inside this process, so positions have one authority and
     each message is judged at the step it was sent.
     """
+    from executive.checkpoint import CheckpointFile
     from executive.zenoh_config import open_session, zenoh_config
     from sim.radio import load_faults
     from sim.world import load_world
@@ -256,11 +260,16 @@ def world_cmd(
         raise CavexError(f"--time-scale must be >= 0, got {time_scale}")
     session = open_session(zenoh_config("client", connect=connect, config_file=zenoh_file), "world session")
     try:
+        folder = state_dir if state_dir is not None else log_dir
+        state = CheckpointFile(folder, "world", mission) if folder is not None else None
         service = WorldService(
-            session, world, mission, time_scale=time_scale, faults=fault_model, log_dir=log_dir, robots=robot or ()
+            session, world, mission, time_scale=time_scale, faults=fault_model, log_dir=log_dir, robots=robot or (),
+            state=state,
         )
         try:
             where = f", radio log {service.log_path}" if service.log_path else ""
+            if service.restored:
+                where += f", carrying on from {state.path}"  # type: ignore[union-attr]
             console.print(
                 f"world {world.name or world_file.name} for mission {mission} on {', '.join(connect)} "
                 f"(move {service.move_seconds:g} s{where}); Ctrl-C to stop",

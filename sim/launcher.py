@@ -170,12 +170,17 @@ class _LogFollower:
         return out
 
 
-class _Supervisor:
-    """Kills robot processes as the scenario's crashes say, and starts crashed ones again.
+WORLD = "world"
+"""The world process's name among the supervised ones (and in a scenario's crashes)."""
 
-    A robot process that dies of a signal (``kill -9`` by the scenario, by a
-    user, or a crash) is started again with the same command, up to
-    ``limits.max_restarts`` times, unless the scenario loses it for good.
+
+class _Supervisor:
+    """Kills processes as the scenario's crashes say, and starts crashed ones again.
+
+    A robot or world process that dies of a signal (``kill -9`` by the
+    scenario, by a user, or a crash) is started again with the same command, up
+    to ``limits.max_restarts`` times, unless the scenario loses it for good. The
+    world carries on from its saved positions; a robot from its checkpoint.
     Every kill and restart goes to ``launcher.jsonl``.
     """
 
@@ -197,7 +202,9 @@ class _Supervisor:
 
     def running(self, robots: dict[str, subprocess.Popen[bytes]]) -> bool:
         """Whether the mission goes on: a robot (not lost for good) runs or is about to start again."""
-        return bool(self.restart_at) or any(p.poll() is None for r, p in robots.items() if r not in self.lost)
+        return bool(set(self.restart_at) - {WORLD}) or any(
+            p.poll() is None for r, p in robots.items() if r not in self.lost and r != WORLD
+        )
 
     def inject(self, cycles: int, robots: dict[str, subprocess.Popen[bytes]]) -> None:
         now = time.monotonic()
@@ -286,11 +293,9 @@ def run_scenario(
             "--time-scale", str(scenario.time_scale), "--log-dir", str(log_dir), *faults_args,
             *[x for r in team for x in ("--robot", r)],
         )
-        out = open(log_dir / "world.out", "wb")
-        procs.append(subprocess.Popen(world_cmd, stdout=out, stderr=subprocess.STDOUT))
-        wait_for_world(session, mission, timeout=30.0)
         robots: dict[str, subprocess.Popen[bytes]] = {}
-        commands: dict[str, list[str]] = {}
+        """Every supervised process: the robots and, under the name ``world``, the world with its radio."""
+        commands: dict[str, list[str]] = {WORLD: world_cmd}
 
         def launch(rid: str) -> None:
             rout = open(log_dir / f"{rid}.out", "ab")
@@ -298,6 +303,9 @@ def run_scenario(
             procs.append(p)
             robots[rid] = p
 
+        (log_dir / "world.out").write_bytes(b"")
+        launch(WORLD)
+        wait_for_world(session, mission, timeout=30.0)
         for rid in team:
             commands[rid] = _cavex("robot", "--id", rid, "--scenario", str(scenario_copy), "--mission", mission,
                                    "--connect", endpoint, "--log-dir", str(log_dir))
@@ -320,7 +328,7 @@ def run_scenario(
             time.sleep(0.1)
         # a robot that failed takes the mission down: stop the others, keep what they wrote
         for r, p in robots.items():
-            if p.poll() is None:
+            if r != WORLD and p.poll() is None:
                 try:
                     p.wait(2.0)
                 except subprocess.TimeoutExpired:

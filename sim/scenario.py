@@ -52,7 +52,9 @@ class Limits(Strict):
 
 
 class Crash(Strict):
-    """A robot process killed with SIGKILL during the mission (fault injection by ``cavex run``).
+    """A robot process (or ``world``: the world with its radio) killed with SIGKILL during the mission.
+
+    Fault injection by ``cavex run``.
 
     It is killed ``after`` seconds after the base station planned cycle
     ``cycle`` (with ``on``: after the robot's next event of that kind from
@@ -90,12 +92,14 @@ class Scenario(Strict):
     def _known_robots(self) -> "Scenario":
         team = self.team()
         errors = [
-            FieldError(f"crashes[{i}].robot", f"unknown robot {c.robot!r}; the robots are {', '.join(team)}")
+            FieldError(f"crashes[{i}].robot", f"unknown robot {c.robot!r}; the robots are {', '.join(team)} (and 'world')")
             for i, c in enumerate(self.crashes)
-            if c.robot not in team
+            if c.robot not in team and c.robot != "world"
         ]
-        errors += [FieldError(f"crashes[{i}].robot", "the base station cannot be lost for good")
-                   for i, c in enumerate(self.crashes) if c.robot == "base" and not c.restart]
+        errors += [FieldError(f"crashes[{i}].robot", f"the {c.robot} cannot be lost for good")
+                   for i, c in enumerate(self.crashes) if c.robot in ("base", "world") and not c.restart]
+        errors += [FieldError(f"crashes[{i}].on", "the world writes no event log to wait for; use cycle and after")
+                   for i, c in enumerate(self.crashes) if c.robot == "world" and c.on is not None]
         raise_if(errors)
         return self
 

@@ -48,6 +48,7 @@ from typing import Any
 import zenoh
 
 from cavex.errors import ExecutiveError, TransportError
+from executive.checkpoint import CheckpointFile
 from executive.zenoh_config import zenoh_message
 from executive.zenoh_transport import MissionKeys
 from planner.validation import ID_PATTERN
@@ -112,6 +113,11 @@ class WorldService:
         also place each robot whose liveliness token appears.
     publish_events
         let the radio publish each decision on ``cavex/<m>/events/radio``.
+    state
+        where the world keeps every robot's position history (written
+        atomically on each change); started again after a crash, it carries on
+        from there. A move under way at the crash counts as done: its arrival
+        is in the history from the moment it began.
     """
 
     def __init__(
@@ -126,6 +132,7 @@ class WorldService:
         robots: Iterable[str] = (),
         join_on_liveliness: bool = True,
         publish_events: bool = False,
+        state: CheckpointFile | None = None,
     ) -> None:
         if time_scale < 0:
             raise ValueError(f"time_scale must be >= 0, got {time_scale}")
@@ -140,6 +147,8 @@ class WorldService:
         self._timers = Timers(f"world-moves-{mission}")
         self._closed = False
         self._declared: list[Any] = []
+        self.state = state
+        self.restored = self._restore()
         for robot in robots:
             self.place(robot)
         self.log_path = Path(log_dir) / RADIO_LOG if log_dir is not None else None
@@ -169,6 +178,24 @@ class WorldService:
             raise
 
     # ---------------------------------------------------------------- state
+    def _restore(self) -> bool:
+        """Take the position history a crashed world left behind; True if there was one."""
+        if self.state is None:
+            return False
+        saved = self.state.load()
+        if saved is None:
+            return False
+        with self.lock:
+            for robot, records in saved.body["history"].items():
+                for step, location in records:
+                    self.history.record(robot, int(step), str(location))
+        return True
+
+    def _save(self) -> None:
+        if self.state is not None:
+            with self.lock:
+                self.state.write({"history": {r: self.history.records(r) for r in self.history.robots()}})
+
     @property
     def move_seconds(self) -> float:
         """Wall seconds one move takes."""
@@ -191,6 +218,7 @@ class WorldService:
             if robot in self.history:
                 return
             self.history.record(robot, step, location)
+            self._save()
             report = self._report(robot)
         self._publish(report)
 
@@ -253,6 +281,7 @@ class WorldService:
                 raise _Refusal(f"no mobility edge from {here!r} to {to!r}")
             self.history.record(robot, step, here)
             self.history.record(robot, step + 1, to)
+            self._save()
             if self.move_seconds <= 0:
                 report = PositionReport(robot=robot, location=to, step=step + 1)
                 self._publish(report)

@@ -1,4 +1,4 @@
-"""Robot processes killed with SIGKILL mid-mission resume from their checkpoints (real stack)."""
+"""Robot and world processes killed with SIGKILL mid-mission resume from their checkpoints (real stack)."""
 
 from __future__ import annotations
 
@@ -54,6 +54,7 @@ def test_killed_robots_resume_and_the_mission_ends_as_without_crashes(tmp_path: 
             {"robot": "base", "cycle": 2, "after": 0.3, "down": 0.5},  # while it plans or sends the plan
             {"robot": "r1", "cycle": 2, "on": "explored", "after": 0.0, "down": 0.3},  # while it explores
             {"robot": "r3", "cycle": 3, "on": "move_started", "after": 0.0, "down": 0.2},  # while it drives
+            {"robot": "world", "cycle": 3, "after": 1.0, "down": 0.5},  # the world and its radio
         ],
     }
     f = tmp_path / "crashy.json"
@@ -70,7 +71,8 @@ def test_killed_robots_resume_and_the_mission_ends_as_without_crashes(tmp_path: 
     assert result.complete and result.robots_home and result.lost_data == []
 
     launcher = _events(log_dir / "launcher.jsonl")
-    assert {e["robot"] for e in launcher if e["kind"] == "killed"} == {"base", "r1", "r3"}
+    assert {e["robot"] for e in launcher if e["kind"] == "killed"} == {"base", "r1", "r3", "world"}
+    assert "carrying on from" in (log_dir / "world.out").read_text(), "the world resumed from its saved positions"
     assert killed and any(e["kind"] == "crashed" and e["robot"] == "r2" for e in launcher), "the launcher restarted r2"
     for robot in ("base", "r1", "r2", "r3"):
         restored = [e for e in _events(log_dir / f"{robot}.jsonl") if e["kind"] == "restored"]
