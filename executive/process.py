@@ -37,7 +37,7 @@ def summary_of(runtime: RobotRuntime, completed: bool, error: str | None = None)
         "at": runtime.motion.position(),
         "trace": runtime.trace,
         "sent": runtime.sent,
-        "resent": runtime.courier.stats().resends if runtime.courier is not None else 0,
+        "resent": runtime.resends(),
         "restarts": runtime.restarts,
         "checkpoints": runtime.checkpoint.writes if runtime.checkpoint is not None else 0,
         "auth": runtime.transport.stats.rejections() if isinstance(runtime.transport, AuthenticatedTransport) else None,

@@ -233,6 +233,8 @@ class RobotRuntime:
         self.restarts = 0
         self.moves = 0
         """Moves this robot made; counted when a move request completes (also one a crash interrupted)."""
+        self.resent_before = 0
+        """Re-sends of couriers no longer kept (and of earlier lives of this process)."""
         self.lost: set[str] = set()
         """Teammates gone for good (no sign of life for ``lost_after`` seconds)."""
         self.regroup = False
@@ -259,11 +261,19 @@ class RobotRuntime:
         self.log_file.flush()
 
     # ----------------------------------------------------------------- cycles
+    def resends(self) -> int:
+        """Messages this robot sent again (no acknowledgement in time), over the whole mission."""
+        with self.lock:
+            couriers = {id(c): c for c in [*(c for _s, _e, c in self.old_couriers), self.courier] if c is not None}
+            return self.resent_before + sum(c.stats().resends for c in couriers.values())
+
     def new_cycle(self, cycle: int, start: int) -> None:
         """Fresh store and courier for ``cycle``, which starts at global step ``start``."""
         if self.courier is not None and self.schedule is not None:
             self.seq = self.courier.factory.next_seq
             self.old_couriers.append((self.schedule.start, self.schedule.end, self.courier))
+            for _s, _e, dropped in self.old_couriers[:-2]:
+                self.resent_before += dropped.stats().resends
             self.old_couriers = self.old_couriers[-2:]
         self.cycle = cycle
         self.regroup = False
@@ -597,6 +607,7 @@ class RobotRuntime:
                 "move": None if mv is None else {"to": mv.to, "origin": mv.origin, "step": mv.step, "done": mv.done},
                 "station": self.station.snapshot() if self.station is not None else None,
                 "restarts": self.restarts,
+                "resent": self.resends(),
                 "lost": sorted(self.lost),
                 "regroup": self.regroup,
                 "home_location": self.home_location,
@@ -626,6 +637,7 @@ class RobotRuntime:
             self.sent = list(data.get("sent", []))
             self.explore_step = int(data.get("explore_step", 0))
             self.moves = int(data.get("moves", 0))
+            self.resent_before = int(data.get("resent", 0))
             self.lost = set(data.get("lost", []))
             self.regroup = bool(data.get("regroup", False))
             self.regroup_since = time.monotonic() if self.regroup else None
