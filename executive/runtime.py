@@ -358,11 +358,15 @@ class RobotRuntime:
             self.explore_step += 1
         else:
             step = self.global_step()
-        job = _Move(to=to, origin=origin, step=step)
+        self.event("move_started", to=to, step=self.global_step())
+        self.drive(_Move(to=to, origin=origin, step=step), lambda: self.motion.move(to, step))
+
+    def drive(self, job: _Move, move: Callable[[], None]) -> None:
+        """Run ``move`` (one move) on a worker thread; it counts once made, and the host loop sees it done."""
 
         def run() -> None:
             try:
-                self.motion.move(to, step)
+                move()
                 with self.lock:
                     self.moves += 1
                     job.done = True
@@ -372,7 +376,6 @@ class RobotRuntime:
 
         job.thread = threading.Thread(target=run, name=f"{self.robot}-move", daemon=True)
         self.move_job = job
-        self.event("move_started", to=to, step=self.global_step())
         job.thread.start()
 
     def move_finished(self) -> bool:
@@ -899,20 +902,10 @@ class RobotHost:
         mv = underway.get("move")
         if mv is not None:
             job = _Move(to=mv["to"], origin=mv["origin"], step=int(mv["step"]), done=bool(mv["done"]))
-            if not job.done:
-                def finish() -> None:
-                    try:
-                        rt.resume_move(job.to, job.origin, job.step)
-                        with rt.lock:
-                            rt.moves += 1
-                            job.done = True
-                    except BaseException as exc:  # reported by the host loop
-                        job.error = exc
-                        job.done = True
-
-                job.thread = threading.Thread(target=finish, name=f"{rt.robot}-move", daemon=True)
-                job.thread.start()
-            rt.move_job = job
+            if job.done:
+                rt.move_job = job
+            else:
+                rt.drive(job, lambda: rt.resume_move(job.to, job.origin, job.step))
         ex = underway.get("exploring")
         if ex is not None and kinds & {"explore", "return"}:
             rt.start_exploring(_Exploring(

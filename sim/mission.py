@@ -281,14 +281,8 @@ class Mission:
         self.world = world
         self.team = robot_ids(robots)
         self.seed = seed
-        self.solver = solver
-        self.time_limit = time_limit
-        self.max_cycles = max_cycles
-        self.exploration_steps = exploration_steps
-        self.clusters = clusters
         self.record = Path(record) if record is not None else None
         self.progress = progress
-        self.planner = planner
         self.sensing = WorldSensing(world)
         self.name = world.name or "world"
         self.station = BaseStation(
