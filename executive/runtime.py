@@ -40,7 +40,7 @@ from typing import Any, Callable, Literal, TextIO
 
 import networkx as nx
 
-from cavex.errors import CavexError, ExecutiveError, TransportError
+from cavex.errors import CavexError, CheckpointError, ExecutiveError, TransportError
 from executive.base_station import BaseStation
 from executive.engine import MISSION_OPERATIONS, RobotEngine
 from executive.exploration import Exploration, Explorer, Sighting, location_order
@@ -872,10 +872,14 @@ class RobotHost:
         saved = checkpoint.load() if checkpoint is not None else None
         self._underway: dict[str, Any] | None = None
         if saved is not None:
-            self.engine = RobotEngine.restore(
-                saved.body["engine"], registry or OPERATIONS, runtime, required=MISSION_OPERATIONS, on_event=on_event
-            )
-            self._underway = runtime.restore(saved.body["runtime"])
+            try:
+                self.engine = RobotEngine.restore(
+                    saved.body["engine"], registry or OPERATIONS, runtime, required=MISSION_OPERATIONS, on_event=on_event
+                )
+                self._underway = runtime.restore(saved.body["runtime"])
+            except (CavexError, KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
+                # its checksum held, so this is a checkpoint another version wrote, or a bug: say so, do not guess
+                raise CheckpointError(str(saved.path), f"cannot resume from it: {type(exc).__name__}: {exc}") from None
             runtime.engine_text = saved.body["engine"]
             runtime.event("restored", file=str(saved.path), sequence=saved.sequence, restarts=runtime.restarts,
                           rejected=list(saved.rejected), cycle=runtime.cycle, k=runtime.k)

@@ -6,6 +6,8 @@ import json
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from cavex.errors import CheckpointError
 from executive.checkpoint import CheckpointFile
@@ -66,3 +68,51 @@ def test_an_unwritable_folder_is_a_checkpoint_error(tmp_path: Path) -> None:
     blocker.write_text("x")
     with pytest.raises(CheckpointError, match="cannot write"):
         CheckpointFile(blocker / "sub", "r1", "m1").write({"k": 1})
+
+
+# ------------------------------------------------------------------ hostile files
+@settings(max_examples=300, deadline=2000, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.binary(max_size=400) | st.text(max_size=400).map(str.encode))
+def test_any_bytes_load_as_a_checkpoint_or_a_checkpoint_error(tmp_path: Path, data: bytes) -> None:
+    cp = CheckpointFile(tmp_path, "r1", "m1")
+    cp.path.write_bytes(data)
+    cp.previous.unlink(missing_ok=True)
+    try:
+        got = cp.load()
+    except CheckpointError as exc:
+        assert str(cp.path) in str(exc) and exc.reason
+    else:
+        assert got is not None and isinstance(got.body, dict)
+
+
+@settings(max_examples=200, deadline=2000, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.data())
+def test_a_mutated_checkpoint_is_caught_by_its_checksum(tmp_path: Path, data: st.DataObject) -> None:
+    cp = CheckpointFile(tmp_path, "r1", "m1")
+    cp.write({"k": 1, "store": {"owner": "r1", "holdings": []}})
+    raw = bytearray(cp.path.read_bytes())
+    body_at = raw.index(b'"body"')
+    i = data.draw(st.integers(body_at + 7, len(raw) - 2))
+    new = data.draw(st.integers(32, 126).filter(lambda b: b != raw[i]))
+    raw[i] = new
+    cp.path.write_bytes(bytes(raw))
+    cp.previous.unlink(missing_ok=True)
+    with pytest.raises(CheckpointError):
+        cp.load()
+
+
+def test_a_checkpoint_with_a_good_checksum_but_foreign_content_is_refused_by_name(tmp_path: Path) -> None:
+    from executive.motion import SimulatedMotion
+    from executive.runtime import RobotConfig, RobotHost, RobotRuntime
+    from executive.transport import InMemoryNetwork
+    from sim.cave import generate_cave
+
+    world = generate_cave(12, seed=3)
+    cp = CheckpointFile(tmp_path, "r1", "m1")
+    cp.write({"engine": "{}", "runtime": {"cycle": "x"}})
+    net = InMemoryNetwork()
+    rt = RobotRuntime(RobotConfig(robot="r1", mission="m1"), net.attach("r1", "m1"),
+                      SimulatedMotion(world.network, "r1", world.base))
+    with pytest.raises(CheckpointError, match="r1.ckpt: cannot resume from it"):
+        RobotHost(rt, checkpoint=cp)
+    net.close()
