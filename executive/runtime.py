@@ -313,11 +313,13 @@ class RobotRuntime:
     def on_message(self, msg: Message) -> None:
         """Route a received message to the courier of the cycle its step belongs to."""
         with self.lock:
-            self.last_message_at = time.monotonic()
-            self.last_seen[msg.sender] = self.last_message_at
+            now = time.monotonic()
+            self.last_seen[msg.sender] = now
             if isinstance(msg, PositionMessage):
-                self.reports[msg.sender] = (msg.location, msg.step, msg.idle, self.last_message_at)
+                self.reports[msg.sender] = (msg.location, msg.step, msg.idle, now)
                 return
+            if isinstance(msg, (PlanMessage, InfoMessage)):
+                self.last_message_at = now  # something a teammate needs acknowledged
             step = msg.step if msg.step is not None else self.next_start
             for start, end, courier in self.old_couriers:
                 if start <= step <= end:
@@ -856,6 +858,9 @@ def plan_finished(ctx: RobotRuntime, step: int) -> dict[str, Any]:
 class RobotHost:
     """Drives one robot's engine on the real diagram: pump, complete pending tasks, handle messages."""
 
+    LINGER_MAX = 30.0
+    """Longest time a robot keeps acknowledging after its mission ended (a teammate needs a few re-sends at most)."""
+
     def __init__(
         self,
         runtime: RobotRuntime,
@@ -942,8 +947,12 @@ class RobotHost:
         """
         rt = self.runtime
         quiet = max(2.0, 8 * rt.config.resend_interval)
+        began = time.monotonic()
         while time.monotonic() - rt.last_message_at < quiet and not self.stop.is_set():
             if deadline is not None and time.monotonic() > deadline:
+                return
+            if time.monotonic() - began > self.LINGER_MAX:  # somebody keeps replaying old messages at us
+                rt.event("linger_cut", seconds=self.LINGER_MAX)
                 return
             with rt.lock:
                 if rt.courier is not None:

@@ -13,6 +13,9 @@ from pathlib import Path
 
 import pytest
 
+from executive.trace import executed_phases
+from planner.check import check_plan
+from planner.cycle import CyclePlan
 from sim.mission import Mission, MissionResult
 from sim.scenario import load_scenario, resolve_world
 
@@ -81,6 +84,16 @@ def test_killed_robots_resume_and_the_mission_ends_as_without_crashes(tmp_path: 
     r1 = _events(log_dir / "r1.jsonl")
     i = next(i for i, e in enumerate(r1) if e["kind"] == "restored")
     assert any(e["kind"] == "explored" for e in r1[i:]), "r1 went on exploring after its restart"
+
+    # every cycle as executed, across the restarts, is valid and is what was planned
+    summaries = {rid: json.loads((log_dir / f"{rid}.summary.json").read_text()) for rid in ("base", "r1", "r2", "r3")}
+    records = [(rid, s["trace"], s["sent"]) for rid, s in sorted(summaries.items())]
+    for cyc in (CyclePlan.model_validate(c) for c in summaries["base"]["cycles"]):
+        for phase, executed in zip((cyc.pre, cyc.post), executed_phases(cyc, records)):
+            if phase.plan is not None:
+                report = check_plan(phase.problem, executed)
+                assert report.valid, (cyc.cycle, report.violations)
+                assert executed.trajectories == phase.plan.trajectories, cyc.cycle
 
     # nothing lost, nothing applied twice: the very mission the fault-free simulator runs
     scn, base_dir = load_scenario(f)
