@@ -23,7 +23,14 @@ free, and a robot lacking ``m`` can first be handed ``m``.
   (a robot lacking ``m`` may not send), and a robot leaves ``v`` only if ``m``
   is at ``v``.  A non-master connectivity sink may also receive a label over a
   communication arc while it still lacks ``m`` (``d``), the one case where
-  robot-level holdings differ from the location's.
+  robot-level holdings differ from the location's.  When every robot is a
+  master, ``m`` is not modelled at all.
+- Chain of custody: per sink and label, one unit of flow from the source to
+  the sink along carries and relays.  The copy's path is chosen so that each
+  robot takes custody once; so it arrives at a location at most once per
+  robot stay there (entries), and riding with the source and with a carrier
+  on the same move share that move's capacity.  These keep the LP relaxation
+  from moving a label by fractions of robots that meet in instalments.
 - Frontier reward with decreasing marginal reward: ``w[f, k]`` = "the k-th
   explorer at f counts", only where ``m`` is when masters are given.
 - Collision rule 7 with "never left its start" indicators.
@@ -50,12 +57,14 @@ import pulp
 from cavex.errors import CavexError, InfeasibleProblem, SolverError
 from planner.plan import Plan, SolverInfo
 from planner.problem import MASTER, Problem
-from planner.reach import Reach, reach
+from planner.reach import Reach, needs_master, reach
 
 __all__ = ["NodeSolution", "PlanningModel", "build_model", "solve", "SOLVERS"]
 
 SOLVERS = ("highs", "cbc")
 _ABS_GAP = 1e-7
+_IPM_FROM = 10_000
+"""Frontier-only models with at least this many variables solve their LPs with HiGHS's interior point method."""
 _HIGHS_BANNER_SILENCED = False
 
 
@@ -93,19 +102,51 @@ def _cbc(**options: Any) -> Any:
 
 
 class _HiGHSWithStart(pulp.HiGHS):  # type: ignore[misc, valid-type]
-    """pulp's HiGHS interface, plus a (partial) starting solution handed over before the run."""
+    """pulp's HiGHS interface, started from a complete solution worked out for given moves.
 
-    def __init__(self, start: dict[pulp.LpVariable, float], **options: Any) -> None:
+    Each start fixes the move variables to a set of trajectories; a separate
+    HiGHS instance solves that (small) problem for the messages, and the
+    complete solution it finds becomes the MIP start of the real run.  The
+    first start that admits a solution is used.
+
+    HiGHS 1.16 mishandles starts in its presolve: given the benchmark's
+    post-exploration starts (partial or complete) it declared worse plans
+    "optimal" (cave30-post-3r-T8: -22.06 where -18.06 is optimal).  So a run
+    with a start runs without presolve; on these models that was faster too.
+    """
+
+    def __init__(self, starts: list[dict[pulp.LpVariable, float]], **options: Any) -> None:
         super().__init__(**options)
-        self._start = start
+        self._starts = [s for s in starts if s]
+        self.start_vector: list[float] | None = None
+        """The complete starting solution, when one of the starts admitted one."""
 
     def callSolver(self, lp: pulp.LpProblem) -> None:
-        if self._start:
-            import numpy as np
+        import highspy
+        import numpy as np
 
-            idx = np.array([v.index for v in self._start], dtype=np.int32)
-            val = np.array(list(self._start.values()), dtype=np.float64)
-            lp.solverModel.setSolution(len(idx), idx, val)
+        h = lp.solverModel
+        began = time.perf_counter()
+        for start in self._starts:
+            aux = highspy.Highs()
+            aux.setOptionValue("output_flag", False)
+            for name in ("mip_rel_gap", "mip_abs_gap", "threads"):  # no time limit: this is the fallback
+                aux.setOptionValue(name, h.getOptionValue(name)[1])
+            aux.passModel(h.getModel())
+            idx = np.array([v.index for v in start], dtype=np.int32)
+            val = np.array(list(start.values()), dtype=np.float64)
+            aux.changeColsBounds(len(idx), idx, val, val)
+            aux.run()
+            solved = aux.getModelStatus() == highspy.HighsModelStatus.kOptimal
+            full = np.array(aux.getSolution().col_value, dtype=np.float64) if solved else None
+            if full is not None:
+                h.setSolution(len(full), np.arange(len(full), dtype=np.int32), full)
+                h.setOptionValue("presolve", "off")
+                h.setOptionValue("mip_allow_restart", False)  # a restart presolves again
+                self.start_vector = full.tolist()
+                break
+        if self.timeLimit is not None:
+            h.setOptionValue("time_limit", max(0.0, float(self.timeLimit) - (time.perf_counter() - began)))
         super().callSolver(lp)
 
 
@@ -195,8 +236,9 @@ class PlanningModel:
     def _build(self) -> None:
         p, T, R = self.problem, self.T, self.reach
         mob = p.network.mobility
-        consistent = p.consistent
+        consistent = needs_master(p)
         masters = set(p.masters)
+        self.labels = [b for b in p.labels if b != MASTER or consistent]
 
         # robot moves ---------------------------------------------------------
         out_arcs: dict[tuple[str, str, int], list[pulp.LpVariable]] = defaultdict(list)
@@ -248,6 +290,7 @@ class PlanningModel:
             return pulp.lpSum(in_arcs[(rid, v, T)])
 
         self._z = z
+        self._arc_users = arc_users
         for rid, loc in p.final_positions.items():
             if rid in self.fixed and loc != self.fixed[rid]:
                 raise InfeasibleProblem(p.name, T, f"robot {rid!r} cannot move but must end at {loc!r}")
@@ -262,11 +305,11 @@ class PlanningModel:
 
         # information -----------------------------------------------------------
         comm = p.network.communication
-        for b in p.labels:
+        for b in self.labels:
             for t in range(T + 1):
                 for v in sorted(R.label_sites[b][t]):
                     self.G[(b, v, t)] = self._var("g")
-        for b in p.labels:
+        for b in self.labels:
             holders = sorted(masters) if b == MASTER else [b]
             for t in range(T + 1):
                 sites = R.label_sites[b][t]
@@ -525,6 +568,8 @@ class PlanningModel:
         out_of: dict[tuple[str, int], list[pulp.LpVariable]] = defaultdict(list)
         into: dict[tuple[str, int], list[pulp.LpVariable]] = defaultdict(list)
         nodes: set[tuple[str, int]] = set()
+        arrivals: dict[str, list[pulp.LpVariable]] = defaultdict(list)  # the copy comes to a location
+        carry_flow: dict[tuple[str, str, int], pulp.LpVariable] = {}
         for (bb, u, w, t), qv in self.q.items():
             if bb != b:
                 continue
@@ -533,6 +578,9 @@ class PlanningModel:
             out_of[(u, t - 1)].append(f)
             into[(w, t)].append(f)
             nodes |= {(u, t - 1), (w, t)}
+            carry_flow[(u, w, t - 1)] = f
+            if u != w:
+                arrivals[w].append(f)
         handed: dict[str, list[pulp.LpVariable]] = defaultdict(list)
         for (bb, u, w, t), yv in self.y.items():
             if bb != b:
@@ -542,6 +590,7 @@ class PlanningModel:
             out_of[(u, t)].append(f)
             into[(w, t)].append(f)
             handed[w].append(f)
+            arrivals[w].append(f)
             nodes |= {(u, t), (w, t)}
         # Holdings only grow, so the copy's path can be shortcut until every robot takes custody
         # at most once: handovers at w are at most the visits to w by robots other than the source.
@@ -573,6 +622,20 @@ class PlanningModel:
                     out_of[(u, t)].append(f)
                     into[(w, t + 1)].append(f)
                     nodes |= {(u, t), (w, t + 1)}
+                    if u != w:
+                        arrivals[w].append(f)
+                    if (u, w, t) in carry_flow:
+                        # riding with the source or with any carrier: one move of the source, one capacity
+                        users = self._arc_users[(u, w, t)]
+                        moving = [a for a in users if a is not None]
+                        fixed_users = len(users) - len(moving)  # static robots waiting there
+                        self._add(f + carry_flow[(u, w, t)] <= pulp.lpSum(moving) + fixed_users)
+        # The copy's path can also be chosen to come to a location at most once per robot entry
+        # (a robot's stay there): two arrivals in one stay are joined by waiting with that robot.
+        arrivals[src.start].append(1)
+        for w, fs in sorted(arrivals.items()):
+            present = [e for (rid, loc), e in sorted(entries.items()) if loc == w]
+            self._add(pulp.lpSum(fs) <= pulp.lpSum(present))
         sink_take: dict[str, Any] = {}
         for v in sorted(self.reach.positions[k][T]):
             if (v, T) in nodes or (v, T) == (src.start, 0):
@@ -638,7 +701,10 @@ class PlanningModel:
         """Solve and return a verified plan.
 
         ``start`` is a valid plan of the same problem (for example a heuristic
-        one); its trajectories are handed to HiGHS as a starting solution.
+        one); HiGHS starts from its trajectories, with the best messages for
+        them.  Without one (and with ``heuristic``), HiGHS starts from the
+        heuristic trajectories, or else from nobody moving; CBC gets no start
+        but falls back on the heuristic plan when it finds nothing in time.
 
         Raises
         ------
@@ -650,15 +716,30 @@ class PlanningModel:
         if solver not in SOLVERS:
             raise SolverError(f"unknown solver {solver!r}; choose one of {', '.join(SOLVERS)}")
         rel = 0.0 if gap is None else gap
-        if start is None and heuristic:
-            start = self.heuristic_plan(solver)
         began = time.perf_counter()
+        engine: Any
         if solver == "highs":
             _silence_highs_banner()
+            candidates: list[dict[str, list[str]] | None] = []
+            if start is not None:
+                candidates.append(start.trajectories)
+            elif heuristic:
+                candidates.append(self.heuristic_trajectories())
+                if self.idle_plan() is not None:
+                    candidates.append({r.id: [r.start] * (self.T + 1) for r in self.problem.robots})
+            starts = [self._start_values(traj) for traj in candidates if traj is not None]
+            options: dict[str, Any] = {}
+            if not self.problem.required_labels and self.num_variables >= _IPM_FROM:
+                # Large frontier-only problems have degenerate root LPs that the interior point
+                # method solves several times faster than simplex (cave100-pre-10r-T16: 10 s
+                # instead of 36 s); data muling needs rounds of cuts, where warm simplex wins.
+                options["mip_lp_solver"] = "ipm"
             engine = _HiGHSWithStart(
-                self._start_values(start), msg=msg, timeLimit=time_limit, gapRel=rel, gapAbs=_ABS_GAP, threads=threads
+                starts, msg=msg, timeLimit=time_limit, gapRel=rel, gapAbs=_ABS_GAP, threads=threads, **options
             )
         else:
+            if start is None and heuristic:
+                start = self.heuristic_plan(solver)
             engine = _cbc(msg=msg, timeLimit=time_limit, gapRel=rel, gapAbs=_ABS_GAP, threads=threads)
         try:
             self.lp.solve(engine)
@@ -668,6 +749,11 @@ class PlanningModel:
         status, mip_gap = self._status(solver)
         if status == "infeasible":
             raise InfeasibleProblem(self.problem.name, self.T)
+        if status == "no_solution" and isinstance(engine, _HiGHSWithStart) and engine.start_vector is not None:
+            # the time ran out before HiGHS took up the start: that start is the plan
+            for v in self.lp.variables():
+                v.varValue = engine.start_vector[v.index]
+            status, mip_gap = "heuristic", None
         if status == "no_solution" and start is not None:
             # the time ran out before the solver found anything better than the plan it was given
             info = SolverInfo(name=solver, status="heuristic", seconds=round(seconds, 4), gap=None)
@@ -699,15 +785,18 @@ class PlanningModel:
             path = trajectories[rid]
             self._add(v == (1 if path[t] == u and path[t + 1] == w else 0))
 
-    def heuristic_plan(self, solver: str = "highs") -> Plan | None:
-        """A quick valid plan to start the solver from: explorers sent greedily to frontiers, or
-        data carried home by mules (messages then chosen with those moves fixed), or else nobody
-        moving at all."""
+    def heuristic_trajectories(self) -> dict[str, list[str]] | None:
+        """Quick trajectories to start from: explorers sent greedily to frontiers, or data carried
+        home by mules (None when neither applies), in the model's symmetry order."""
         from planner.heuristics import frontier_trajectories, mule_trajectories
 
         traj = frontier_trajectories(self.problem) or mule_trajectories(self.problem)
-        if traj is not None:
-            traj = self.canonical(traj)
+        return None if traj is None else self.canonical(traj)
+
+    def heuristic_plan(self, solver: str = "highs") -> Plan | None:
+        """A quick valid plan: the heuristic trajectories with the messages chosen for them by the
+        MILP with those moves fixed, or else nobody moving at all."""
+        traj = self.heuristic_trajectories()
         if traj is not None and self.x:
             fixed = PlanningModel(self.problem, self.T)
             fixed.fix_trajectories(traj)
@@ -734,13 +823,11 @@ class PlanningModel:
         traj = {r.id: [r.start] * (T + 1) for r in p.robots}
         return build_plan(p, traj, [], SolverInfo(name="idle", status="heuristic", seconds=0.0))
 
-    def _start_values(self, start: Plan | None) -> dict[pulp.LpVariable, float]:
-        """Move variables set from a plan's trajectories (HiGHS completes the rest)."""
-        if start is None:
-            return {}
+    def _start_values(self, trajectories: dict[str, list[str]]) -> dict[pulp.LpVariable, float]:
+        """Move variables set from trajectories (the messages are then chosen for them)."""
         values: dict[pulp.LpVariable, float] = {}
         for (rid, u, w, t), v in self.x.items():
-            path = start.trajectories.get(rid)
+            path = trajectories.get(rid)
             values[v] = 1.0 if path is not None and path[t] == u and path[t + 1] == w else 0.0
         return values
 

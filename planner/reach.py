@@ -1,24 +1,41 @@
 """Where robots and information can possibly be: the safe pruning of the time-expanded graph.
 
-Every set here is a superset of what any valid plan can achieve, so restricting
-the integer program to it never cuts off a valid plan:
+Every set here is a superset of what valid plans need, so restricting the
+integer program to it never cuts off an optimal plan:
 
 - a robot is at most t moves from its start at time t, and, with a final
   position, at most T - t moves from it;
 - under information consistency a robot cannot move before ``m`` can reach its
   start (masters moving and relaying, ignoring whether relays are occupied);
-- a label is only where its holder could have carried or relayed it.
+- a label is only with robots that could have got it from its source (carried,
+  or relayed along chains of distinct robots within a step) and that could
+  still bring it to one of its sinks by T (robot by robot, see
+  :func:`_label_states`): a holding that fails this serves no requirement, so
+  some optimal plan is kept (the bound is on optimal plans, not all plans);
+- when every robot is a master, ``m`` needs no tracking at all.
 """
 
 from __future__ import annotations
 
+from collections import defaultdict
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 import networkx as nx
 
 from planner.problem import MASTER, Problem
 
-__all__ = ["Reach", "reach"]
+__all__ = ["Reach", "needs_master", "reach"]
+
+
+def needs_master(problem: Problem) -> bool:
+    """Whether ``m`` must be tracked: information consistency applies and some robot lacks ``m`` at first.
+
+    When every robot is a master, every robot holds ``m`` throughout, so rule 4
+    never binds and frontier rewards need no ``m`` either.
+    """
+    masters = set(problem.masters)
+    return problem.consistent and any(r.id not in masters for r in problem.robots)
 
 
 def _closure(seed: set[str], comm: nx.DiGraph, allowed: set[str] | None = None) -> set[str]:
@@ -112,6 +129,100 @@ def _robot_positions(
     return positions, arrival
 
 
+State = tuple[str, str]
+"""(robot, location)."""
+
+_DISTINCT_ROBOTS_MAX = 10
+"""Relay chains are tracked with the set of robots they used up to this team size (cheap enough)."""
+
+
+def _chain_closure(
+    seeds: set[State], next_locs: Callable[[str], Iterable[str]], at: dict[str, list[str]], distinct: bool
+) -> set[State]:
+    """``seeds`` plus every (robot, location) a relay chain within one step reaches from them.
+
+    ``next_locs(v)`` gives the locations one hop of the chain goes to from ``v``
+    (communication arcs; the same location is always allowed), ``at[v]`` the
+    robots that can stand at ``v`` then.  A chain passes through each robot at
+    most once (rule 3: no cycle), which ``distinct`` tracks with the set of
+    robots used so far; without it this is a plain reachability closure.
+    """
+    if not distinct:
+        out = set(seeds)
+        stack = sorted(seeds)
+        while stack:
+            r, v = stack.pop()
+            for w in (v, *next_locs(v)):
+                for r2 in at.get(w, ()):
+                    if (r2, w) not in out:
+                        out.add((r2, w))
+                        stack.append((r2, w))
+        return out
+    bit = {r: 1 << i for i, r in enumerate(sorted({r for rs in at.values() for r in rs} | {r for r, _ in seeds}))}
+    masks: dict[State, list[int]] = {s: [bit[s[0]]] for s in seeds}
+    layer = [(s, bit[s[0]]) for s in sorted(seeds)]
+    while layer:
+        nxt: list[tuple[State, int]] = []
+        for (r, v), mask in layer:
+            for w in (v, *next_locs(v)):
+                for r2 in at.get(w, ()):
+                    b2 = bit[r2]
+                    if mask & b2:
+                        continue
+                    m2 = mask | b2
+                    known = masks.setdefault((r2, w), [])
+                    if any(k & m2 == k for k in known):
+                        continue  # reached already with a subset of these robots
+                    known.append(m2)
+                    nxt.append(((r2, w), m2))
+        layer = nxt
+    return set(masks)
+
+
+def _label_states(
+    problem: Problem, T: int, b: str, positions: dict[str, list[set[str]]], mob: nx.DiGraph, comm: nx.DiGraph
+) -> list[set[State]]:
+    """(robot, location) pairs per t at which a robot can hold label ``b`` usefully (a superset).
+
+    Forward: the label starts with its source robot and moves only with robots
+    that hold it, or along relay chains of distinct robots within a step.
+    Backward: a holding counts only if the label can still get from there to
+    one of its sinks by T (carried, relayed).  A holding that fails either test
+    in some plan can be dropped from that plan without harming what the
+    requirements see, so the optimum is kept.
+    """
+    robots = [r.id for r in problem.robots]
+    distinct = len(robots) <= _DISTINCT_ROBOTS_MAX
+    at: list[dict[str, list[str]]] = []
+    for t in range(T + 1):
+        here: dict[str, list[str]] = defaultdict(list)
+        for r in robots:
+            for v in sorted(positions[r][t]):
+                here[v].append(r)
+        at.append(dict(here))
+    moves = {v: (v, *mob.successors(v)) for v in mob.nodes}
+    forward: list[set[State]] = []
+    for t in range(T + 1):
+        seeds = {(b, v) for v in positions[b][t]}
+        if t > 0:
+            seeds |= {(r, w) for (r, v) in forward[-1] for w in moves[v] if w in positions[r][t]}
+        forward.append(_chain_closure(seeds, comm.successors, at[t], distinct))
+    sinks = sorted(k for k, labels in problem.required_labels.items() if b in labels)
+    backward: list[set[State]] = [set() for _ in range(T + 1)]
+    for t in range(T, -1, -1):
+        seeds = {(k, v) for k in sinks for v in positions[k][t]}
+        if t < T:
+            later = backward[t + 1]
+            seeds |= {
+                (r, v)
+                for r in robots
+                for v in positions[r][t]
+                if any((r, w) in later for w in moves[v] if w in positions[r][t + 1])
+            }
+        backward[t] = _chain_closure(seeds, comm.predecessors, at[t], distinct)
+    return [forward[t] & backward[t] for t in range(T + 1)]
+
+
 def reach(problem: Problem, horizon: int | None = None) -> Reach:
     """Compute the pruned candidate sets of ``problem`` at ``horizon`` (default: its own)."""
     T = problem.horizon if horizon is None else horizon
@@ -119,7 +230,7 @@ def reach(problem: Problem, horizon: int | None = None) -> Reach:
     net = problem.network
     mob, comm = net.mobility, net.communication
     rev = mob.reverse(copy=False)
-    consistent = problem.consistent
+    consistent = needs_master(problem)
 
     masters_at = {problem.by_id[r].start for r in problem.masters}
     occupiable = _distance_positions(problem, T, mob)
@@ -138,13 +249,12 @@ def reach(problem: Problem, horizon: int | None = None) -> Reach:
     label_sites: dict[str, list[set[str]]] = {}
     for b in problem.labels:
         if b == MASTER:
-            assert m_sites is not None
+            if m_sites is None:
+                continue  # every robot holds m from the start: nothing to track
             sites = m_sites
         else:
-            holder = problem.by_id[b]
-            sites = _spread({holder.start}, T, mob, comm, occupiable)
-            for t in range(T + 1):
-                sites[t] |= positions[b][t]
+            states = _label_states(problem, T, b, positions, mob, comm)
+            sites = [{v for _, v in states[t]} for t in range(T + 1)]
         label_sites[b] = [sites[t] & occupiable[t] for t in range(T + 1)]
     if consistent:
         for b in problem.labels:

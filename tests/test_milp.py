@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from bruteforce import best_plan
 from cavex.errors import InfeasibleProblem
 from planner import Problem, load_problem
 from planner.check import check_plan
@@ -188,6 +189,73 @@ def test_model_is_pruned_by_reach() -> None:
     assert model.reach.m_arrival["far"] == 8
     assert all(model.reach.positions["far"][t] == {"9"} for t in range(9))
     assert model.reach.positions["far"][10] == {"9", "8", "7"}
+
+
+def test_relay_chains_in_the_pruning_pass_each_robot_once() -> None:
+    # r1's data (at 4) could only be at 1 after one step by a chain r1@3 -> r2@2 -> r2@1: r2 twice
+    robots = [
+        {"id": "base", "start": "0", "static": True, "explorer": False},
+        {"id": "r1", "start": "4"},
+        {"id": "r2", "start": "2"},
+    ]
+    p = _chain(7, robots, 2, masters=["base", "r1", "r2"], connectivity=[{"src": ["r1"], "snk": ["base"]}])
+    model = build_model(p)
+    sites = model.reach.label_sites["r1"]
+    assert sites[0] == {"4"}
+    assert sites[1] == {"2", "3"}  # not 4 or 5: from there nothing reaches the base by T
+    assert "1" in sites[2] and "0" in sites[2]
+    plan = model.solve()
+    assert check_plan(p, plan).valid
+    # r1 steps to 3 and hands its data to r2 at 2, which steps to 1 and relays it to the base
+    assert plan.objective == pytest.approx(-2.02)
+    assert plan.trajectories["r1"] == ["4", "3", "3"] and plan.trajectories["r2"] == ["2", "2", "1"]
+
+
+def test_every_robot_a_master_leaves_m_out_of_the_model() -> None:
+    robots = [
+        {"id": "base", "start": "0", "static": True, "explorer": False},
+        {"id": "r1", "start": "3"},
+        {"id": "r2", "start": "5"},
+    ]
+    p = _chain(6, robots, 4, masters=["base", "r1", "r2"], connectivity=[{"src": ["r1", "r2"], "snk": ["base"]}])
+    model = build_model(p)
+    assert model.labels == ["r1", "r2"]
+    assert not any(key[0] == MASTER for key in model.G)
+    plan = model.solve()
+    assert check_plan(p, plan).valid
+    # r2 steps to 4 and relays to r1, which walks to 1 and relays both labels to the base
+    assert plan.objective == pytest.approx(-3.03)
+    assert plan.objective == pytest.approx(best_plan(p).objective)
+
+
+def _post_case(sources: int, horizon: int) -> Problem:
+    from bench.cases import post_exploration_case
+    from sim.cave import generate_cave
+
+    return post_exploration_case(generate_cave(30, seed=0), sources, horizon)
+
+
+def test_lp_relaxation_of_data_muling_is_nearly_tight() -> None:
+    # Without the custody cuts (arrivals per robot stay, one capacity per move) the LP bound of
+    # this case was -7.78 against an optimum of -13.03: fractions of robots met in instalments.
+    import pulp
+
+    p = _post_case(2, 8)
+    relaxed = build_model(p)
+    relaxed.lp.solve(pulp.HiGHS(msg=False, mip=False))
+    bound = pulp.value(relaxed.lp.objective)
+    plan = build_model(p).solve()
+    assert plan.solver.status == "optimal" and check_plan(p, plan).valid
+    assert plan.objective - 1e-6 <= bound <= plan.objective + 0.05
+
+
+def test_highs_start_agrees_with_cbc_on_a_post_exploration_case() -> None:
+    # HiGHS 1.16 given a start with presolve on called -22.06 optimal here; the optimum is -18.06
+    p = _post_case(3, 8)
+    highs, cbc = solve(p, solver="highs"), solve(p, solver="cbc")
+    assert highs.solver.status == "optimal" and cbc.solver.status == "optimal"
+    assert highs.objective == pytest.approx(cbc.objective, abs=1e-6)
+    assert check_plan(p, highs).valid
 
 
 def test_cli_plan_writes_checked_plan(tmp_path: Path, examples: Path) -> None:
