@@ -19,20 +19,11 @@ from planner.cycle import CyclePlan
 from sim.mission import Mission, MissionResult
 from sim.scenario import load_scenario, resolve_world
 
+from mission_logs import comparable, events
+
 pytestmark = pytest.mark.slow
 
 CAVEX = Path(sys.executable).with_name("cavex")
-
-
-def _comparable(result: MissionResult) -> dict:
-    data = result.model_dump(mode="json", exclude={"wall_seconds", "planning_seconds_total", "events"})
-    for p in data["plans"]:
-        del p["planning_seconds"]
-    return data
-
-
-def _events(path: Path) -> list[dict]:
-    return [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
 
 
 def _kill_by_hand(log_dir: Path, robot: str, after: str, killed: list[int]) -> None:
@@ -73,15 +64,15 @@ def test_killed_robots_resume_and_the_mission_ends_as_without_crashes(tmp_path: 
     result = MissionResult.model_validate_json(out.read_text())
     assert result.complete and result.robots_home and result.lost_data == []
 
-    launcher = _events(log_dir / "launcher.jsonl")
+    launcher = events(log_dir / "launcher.jsonl")
     assert {e["robot"] for e in launcher if e["kind"] == "killed"} == {"base", "r1", "r3", "world"}
     assert "carrying on from" in (log_dir / "world.out").read_text(), "the world resumed from its saved positions"
     assert killed and any(e["kind"] == "crashed" and e["robot"] == "r2" for e in launcher), "the launcher restarted r2"
     for robot in ("base", "r1", "r2", "r3"):
-        restored = [e for e in _events(log_dir / f"{robot}.jsonl") if e["kind"] == "restored"]
+        restored = [e for e in events(log_dir / f"{robot}.jsonl") if e["kind"] == "restored"]
         assert len(restored) == 1 and restored[0]["rejected"] == [], robot
         assert json.loads((log_dir / f"{robot}.summary.json").read_text())["restarts"] == 1
-    r1 = _events(log_dir / "r1.jsonl")
+    r1 = events(log_dir / "r1.jsonl")
     i = next(i for i, e in enumerate(r1) if e["kind"] == "restored")
     assert any(e["kind"] == "explored" for e in r1[i:]), "r1 went on exploring after its restart"
 
@@ -97,6 +88,6 @@ def test_killed_robots_resume_and_the_mission_ends_as_without_crashes(tmp_path: 
 
     # nothing lost, nothing applied twice: the very mission the fault-free simulator runs
     scn, base_dir = load_scenario(f)
-    assert _comparable(result) == _comparable(Mission.from_scenario(scn, resolve_world(scn, base_dir)).run())
+    assert comparable(result) == comparable(Mission.from_scenario(scn, resolve_world(scn, base_dir)).run())
     leftover = subprocess.run(["pgrep", "-f", "--", f"--log-dir {log_dir}"], capture_output=True, text=True)
     assert leftover.stdout.strip() == ""

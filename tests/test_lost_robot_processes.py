@@ -13,13 +13,11 @@ import pytest
 from planner.cycle import CyclePlan
 from sim.mission import MissionResult
 
+from mission_logs import events
+
 pytestmark = pytest.mark.slow
 
 CAVEX = Path(sys.executable).with_name("cavex")
-
-
-def _events(path: Path) -> list[dict]:
-    return [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
 
 
 def test_a_robot_killed_for_good_is_reported_and_the_others_complete_the_mission(tmp_path: Path) -> None:
@@ -43,14 +41,14 @@ def test_a_robot_killed_for_good_is_reported_and_the_others_complete_the_mission
     listed = re.search(r"explored never reached the base station from it: ([0-9, ]+)", lost.reason)
     assert listed, lost.reason
     only = set(listed.group(1).replace(" ", "").split(","))
-    r2 = _events(logs / "r2.jsonl")
+    r2 = events(logs / "r2.jsonl")
     last_plan = max(i for i, e in enumerate(r2) if e["kind"] == "plan_received")
     walked = {e["at"] for e in r2[last_plan:] if e["kind"] == "explored"}
     assert only and only <= walked | {a.frontier for a in _cycles(logs)[1].exploration if a.robot == "r2"}
 
     # everybody noticed, gave up cycle 2, and later plans leave r2 out
     for robot in ("base", "r1", "r3", "r4"):
-        kinds = [e for e in _events(logs / f"{robot}.jsonl") if e["kind"] in ("lost", "regroup")]
+        kinds = [e for e in events(logs / f"{robot}.jsonl") if e["kind"] in ("lost", "regroup")]
         assert [e["kind"] for e in kinds][:2] == ["lost", "regroup"] and kinds[0]["teammate"] == "r2", robot
     later = [c for c in _cycles(logs) if c.cycle > 2]
     assert later and all("r2" not in {x.id for x in c.pre.problem.robots} for c in later)

@@ -13,6 +13,8 @@ from planner.cycle import CyclePlan
 from sim.mission import Mission, MissionResult
 from sim.scenario import load_scenario, resolve_world
 
+from mission_logs import comparable
+
 pytestmark = pytest.mark.slow
 
 CAVEX = Path(sys.executable).with_name("cavex")
@@ -29,14 +31,6 @@ def _run(tmp: Path, name: str, **extra) -> tuple[subprocess.CompletedProcess, Mi
     return r, (MissionResult.model_validate_json(out.read_text()) if out.exists() else None)
 
 
-def _comparable(result: MissionResult) -> dict:
-    """A result without what depends on the machine's speed."""
-    data = result.model_dump(mode="json", exclude={"wall_seconds", "planning_seconds_total", "events"})
-    for p in data["plans"]:
-        del p["planning_seconds"]
-    return data
-
-
 def test_mission_over_zenoh_gives_the_simulator_s_result(tmp_path: Path) -> None:
     r, result = _run(tmp_path, "calm")
     assert r.returncode == 0, r.stdout + r.stderr
@@ -46,7 +40,7 @@ def test_mission_over_zenoh_gives_the_simulator_s_result(tmp_path: Path) -> None
     scenario, base_dir = load_scenario(tmp_path / "calm.json")
     mission = Mission.from_scenario(scenario, resolve_world(scenario, base_dir))
     simulated = mission.run()
-    assert _comparable(result) == _comparable(simulated)
+    assert comparable(result) == comparable(simulated)
     summary = json.loads((tmp_path / "calm" / "base.summary.json").read_text())
     ran = [CyclePlan.model_validate(c) for c in summary["cycles"]]
     for a, b in zip(ran, mission.station.cycles, strict=True):
