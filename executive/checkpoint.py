@@ -11,11 +11,14 @@ On disk, ``<dir>/<robot>.ckpt`` is one JSON document::
      "sequence": 412, "sha256": "<hex of the body's canonical JSON>", "body": {...}}
 
 Writing goes to a temporary file in the same folder, which is flushed and
-fsynced, then the current checkpoint becomes ``<robot>.ckpt.prev`` and the
-temporary file is renamed into place, and the folder is fsynced: at every
-moment one complete checkpoint is on disk. Loading checks the format, robot,
-mission and checksum; a corrupt or truncated checkpoint is reported (the
-reason goes to the caller's log) and the previous one is used instead.
+fsynced, then the current checkpoint becomes ``<robot>.ckpt.prev``, the
+temporary file is renamed into place and the folder is fsynced: at every
+moment one complete checkpoint is on disk. Then ``.prev`` is replaced by a
+mirror of the new one, the same way, so that a checkpoint damaged later (a bad
+disk block, a stray write) loses nothing: between the two renames ``.prev`` is
+the one before. Loading checks the format, robot, mission and checksum; a
+corrupt or truncated checkpoint is reported (the reason goes to the caller's
+log) and the last good one is used instead.
 """
 
 from __future__ import annotations
@@ -63,10 +66,10 @@ class CheckpointFile:
     >>> cp.write({"k": 3}); cp.write({"k": 4})
     >>> cp.load().body
     {'k': 4}
-    >>> _ = cp.path.write_text('{"format": "cavex-checkpoint/1", "rob')  # a write cut short
+    >>> _ = cp.path.write_text('{"format": "cavex-checkpoint/1", "rob')  # damaged after it was written
     >>> got = cp.load()
-    >>> got.body, got.rejected[0].endswith("is not JSON (truncated or corrupt)")
-    ({'k': 3}, True)
+    >>> got.body, got.path.name, got.rejected[0].endswith("is not JSON (truncated or corrupt)")
+    ({'k': 4}, 'r1.ckpt.prev', True)
     """
 
     def __init__(self, folder: str | Path, robot: str, mission: str) -> None:
@@ -91,24 +94,35 @@ class CheckpointFile:
                 "sha256": _digest(body),
                 "body": body,
             }
-            tmp = self.folder / f".{self.robot}.ckpt.{os.getpid()}.tmp"
+            text = json.dumps(doc, separators=(",", ":"))
             try:
                 self.folder.mkdir(parents=True, exist_ok=True)
-                with open(tmp, "w", encoding="utf-8") as f:
-                    json.dump(doc, f, separators=(",", ":"))
-                    f.flush()
-                    os.fsync(f.fileno())
+                tmp = self._durable(text)
                 if self.path.exists():
-                    os.replace(self.path, self.previous)
+                    os.replace(self.path, self.previous)  # from here until the mirror, .prev is one write older
                 os.replace(tmp, self.path)
-                fd = os.open(self.folder, os.O_RDONLY)
-                try:
-                    os.fsync(fd)
-                finally:
-                    os.close(fd)
+                self._sync_folder()
+                os.replace(self._durable(text), self.previous)  # the mirror: a damaged .ckpt loses nothing
+                self._sync_folder()
             except OSError as exc:
                 raise CheckpointError(str(self.path), f"cannot write: {exc}") from exc
             self.writes += 1
+
+    def _durable(self, text: str) -> Path:
+        """``text`` in a temporary file of the folder, flushed and fsynced."""
+        tmp = self.folder / f".{self.robot}.ckpt.{os.getpid()}.tmp"
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        return tmp
+
+    def _sync_folder(self) -> None:
+        fd = os.open(self.folder, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
 
     def _read(self, path: Path) -> tuple[dict[str, Any], int]:
         try:

@@ -34,7 +34,7 @@ def test_a_changed_byte_fails_the_checksum_and_the_previous_one_is_used(tmp_path
     doc["body"]["k"] = 7  # bit rot or tampering: still JSON, no longer what was written
     cp.path.write_text(json.dumps(doc))
     got = CheckpointFile(tmp_path, "r1", "m1").load()
-    assert got is not None and got.body["k"] == 1 and got.path.name == "r1.ckpt.prev"
+    assert got is not None and got.body["k"] == 2 and got.path.name == "r1.ckpt.prev"  # the mirror: nothing lost
     assert "r1.ckpt: checksum does not match" in got.rejected[0]
 
 
@@ -42,7 +42,18 @@ def test_a_truncated_checkpoint_is_reported(tmp_path: Path) -> None:
     cp = _two(tmp_path)
     cp.path.write_bytes(cp.path.read_bytes()[:40])
     got = CheckpointFile(tmp_path, "r1", "m1").load()
-    assert got is not None and got.body["k"] == 1 and "truncated or corrupt" in got.rejected[0]
+    assert got is not None and got.body["k"] == 2 and "truncated or corrupt" in got.rejected[0]
+
+
+def test_between_the_two_renames_the_previous_checkpoint_is_there(tmp_path: Path) -> None:
+    cp = CheckpointFile(tmp_path, "r1", "m1")
+    cp.write({"k": 1})
+    older = cp.path.read_bytes()
+    cp.write({"k": 2})
+    cp.previous.write_bytes(older)  # a crash after the new one was renamed in, before its mirror
+    cp.path.write_bytes(b"{")  # and the new one damaged later
+    got = CheckpointFile(tmp_path, "r1", "m1").load()
+    assert got is not None and got.body == {"k": 1}
 
 
 def test_no_good_checkpoint_is_an_error_naming_each_file(tmp_path: Path) -> None:
