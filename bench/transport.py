@@ -24,6 +24,13 @@ throughput
     messages per second one robot gets through the radio to another when
     sending as fast as it can (BLOCK congestion control: nothing dropped).
 
+``--bytecode-cache`` gives the child processes a bytecode cache in the run's
+temporary folder (``PYTHONPYCACHEPREFIX``, compiled once before the first
+team starts), as an installed cavex has its ``.pyc`` files: a shell that sets
+``PYTHONDONTWRITEBYTECODE`` (and a source tree without ``__pycache__``) makes
+every robot compile cavex's sources again at start-up, about 10 % of its
+start-up CPU. By default the environment is left as it is.
+
 Targets (for 20 robots): median < 1 ms and p99 < 5 ms through the radio
 (judged on the pair and the staggered streams), an idle robot < 1 % CPU and
 < 60 MiB RSS, discovery < 2 s from launch. Every process started is
@@ -177,8 +184,10 @@ def _stop(procs: list[subprocess.Popen[bytes]], sig: int, grace: float) -> None:
 class Case:
     """One team size: its world process, its robots, its measurements."""
 
-    def __init__(self, n: int, endpoint: str, world_file: Path, tmp: Path, quick: bool) -> None:
+    def __init__(self, n: int, endpoint: str, world_file: Path, tmp: Path, quick: bool,
+                 env: dict[str, str] | None = None) -> None:
         self.n = n
+        self.env = env
         self.endpoint = endpoint
         self.world_file = world_file
         self.tmp = tmp / f"n{n}"
@@ -194,7 +203,7 @@ class Case:
     def _spawn(self, args: list[str], name: str) -> subprocess.Popen[bytes]:
         log = open(self.tmp / f"{name}.log", "wb")
         try:
-            return subprocess.Popen([sys.executable, *args], cwd=_ROOT, stdout=log, stderr=subprocess.STDOUT)
+            return subprocess.Popen([sys.executable, *args], cwd=_ROOT, stdout=log, stderr=subprocess.STDOUT, env=self.env)
         finally:
             log.close()
 
@@ -332,9 +341,23 @@ class Case:
 _BASELINE = "import time, executive.zenoh_transport, executive.messages; print('up', flush=True); time.sleep(60)"
 
 
-def baseline_memory() -> dict[str, float | None]:
+def child_env(cache: Path | None) -> dict[str, str] | None:
+    """The environment of the processes the bench starts: with a bytecode cache in ``cache``, compiled here once.
+
+    ``None`` (no cache) leaves the environment as it is.
+    """
+    if cache is None:
+        return None
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env["PYTHONPYCACHEPREFIX"] = str(cache)
+    warm = "import bench.transport_robot, cavex.cli, sim.world_service, sim.radio"
+    subprocess.run([sys.executable, "-c", warm], cwd=_ROOT, env=env, check=True)
+    return env
+
+
+def baseline_memory(env: dict[str, str] | None = None) -> dict[str, float | None]:
     """RSS / PSS of a process that only imports what a robot imports, without any Zenoh session."""
-    proc = subprocess.Popen([sys.executable, "-c", _BASELINE], cwd=_ROOT, stdout=subprocess.PIPE)
+    proc = subprocess.Popen([sys.executable, "-c", _BASELINE], cwd=_ROOT, stdout=subprocess.PIPE, env=env)
     try:
         assert proc.stdout is not None
         proc.stdout.readline()
@@ -392,28 +415,32 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--robots", default="5,10,20", help="team sizes, comma-separated")
     p.add_argument("--quick", action="store_true", help="3 s idle window and 1 s streams (default 10 s and 2 s)")
     p.add_argument("--json", type=Path, help="also write the results here")
+    p.add_argument("--bytecode-cache", action="store_true",
+                   help="start the processes with a bytecode cache (even where PYTHONDONTWRITEBYTECODE is set)")
     args = p.parse_args(argv)
     sizes = [int(x) for x in args.robots.split(",")]
     if min(sizes) < 2:
         p.error("every team needs at least 2 robots")
     results: list[dict[str, Any]] = []
-    baseline = baseline_memory()
-    hub, endpoint = start_router()
-    try:
-        with tempfile.TemporaryDirectory(prefix="cavex-bench-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="cavex-bench-") as tmp:
+        env = child_env(Path(tmp) / "pycache" if args.bytecode_cache else None)
+        baseline = baseline_memory(env)
+        hub, endpoint = start_router()
+        try:
             world_file = Path(tmp) / "world.json"
             write_json(world_file, generate_cave(10, seed=0))
             for n in sizes:
                 console.print(f"[bold]{n} robots[/] ...", highlight=False)
-                result = Case(n, endpoint, world_file, Path(tmp), args.quick).run()
+                result = Case(n, endpoint, world_file, Path(tmp), args.quick, env).run()
                 result["targets"] = _check(result)
                 results.append(result)
-    finally:
-        hub.close()
+        finally:
+            hub.close()
     console.print(_table(results))
     console.print(
         f"for scale: a process that only imports the robot's modules (no session) has RSS {baseline['rss_mib']} MiB, "
-        f"PSS {baseline['pss_mib']} MiB",
+        f"PSS {baseline['pss_mib']} MiB; child processes ran "
+        + ("with a bytecode cache" if args.bytecode_cache else "in the environment as it is (see --bytecode-cache)"),
         highlight=False,
     )
     largest = max(results, key=lambda r: r["robots"])
@@ -429,6 +456,7 @@ def main(argv: list[str] | None = None) -> int:
             "machine": {"python": platform.python_version(), "cpus": os.cpu_count(), "platform": platform.platform()},
             "zenoh": version("eclipse-zenoh"),
             "quick": args.quick,
+            "bytecode_cache": args.bytecode_cache,
             "targets": TARGETS,
             "baseline_imports_only": baseline,
             "load_average_at_end": os.getloadavg(),

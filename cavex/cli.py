@@ -7,18 +7,24 @@ class; they never show a traceback.
 
 from __future__ import annotations
 
-import functools
-import json
 import sys
-from enum import Enum
-from pathlib import Path
-from typing import Any, Callable, Optional
 
-import typer
-from rich.console import Console
-from rich.markup import escape
+from cavex.robot_command import run_fast
 
-from cavex.errors import CavexError
+if __name__ == "cavex.cli" and (_status := run_fast()) is not None:
+    sys.exit(_status)  # the `cavex` script ran a plain `cavex robot ...` without importing typer and rich
+
+import functools  # noqa: E402
+import json  # noqa: E402
+from enum import Enum  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any, Callable, Optional  # noqa: E402
+
+import typer  # noqa: E402
+from rich.console import Console  # noqa: E402
+from rich.markup import escape  # noqa: E402
+
+from cavex.errors import CavexError  # noqa: E402
 
 __all__ = ["app", "main"]
 

@@ -31,43 +31,53 @@ executive.team, executive.trace, executive.process
     a team in one process (tests), executed traces as plans, one robot as an OS process.
 
 The communication layer's public names are re-exported below, one block per
-module; a new module adds its import block and extends ``__all__`` the same way.
+module, and imported on first use (PEP 562): ``import executive.messages``
+then costs only that module, not the protocol, the store and the planner
+models behind them, so a robot process starts faster and smaller. A new
+module adds its names to the ``TYPE_CHECKING`` imports, to ``__all__`` and to
+``_EXPORTS`` the same way.
 """
 
-from executive.messages import (
-    BROADCAST,
-    MESSAGE_FORMAT,
-    AckMessage,
-    HeartbeatMessage,
-    InfoMessage,
-    Message,
-    MessageFactory,
-    MessageRef,
-    PlanMessage,
-    PositionMessage,
-    decode,
-    encode,
-)
-from executive.protocol import (
-    PHASES,
-    Courier,
-    ExchangeStats,
-    Ledger,
-    Phase,
-    StepExchange,
-    leaders,
-    phase_of,
-    plan_leaders,
-    plan_positions,
-)
-from executive.store import InformationStore, MapFragment, MergedMap, NotHeld, merge_fragments
-from executive.transport import (
-    Faults,
-    InMemoryNetwork,
-    InMemoryTransport,
-    Transport,
-    VirtualClock,
-)
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from executive.messages import (
+        BROADCAST,
+        MESSAGE_FORMAT,
+        AckMessage,
+        HeartbeatMessage,
+        InfoMessage,
+        Message,
+        MessageFactory,
+        MessageRef,
+        PlanMessage,
+        PositionMessage,
+        decode,
+        encode,
+    )
+    from executive.protocol import (
+        PHASES,
+        Courier,
+        ExchangeStats,
+        Ledger,
+        Phase,
+        StepExchange,
+        leaders,
+        phase_of,
+        plan_leaders,
+        plan_positions,
+    )
+    from executive.store import InformationStore, MapFragment, MergedMap, NotHeld, merge_fragments
+    from executive.transport import (
+        Faults,
+        InMemoryNetwork,
+        InMemoryTransport,
+        Transport,
+        VirtualClock,
+    )
 
 __all__: list[str] = []
 
@@ -106,3 +116,33 @@ __all__ += [
     "plan_leaders",
     "plan_positions",
 ]
+
+_EXPORTS: dict[str, str] = {
+    **dict.fromkeys(
+        ["BROADCAST", "MESSAGE_FORMAT", "AckMessage", "HeartbeatMessage", "InfoMessage", "Message", "MessageFactory",
+         "MessageRef", "PlanMessage", "PositionMessage", "decode", "encode"],
+        "executive.messages",
+    ),
+    **dict.fromkeys(["Faults", "InMemoryNetwork", "InMemoryTransport", "Transport", "VirtualClock"], "executive.transport"),
+    **dict.fromkeys(["InformationStore", "MapFragment", "MergedMap", "NotHeld", "merge_fragments"], "executive.store"),
+    **dict.fromkeys(
+        ["PHASES", "Courier", "ExchangeStats", "Ledger", "Phase", "StepExchange", "leaders", "phase_of", "plan_leaders",
+         "plan_positions"],
+        "executive.protocol",
+    ),
+}
+"""Each public name and the module that defines it (``tests/test_lazy_imports.py`` keeps it equal to ``__all__``)."""
+
+
+def __getattr__(name: str) -> Any:
+    """Import a public name's module on first use; unknown names (and submodules) raise AttributeError."""
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -38,7 +38,6 @@ from typing import Annotated, Any, Literal, TypeAlias, TypeVar
 from pydantic import BaseModel, ConfigDict, Field, JsonValue, ValidationError, field_validator
 
 from cavex.errors import DecodeError, TransportError
-from planner.problem import MASTER
 from planner.validation import ID_PATTERN, field_errors
 
 __all__ = [
@@ -69,6 +68,13 @@ BROADCAST = "*"
 """The ``receiver`` of a message meant for every robot in range."""
 
 RECEIVER_PATTERN = r"^(\*|[A-Za-z0-9_.:-]{1,64})$"
+
+MASTER = "m"
+"""The label of the plan, the same as :data:`planner.problem.MASTER` (a test keeps them equal).
+
+Spelled out here rather than imported: ``planner.problem`` pulls in networkx
+and every planner model, which a robot's wire format does not need.
+"""
 
 _M = TypeVar("_M", bound="_Envelope")
 
@@ -173,6 +179,13 @@ MESSAGE_KINDS: dict[str, type[_Envelope]] = {
 """Model of each ``kind``."""
 
 
+_CANONICAL = json.JSONEncoder(separators=(",", ":"), sort_keys=True, allow_nan=False)
+"""What :func:`encode` writes with: ``json.dumps`` with these options, built once (it builds one per call)."""
+
+_STRICT = json.JSONEncoder(allow_nan=False)
+"""What :func:`json_value` checks a payload with (``json.dumps(value, allow_nan=False)``)."""
+
+
 def encode(msg: _Envelope) -> bytes:
     """The message as compact UTF-8 JSON with sorted keys.
 
@@ -182,7 +195,7 @@ def encode(msg: _Envelope) -> bytes:
         if a payload holds something JSON cannot carry (NaN, infinity).
     """
     try:
-        text = json.dumps(msg.model_dump(mode="json"), separators=(",", ":"), sort_keys=True, allow_nan=False)
+        text = _CANONICAL.encode(msg.model_dump(mode="json"))
     except ValueError as exc:
         raise TransportError(f"cannot encode {msg.kind} message {msg.sender}#{msg.seq}: {exc}") from None
     return text.encode("utf-8")
@@ -199,7 +212,7 @@ def json_value(value: Any) -> Any:
     if isinstance(value, BaseModel):
         value = value.model_dump(mode="json", by_alias=True, exclude_none=True)
     try:
-        return json.loads(json.dumps(value, allow_nan=False))
+        return json.loads(_STRICT.encode(value))
     except (TypeError, ValueError, RecursionError) as exc:
         raise TransportError(f"payload is not JSON data: {exc}") from None
 
@@ -218,6 +231,17 @@ def _finite_float(text: str) -> float:
     if math.isinf(value):
         raise ValueError(f"number {_short(text, 30)} is out of range")
     return value
+
+
+_DECODER = json.JSONDecoder(parse_constant=_reject_constant, parse_float=_finite_float)
+"""What :func:`decode` parses with: ``json.loads`` with these options, built once (it builds one per call)."""
+
+
+def _parse(text: str) -> Any:
+    """``json.loads(text, parse_constant=..., parse_float=...)`` on the decoder built once."""
+    if text.startswith("\ufeff"):
+        raise json.JSONDecodeError("Unexpected UTF-8 BOM (decode using utf-8-sig)", text, 0)
+    return _DECODER.decode(text)
 
 
 def _fail(reason: str) -> DecodeError:
@@ -244,7 +268,7 @@ def decode(data: bytes) -> Message:
     if len(data) > MAX_MESSAGE_BYTES:
         raise _fail(f"{len(data)} bytes is more than the limit of {MAX_MESSAGE_BYTES}")
     try:
-        obj = json.loads(bytes(data).decode("utf-8"), parse_constant=_reject_constant, parse_float=_finite_float)
+        obj = _parse(bytes(data).decode("utf-8"))
     except UnicodeDecodeError as exc:
         raise _fail(f"not UTF-8 text (byte {exc.start})") from None
     except json.JSONDecodeError as exc:

@@ -30,10 +30,13 @@ key expression                        written by -> read by        payload
 The world places a robot at the base when its ``alive`` token appears.
 
 Zenoh runs subscriber callbacks on its own threads. :class:`ZenohTransport`'s
-callback only copies the received bytes into a thread-safe queue; they are
-decoded (and counted in ``stats.decode_errors`` when they do not decode) on the
-thread that calls :meth:`ZenohTransport.recv`, or on the transport's own
-dispatcher thread once a callback is set with :meth:`ZenohTransport.on_receive`.
+receive callback runs on Zenoh's network thread itself (``indirect=False``:
+no Python thread in between, one thread hand-over less per message) and only
+copies the received bytes into a thread-safe queue, so it never holds that
+thread up. The bytes are decoded (and counted in ``stats.decode_errors`` when
+they do not decode) on the thread that calls :meth:`ZenohTransport.recv`, or
+on the transport's own dispatcher thread once a callback is set with
+:meth:`ZenohTransport.on_receive`.
 
 A process that exits with an open Zenoh session whose subscribers have Python
 callbacks hangs for ever, so always close: use the transport as a context
@@ -51,6 +54,7 @@ import threading
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from functools import cached_property
 from types import FrameType
 
 import zenoh
@@ -93,10 +97,14 @@ class MissionKeys:
         if not isinstance(self.mission, str) or not _ID.match(self.mission):
             raise InvalidInput("mission", [FieldError("mission", f"bad id {self.mission!r} (must match {ID_PATTERN})")])
 
-    @property
+    @cached_property
     def root(self) -> str:
         """``cavex/<mission>``."""
         return f"{PREFIX}/{self.mission}"
+
+    @cached_property
+    def _tx_head(self) -> str:
+        return f"{self.root}/tx/"
 
     def tx(self, sender: str, receiver: str) -> str:
         """Where ``sender`` publishes a message for ``receiver`` (``"*"``: broadcast)."""
@@ -129,7 +137,7 @@ class MissionKeys:
 
     def parse_tx(self, key: str) -> tuple[str, str] | None:
         """``(sender, receiver)`` of a tx key (receiver ``"*"`` for a broadcast); ``None`` if it is not one."""
-        head = f"{self.root}/tx/"
+        head = self._tx_head
         if not key.startswith(head):
             return None
         parts = key[len(head) :].split("/")
@@ -219,7 +227,9 @@ class ZenohTransport(Transport):
         self.session, opened = _session_from(session_or_config, robot_id)
         self._owns_session = opened if close_session is None else close_session
         try:
-            self._sub = self.session.declare_subscriber(self.keys.rx(robot_id), self._on_sample)
+            self._sub = self.session.declare_subscriber(
+                self.keys.rx(robot_id), zenoh.handlers.Callback(self._on_sample, indirect=False)
+            )  # see the module docstring: the callback only queues the bytes
             if liveliness:
                 live = self.session.liveliness()
                 self._alive_sub = live.declare_subscriber(self.keys.alive("*"), self._on_alive, history=True)
@@ -233,7 +243,7 @@ class ZenohTransport(Transport):
 
     # ------------------------------------------------------ Zenoh threads
     def _on_sample(self, sample: zenoh.Sample) -> None:
-        """Zenoh's thread: only copy the bytes; decoding happens on the receiving side."""
+        """Zenoh's network thread: only copy the bytes; decoding happens on the receiving side."""
         if self._closed or sample.kind != zenoh.SampleKind.PUT:
             return
         self._raw.put(sample.payload.to_bytes())
@@ -249,6 +259,9 @@ class ZenohTransport(Transport):
 
     # ------------------------------------------------------------- sending
     def _publisher(self, receiver: str) -> zenoh.Publisher:
+        pub = self._publishers.get(receiver)  # declared once per receiver: no lock once it is there
+        if pub is not None:
+            return pub
         with self._pub_lock:
             pub = self._publishers.get(receiver)
             if pub is None:

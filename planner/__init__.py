@@ -10,12 +10,32 @@ check_plan
     the independent checker of spec section 3 (never calls the solver).
 solve
     the information-consistent MILP (pulp with HiGHS or CBC).
+
+The names below are imported on first use (PEP 562), so that importing one
+light submodule (``planner.validation``, say) does not pull in networkx and
+every model: a robot process starts faster and smaller.
 """
 
-from planner.files import dump_model, load_plan, load_problem, write_json
-from planner.network import CommunicationEdge, Location, MobilityEdge, Network
-from planner.plan import Communication, Cost, Plan, SolverInfo
-from planner.problem import MASTER, Collision, Connectivity, Frontier, Problem, Robot, frontier_reward
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from planner.files import dump_model, load_plan, load_problem, write_json
+    from planner.network import CommunicationEdge, Location, MobilityEdge, Network
+    from planner.plan import Communication, Cost, Plan, SolverInfo
+    from planner.problem import MASTER, Collision, Connectivity, Frontier, Problem, Robot, frontier_reward
+
+_EXPORTS: dict[str, str] = {
+    **dict.fromkeys(["dump_model", "load_plan", "load_problem", "write_json"], "planner.files"),
+    **dict.fromkeys(["CommunicationEdge", "Location", "MobilityEdge", "Network"], "planner.network"),
+    **dict.fromkeys(["Communication", "Cost", "Plan", "SolverInfo"], "planner.plan"),
+    **dict.fromkeys(
+        ["MASTER", "Collision", "Connectivity", "Frontier", "Problem", "Robot", "frontier_reward"], "planner.problem"
+    ),
+}
+"""Each public name and the submodule that defines it."""
 
 __all__ = [
     "MASTER",
@@ -38,3 +58,17 @@ __all__ = [
     "load_problem",
     "write_json",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    """Import a public name's submodule on first use; unknown names (and submodules) raise AttributeError."""
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -64,8 +64,6 @@ from pydantic import Field, model_validator
 
 from cavex.errors import CavexError, FieldError, InvalidInput, SolverError
 from planner.check import check_plan, holdings
-from planner.heuristics import mule_trajectories
-from planner.milp import build_model
 from planner.network import Network
 from planner.plan import Plan
 from planner.problem import MASTER, Collision, Connectivity, Frontier, Problem, Robot, team_errors
@@ -397,6 +395,9 @@ def _solve(
     handed to the solver as its first incumbent and returned when the solver
     fails or does worse.
     """
+    from planner.heuristics import mule_trajectories
+    from planner.milp import build_model  # the solver stack only where plans are made (robots never load it)
+
     tally = tally if tally is not None else _Tally()
     began = time.perf_counter()
     if start is None and home is not None:

@@ -10,9 +10,38 @@ tunnel_frontiers
     a world's branch tips, the natural frontiers of a problem on it.
 cave_depth
     how far the deepest location lies from the base along the tunnels, in metres.
+
+The names are imported on first use (PEP 562): a process that needs only
+``sim.world_service`` or ``sim.radio`` does not load the cave generator.
 """
 
-from sim.cave import cave_depth, generate_cave, tunnel_frontiers
-from sim.world import World, load_world
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from sim.cave import cave_depth, generate_cave, tunnel_frontiers
+    from sim.world import World, load_world
+
+_EXPORTS: dict[str, str] = {
+    **dict.fromkeys(["cave_depth", "generate_cave", "tunnel_frontiers"], "sim.cave"),
+    **dict.fromkeys(["World", "load_world"], "sim.world"),
+}
+"""Each public name and the submodule that defines it."""
 
 __all__ = ["World", "load_world", "generate_cave", "tunnel_frontiers", "cave_depth"]
+
+
+def __getattr__(name: str) -> Any:
+    """Import a public name's submodule on first use; unknown names (and submodules) raise AttributeError."""
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -205,6 +205,10 @@ def in_range(network: Network, sender_at: str, receiver_at: str) -> bool:
     return sender_at == receiver_at or network.communication.has_edge(sender_at, receiver_at)
 
 
+_COMPACT = json.JSONEncoder(separators=(",", ":"))
+"""``json.dumps(..., separators=(",", ":"))``, built once (``json.dumps`` with options builds one per call)."""
+
+
 @dataclass
 class Decision:
     """What the radio did with one copy of one message (one line of its log)."""
@@ -225,12 +229,12 @@ class Decision:
 
     def to_json(self) -> str:
         """The decision as one compact JSON line (without the newline)."""
-        return json.dumps({k: v for k, v in vars(self).items() if v is not None and v != ""}, separators=(",", ":"))
+        return _COMPACT.encode({k: v for k, v in vars(self).items() if v is not None and v != ""})
 
 
 @dataclass
 class RadioStats:
-    """Counters of the radio medium."""
+    """Counters of the radio medium (``received`` counts a message once all its decisions are logged)."""
 
     received: int = 0
     forwarded: int = 0
@@ -312,7 +316,9 @@ class Radio:
         self.recent: deque[Decision] = deque(maxlen=keep)
         self._rng = random.Random(self.faults.seed)
         self._link_cache: dict[tuple[str, str], LinkFaults] = {}
+        self._rx_pubs: dict[str, zenoh.Publisher] = {}
         self._lock = threading.Lock()
+        self._log_lock = threading.Lock()
         self._timers = Timers(f"radio-delays-{mission}", clock)
         self._closed = False
         self._log: IO[str] | None = None
@@ -326,7 +332,11 @@ class Radio:
         try:
             if follow_positions if follow_positions is not None else positions is None:
                 self._pos_sub = session.declare_subscriber(self.keys.pos("*"), self._on_position)
-            self._tx_sub = session.declare_subscriber(self.keys.tx_all, self._on_tx)
+            # On Zenoh's own network thread (not a Python thread of its own): one thread hand-over less
+            # per message; the judging is short and never waits for anything but the locks.
+            self._tx_sub = session.declare_subscriber(
+                self.keys.tx_all, zenoh.handlers.Callback(self._on_tx, indirect=False)
+            )
         except BaseException:
             self.close()
             raise
@@ -353,24 +363,22 @@ class Radio:
         now = self.clock()
         seconds = now - self._t0
         decisions: list[Decision] = []
-        with self._lock:
-            self.stats.received += 1
         parsed = self.keys.parse_tx(key)
         key_sender, key_receiver = parsed if parsed is not None else (None, None)
         try:
             if parsed is None:
                 raise DecodeError(f"key {key!r} is not a tx key of mission {self.mission!r}")
             msg = decode(data)
-            problems = [
-                f"{name} {got!r} but the key says {want!r}"
-                for name, got, want in (
-                    ("sender", msg.sender, key_sender),
-                    ("receiver", msg.receiver, key_receiver),
-                    ("mission", msg.mission, self.mission),
-                )
-                if got != want
-            ]
-            if problems:
+            if msg.sender != key_sender or msg.receiver != key_receiver or msg.mission != self.mission:
+                problems = [
+                    f"{name} {got!r} but the key says {want!r}"
+                    for name, got, want in (
+                        ("sender", msg.sender, key_sender),
+                        ("receiver", msg.receiver, key_receiver),
+                        ("mission", msg.mission, self.mission),
+                    )
+                    if got != want
+                ]
                 raise DecodeError("message envelope disagrees with its key: " + "; ".join(problems))
         except DecodeError as exc:
             decisions.append(Decision(seconds, "drop", "undecodable", key_sender, key_receiver, detail=str(exc)))
@@ -400,7 +408,7 @@ class Radio:
                 note("drop", "unknown_robot", receiver, **where, detail=f"receiver {receiver!r} has no position")
             elif not in_range(self.network, sender_at, receiver_at):  # type: ignore[arg-type]
                 note("drop", "out_of_range", receiver, **where)
-            elif (outage := self.faults.outage(msg.sender, receiver, seconds, msg.step)) is not None:
+            elif (outage := self._outage(msg.sender, receiver, seconds, msg.step)) is not None:
                 what = f"robot {outage.robot}" if outage.robot else "link " + "-".join(outage.link or ())
                 window = f"{outage.start:g}-{outage.end:g} {outage.unit}"
                 note("drop", "outage", receiver, **where, detail=f"{what} out {window}")
@@ -408,6 +416,9 @@ class Radio:
                 self._copies(msg.sender, receiver, where, note, forwards)
         self._finish(decisions, forwards, data)
         return decisions
+
+    def _outage(self, sender: str, receiver: str, seconds: float, step: int | None) -> Outage | None:
+        return self.faults.outage(sender, receiver, seconds, step) if self.faults.outages else None
 
     def _link(self, sender: str, receiver: str) -> LinkFaults:
         link = self._link_cache.get((sender, receiver))
@@ -444,7 +455,12 @@ class Radio:
                 forwards.append((delay, receiver))
 
     def _finish(self, decisions: list[Decision], forwards: list[tuple[float, str]], data: bytes = b"") -> None:
-        """Count and log the decisions, then put (or schedule) the forwarded copies."""
+        """Count the decisions, put (or schedule) the forwarded copies, then log the decisions.
+
+        The copies go out before the log lines are written and the events
+        published: a message waits for its verdict, not for the radio's
+        bookkeeping (the log keeps the order of the decisions).
+        """
         with self._lock:
             for d in decisions:
                 self.stats.reasons[d.reason] += 1
@@ -453,30 +469,59 @@ class Radio:
                 else:
                     self.stats.dropped += 1
                 self.recent.append(d)
+        for delay, receiver in forwards:
+            if delay <= 0:
+                self._put(receiver, data)
+            else:
+                self._schedule(delay, receiver, data)
+        if self._log is not None:
+            lines = "".join(d.to_json() + "\n" for d in decisions)
+            with self._log_lock:
                 if self._log is not None:
-                    self._log.write(d.to_json() + "\n")
+                    self._log.write(lines)
         if self.publish_events:
             for d in decisions:
-                self._put(self.keys.events("radio"), d.to_json().encode("utf-8"))
-        for delay, receiver in forwards:
-            key = self.keys.rx(receiver)
-            if delay <= 0:
-                self._put(key, data)
-            else:
-                self._schedule(delay, key, data)
+                self._publish_event(d.to_json().encode("utf-8"))
+        with self._lock:
+            self.stats.received += 1
 
     # ------------------------------------------------------------ delivery
-    def _put(self, key: str, data: bytes) -> None:
+    def _rx_publisher(self, receiver: str) -> zenoh.Publisher:
+        """The publisher of ``cavex/<m>/rx/<receiver>``, declared on first use (its route is resolved once)."""
+        pub = self._rx_pubs.get(receiver)
+        if pub is None:
+            with self._lock:
+                pub = self._rx_pubs.get(receiver)
+                if pub is None:
+                    pub = self.session.declare_publisher(
+                        self.keys.rx(receiver), congestion_control=zenoh.CongestionControl.BLOCK, express=self.express
+                    )
+                    self._rx_pubs[receiver] = pub
+        return pub
+
+    def _put(self, receiver: str, data: bytes) -> None:
+        """Deliver one copy to ``receiver``; a failure is counted and logged, never raised."""
         try:
-            self.session.put(key, data, congestion_control=zenoh.CongestionControl.BLOCK, express=self.express)
+            self._rx_publisher(receiver).put(data)
         except zenoh.ZError as exc:
             with self._lock:
                 self.stats.publish_errors += 1
             if not self._closed:
-                log.warning("radio could not put on %s: %s", key, zenoh_message(exc))
+                log.warning("radio could not put on %s: %s", self.keys.rx(receiver), zenoh_message(exc))
 
-    def _schedule(self, delay: float, key: str, data: bytes) -> None:
-        if self._timers.call_later(delay, lambda: self._put(key, data)):
+    def _publish_event(self, data: bytes) -> None:
+        try:
+            self.session.put(
+                self.keys.events("radio"), data, congestion_control=zenoh.CongestionControl.BLOCK, express=self.express
+            )
+        except zenoh.ZError as exc:
+            with self._lock:
+                self.stats.publish_errors += 1
+            if not self._closed:
+                log.warning("radio could not publish an event: %s", zenoh_message(exc))
+
+    def _schedule(self, delay: float, receiver: str, data: bytes) -> None:
+        if self._timers.call_later(delay, lambda: self._put(receiver, data)):
             with self._lock:
                 self.stats.delayed += 1
 
@@ -501,6 +546,13 @@ class Radio:
         dropped = self._timers.close()
         with self._lock:
             self.stats.dropped_at_close += dropped
+            publishers, self._rx_pubs = list(self._rx_pubs.values()), {}
+        for pub in publishers:
+            try:
+                pub.undeclare()
+            except zenoh.ZError:
+                pass
+        with self._log_lock:
             if self._log is not None:
                 self._log.close()
                 self._log = None

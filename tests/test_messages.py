@@ -66,6 +66,13 @@ def test_plan_message_is_the_master_label(factory: MessageFactory) -> None:
     assert msg.label == "m" and msg.payload == {"a": 1}
 
 
+def test_the_plan_label_is_the_planners_master_label() -> None:
+    from executive import messages
+    from planner.problem import MASTER
+
+    assert messages.MASTER == MASTER
+
+
 def test_encoding_is_canonical(factory: MessageFactory) -> None:
     msg = factory.info("r2", "r1", {"b": 1, "a": 2}, step=0)
     data = encode(msg)

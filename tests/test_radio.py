@@ -44,7 +44,17 @@ class Setup:
         assert wait_until(lambda: self.radio.stats.received >= received, timeout)
 
     def log_lines(self) -> list[dict]:
-        return [json.loads(line) for line in self.log.read_text().splitlines()]
+        """The decision log, once it holds every decision counted so far.
+
+        The radio forwards a copy before it writes the copy's log line, so a
+        test that has just received a message waits for that line here.
+        """
+        def read() -> list[str]:
+            return self.log.read_text().splitlines() if self.log.exists() else []
+
+        stats = self.radio.stats
+        wait_until(lambda: len(read()) >= stats.forwarded + stats.dropped, 2.0)
+        return [json.loads(line) for line in read()]
 
 
 @pytest.fixture
@@ -246,6 +256,19 @@ def test_every_decision_is_logged_and_counted(make) -> None:
     assert counted["out_of_range"] == 15 and counted["undecodable"] == 1
     assert counted["loss"] + counted["in_range"] == 15 and counted["loss"] > 0
     assert all(x["decision"] == ("forward" if x["reason"] == "in_range" else "drop") for x in lines)
+
+
+def test_a_message_counts_as_received_once_its_decisions_are_logged(make) -> None:
+    s = make({"a": "A", "b": "A", "d": "D"})
+    for i in range(1, 21):
+        s.send("a", "b" if i % 2 else "d", payload=i)
+        s.settle(i)
+        written = s.log.read_text().splitlines()  # read at once: no waiting for the log
+        assert len(written) == i and json.loads(written[-1])["receiver"] == ("b" if i % 2 else "d")
+    assert [s.t["b"].recv(2.0).payload for _ in range(10)] == list(range(1, 21, 2))
+    s.radio.close()
+    s.send("a", "b")  # a closed radio neither judges nor forwards
+    assert s.t["b"].recv(0.2) is None and s.radio.stats.received == 20
 
 
 def test_a_standalone_radio_follows_the_world_position_reports(hub: str) -> None:  # noqa: F811
