@@ -112,6 +112,10 @@ class WorldMotion:
         self.client = client  # sim.world_service.WorldClient
         self.moves = 0
         self.patience = patience
+        self.last_known: str | None = None
+        """Where the world last said the robot is (for position reports, without asking again)."""
+        self.closing = False
+        """Set when the process shuts down: unanswered requests are not asked again."""
 
     def _ask(self, what: Callable[[], _T]) -> _T:
         deadline = time.monotonic() + self.patience
@@ -119,13 +123,15 @@ class WorldMotion:
             try:
                 return what()
             except TransportError as exc:
-                if time.monotonic() > deadline:
+                if self.closing or time.monotonic() > deadline:
                     raise
                 log.warning("no answer from the world (%s); asking again", exc)
                 time.sleep(0.5)
 
     def _report(self) -> Any:
-        return self._ask(self.client.position)  # type: ignore[attr-defined]
+        report = self._ask(self.client.position)  # type: ignore[attr-defined]
+        self.last_known = report.moving_to or report.location
+        return report
 
     def position(self) -> str:
         return self._report().location
@@ -143,12 +149,13 @@ class WorldMotion:
             try:
                 self.client.move(to, step or 0)  # type: ignore[attr-defined]
             except TransportError as exc:
-                if time.monotonic() > deadline:
+                if self.closing or time.monotonic() > deadline:
                     raise
                 log.warning("no answer to a move to %s (%s); checking where we are", to, exc)
                 time.sleep(0.5)
                 continue
             self.moves += 1
+            self.last_known = to
             return
 
     def settle(self, timeout: float = 60.0) -> None:

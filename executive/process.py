@@ -34,7 +34,7 @@ def summary_of(runtime: RobotRuntime, completed: bool, error: str | None = None)
         "completed": completed,
         "error": error,
         "moves": runtime.moves,
-        "at": runtime.motion.position(),
+        "at": getattr(runtime.motion, "last_known", None) or runtime.motion.position(),
         "trace": runtime.trace,
         "sent": runtime.sent,
         "resent": runtime.resends(),
@@ -75,11 +75,10 @@ def run_robot_process(
     """
     from executive.zenoh_config import open_session, zenoh_config
     from executive.zenoh_transport import ZenohTransport, install_signal_handlers
-    from sim.scenario import load_scenario, resolve_world
+    from sim.scenario import load_scenario
     from sim.world_service import WorldClient, wait_for_world
 
-    scenario, base_dir = load_scenario(scenario_path)
-    world = resolve_world(scenario, base_dir)
+    scenario, _base_dir = load_scenario(scenario_path)
     team = scenario.team()
     if robot not in team:
         raise ExecutiveError(f"robot {robot!r} is not in scenario {scenario.name!r}; its robots are {', '.join(team)}")
@@ -94,14 +93,14 @@ def run_robot_process(
     host: RobotHost | None = None
     parent = os.getppid()
     try:
-        wait_for_world(session, mission, timeout=30.0)
+        world_info = wait_for_world(session, mission, timeout=30.0)
         transport = with_mission_key(ZenohTransport(robot, mission, session), team, key_file)
         motion = WorldMotion(WorldClient(session, mission, robot, timeout=30.0))
         cfg = RobotConfig(
             robot=robot,
             base_robot="base",
             mission=mission,
-            step_seconds=scenario.step_seconds(world),
+            step_seconds=scenario.step_seconds(float(world_info["step_seconds"])),
             resend_interval=scenario.resend_interval,
             exploration_steps=scenario.exploration_steps,
             solver=scenario.planner.solver,
@@ -118,12 +117,17 @@ def run_robot_process(
         registry.update(OPERATIONS)
         registry.load_entry_points()  # users' own operations (entry point group cavex.operations)
         host = RobotHost(runtime, diagram=diagram, registry=registry, checkpoint=checkpoint)
-        restore = install_signal_handlers(host.stop.set)
+
+        def shut_down() -> None:
+            host.stop.set()
+            motion.closing = True  # a request the world does not answer is not asked again
+
+        restore = install_signal_handlers(shut_down)
 
         def watch_parent() -> None:
             while not host.stop.is_set():
                 if os.getppid() != parent:
-                    host.stop.set()
+                    shut_down()
                 time.sleep(0.5)
 
         threading.Thread(target=watch_parent, daemon=True).start()

@@ -35,10 +35,10 @@ import logging
 import threading
 import time
 from dataclasses import dataclass, field
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Callable, Literal, TextIO
 
-import networkx as nx
 
 from cavex.errors import CavexError, CheckpointError, ExecutiveError, TransportError
 from executive.base_station import BaseStation
@@ -235,6 +235,8 @@ class RobotRuntime:
         """Moves this robot made; counted when a move request completes (also one a crash interrupted)."""
         self.resent_before = 0
         """Re-sends of couriers no longer kept (and of earlier lives of this process)."""
+        self.wake = threading.Event()
+        """Set when the host loop has something to look at (a message, a finished move or walk)."""
         self.lost: set[str] = set()
         """Teammates gone for good (no sign of life for ``lost_after`` seconds)."""
         self.regroup = False
@@ -312,6 +314,7 @@ class RobotRuntime:
 
     def on_message(self, msg: Message) -> None:
         """Route a received message to the courier of the cycle its step belongs to."""
+        self.wake.set()
         with self.lock:
             now = time.monotonic()
             self.last_seen[msg.sender] = now
@@ -375,6 +378,7 @@ class RobotRuntime:
             except BaseException as exc:  # reported by the host loop
                 job.error = exc
                 job.done = True
+            self.wake.set()
 
         job.thread = threading.Thread(target=run, name=f"{self.robot}-move", daemon=True)
         self.move_job = job
@@ -430,7 +434,8 @@ class RobotRuntime:
             self._next_heartbeat = now + self.config.heartbeat_interval
             try:
                 idle = self.schedule is None and not (self.home_walk is not None and self.home_walk.is_alive())
-                self.transport.send(self.factory.position(self.motion.position(), self.global_step(), idle=idle))
+                here = getattr(self.motion, "last_known", None) or self.motion.position()
+                self.transport.send(self.factory.position(here, self.global_step(), idle=idle))
             except CavexError as exc:  # no radio for a moment; the next report will do
                 log.debug("%s: position report not sent: %s", self.robot, exc)
         gone = {
@@ -469,6 +474,8 @@ class RobotRuntime:
         home = self.home()
         if here == home:
             return None
+        import networkx as nx
+
         g = nx.DiGraph()
         for net in [self.last_network, *self.collected]:
             if net is None:
@@ -573,6 +580,7 @@ class RobotRuntime:
         except BaseException as exc:  # reported by the host loop
             job.error = exc
         job.done = True
+        self.wake.set()
 
     def _moved(self, job: _Exploring, i: int) -> None:
         with self.lock:
@@ -931,13 +939,27 @@ class RobotHost:
         if not self.engine.started:
             self.start()
         deadline = None if timeout is None else time.monotonic() + timeout
+        wake = self.runtime.wake
         while not self.engine.is_completed():
             if self.stop.is_set() or (deadline is not None and time.monotonic() > deadline):
                 return False
-            self.step()
-            time.sleep(self.runtime.config.poll_seconds)
+            if self.step():
+                time.sleep(self.runtime.config.poll_seconds)
+            else:  # nothing to do: sleep until a message, a finished move or walk, or the next timer
+                wake.wait(self._idle_wait())
+            wake.clear()
         self.linger(deadline)
         return True
+
+    IDLE_WAIT = 0.1
+    """Longest nap of an idle loop: re-sends (every ``resend_interval``) and liveliness checks still run."""
+
+    def _idle_wait(self) -> float:
+        due = self.engine.next_due()
+        if due is None:
+            return self.IDLE_WAIT
+        left = (due - datetime.now(timezone.utc)).total_seconds()
+        return min(self.IDLE_WAIT, max(self.runtime.config.poll_seconds, left))
 
     def linger(self, deadline: float | None = None) -> None:
         """After the mission, keep acknowledging until the radio has been quiet for a while.
@@ -959,8 +981,10 @@ class RobotHost:
                     rt.courier.poll()
             time.sleep(0.05)
 
-    def step(self) -> None:
+    def step(self) -> bool:
         """One turn of the loop: pump the engine, complete what is done, save the checkpoint if anything changed.
+
+        Returns whether anything changed (else the loop may nap).
 
         It holds the runtime's lock throughout, so a message is applied (and
         checkpointed) between two turns, never in the middle of one.
@@ -998,6 +1022,7 @@ class RobotHost:
             if changed and rt.checkpoint is not None:
                 rt.engine_text = self.engine.serialize()
                 rt.save()
+            return changed
 
     def _explore(self, task_id: str) -> bool:
         """Exploration Action: done when Algorithm 1's walk (out and back) has ended."""
@@ -1019,6 +1044,8 @@ class RobotHost:
         assert rt.schedule is not None and job.result is not None
         here = rt.motion.position()
         if here != job.frontier:  # only if the walk was cut short
+            import networkx as nx
+
             g = nx.Graph()
             g.add_edges_from((e.u, e.v) for e in job.result.fragment.mobility_edges)
             g.add_edges_from((e.u, e.v) for e in rt.schedule.cycle.pre.problem.network.mobility_edges)

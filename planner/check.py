@@ -17,7 +17,6 @@ from __future__ import annotations
 from collections import defaultdict
 from dataclasses import dataclass
 
-import networkx as nx
 
 from cavex.errors import InvalidPlan, Violation
 from planner.plan import Communication, Cost, Plan
@@ -256,6 +255,8 @@ class _Checker:
 
     # rule 3 (cycles) -----------------------------------------------------
     def cycles(self) -> None:
+        import networkx as nx  # only here: a robot that merely reads plans does not load it
+
         graphs: dict[tuple[int, str], nx.DiGraph] = defaultdict(nx.DiGraph)
         for c in self.plan.communications:
             if _usable(self.problem, c):

@@ -59,7 +59,6 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Literal
 
-import networkx as nx
 from pydantic import Field, model_validator
 
 from cavex.errors import CavexError, FieldError, InvalidInput, SolverError
@@ -334,6 +333,8 @@ def post_problem(state: MissionState, pre: Problem, plan: Plan, explorers: list[
         Robot(id=r.id, start=plan.trajectories[r.id][T], static=r.static, explorer=r.explorer) for r in pre.robots
     ]
     masters = sorted(r for r, labels in held.items() if MASTER in labels)
+    import networkx as nx
+
     home = nx.single_source_shortest_path_length(state.network.mobility.reverse(copy=False), state.base.at)
     need = [a.robot for a in explorers]
     horizon = max((home.get(a.frontier, 0) for a in explorers), default=0)

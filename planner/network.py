@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import re
 from functools import cached_property
+from typing import TYPE_CHECKING
 
-import networkx as nx
 from pydantic import Field, model_validator
 
 from cavex.errors import FieldError
 from planner.validation import ID_PATTERN, Strict, raise_if
+
+if TYPE_CHECKING:  # networkx costs a process about 20 MiB: it loads where graphs are built
+    import networkx as nx
 
 __all__ = ["Location", "MobilityEdge", "CommunicationEdge", "Network", "location_order"]
 
@@ -99,6 +102,8 @@ class Network(Strict):
     @cached_property
     def mobility(self) -> nx.DiGraph:
         """Directed graph of allowed moves, arcs carry ``cost``."""
+        import networkx as nx
+
         g = nx.DiGraph()
         g.add_nodes_from(self.ids)
         for e in self.mobility_edges:
@@ -109,6 +114,8 @@ class Network(Strict):
     @cached_property
     def communication(self) -> nx.DiGraph:
         """Directed graph of allowed cross-location messages, arcs carry ``cost``."""
+        import networkx as nx
+
         g = nx.DiGraph()
         g.add_nodes_from(self.ids)
         for e in self.communication_edges:
@@ -119,6 +126,8 @@ class Network(Strict):
     @cached_property
     def hops(self) -> dict[str, dict[str, int]]:
         """Fewest moves from each location to each reachable one."""
+        import networkx as nx
+
         return {s: d for s, d in nx.all_pairs_shortest_path_length(self.mobility)}
 
     def positions(self) -> dict[str, tuple[float, float]]:
@@ -126,6 +135,8 @@ class Network(Strict):
         given = {loc.id: loc.xy for loc in self.locations if loc.xy is not None}
         if len(given) == len(self.locations):
             return given  # type: ignore[return-value]
+        import networkx as nx
+
         und = nx.Graph(self.mobility)
         und.add_edges_from(self.communication.edges)
         layout = nx.kamada_kawai_layout(und) if len(und) > 1 else {n: (0.0, 0.0) for n in und}

@@ -16,15 +16,16 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 from pydantic import Field, model_validator
 
 from cavex.errors import FieldError, InvalidInput
 from planner.validation import ID_PATTERN, Strict, parse_json, parse_model, raise_if, read_text
-from sim.cave import generate_cave
 from sim.radio import RadioFaults
-from sim.world import World, load_world
+
+if TYPE_CHECKING:  # robots read scenarios without loading caves
+    from sim.world import World
 
 __all__ = ["PlannerSettings", "Limits", "Crash", "Scenario", "load_scenario", "resolve_world", "BUILTIN"]
 
@@ -103,9 +104,9 @@ class Scenario(Strict):
         raise_if(errors)
         return self
 
-    def step_seconds(self, world: World) -> float:
-        """Wall-clock length of one plan step (one move)."""
-        return max(0.005, world.step_seconds * self.time_scale)
+    def step_seconds(self, world_step_seconds: float) -> float:
+        """Wall-clock length of one plan step (one move), for a world whose moves take ``world_step_seconds``."""
+        return max(0.005, world_step_seconds * self.time_scale)
 
     def team(self) -> list[str]:
         """``base`` and ``r1`` .. ``rN``."""
@@ -135,6 +136,9 @@ def load_scenario(path: str | Path) -> tuple[Scenario, Path]:
 
 def resolve_world(scenario: Scenario, base_dir: Path | None = None) -> World:
     """The scenario's ground truth: a built-in generated cave or a world file."""
+    from sim.cave import generate_cave
+    from sim.world import load_world
+
     m = BUILTIN.match(scenario.world)
     if m:
         n = int(m.group(1))

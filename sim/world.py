@@ -5,7 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-import networkx as nx
 from pydantic import Field, model_validator
 
 from cavex.errors import FieldError
@@ -39,6 +38,8 @@ class World(Strict):
         if self.base not in known:
             errors.append(FieldError("base", f"unknown location {self.base!r}"))
         else:
+            import networkx as nx
+
             reached = nx.descendants(self.network.mobility, self.base) | {self.base}
             missing = [lid for lid in self.network.ids if lid not in reached]
             if missing:

@@ -43,7 +43,7 @@ import time
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import zenoh
 
@@ -55,7 +55,9 @@ from planner.validation import ID_PATTERN
 from sim.positions import PositionHistory, PositionReport
 from sim.radio import Radio, RadioFaults
 from sim.timers import Timers
-from sim.world import World
+
+if TYPE_CHECKING:  # a robot process imports this module for its client only
+    from sim.world import World
 
 __all__ = ["WorldRefused", "WorldService", "WorldClient", "wait_for_world", "RADIO_LOG"]
 
