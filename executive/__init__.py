@@ -40,8 +40,9 @@ module adds its names to the ``TYPE_CHECKING`` imports, to ``__all__`` and to
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from cavex.lazy import lazy_exports
 
 if TYPE_CHECKING:
     from executive.messages import (
@@ -134,15 +135,4 @@ _EXPORTS: dict[str, str] = {
 """Each public name and the module that defines it (``tests/test_lazy_imports.py`` keeps it equal to ``__all__``)."""
 
 
-def __getattr__(name: str) -> Any:
-    """Import a public name's module on first use; unknown names (and submodules) raise AttributeError."""
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, __all__)

@@ -17,8 +17,9 @@ The names are imported on first use (PEP 562): a process that needs only
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from cavex.lazy import lazy_exports
 
 if TYPE_CHECKING:
     from sim.cave import cave_depth, generate_cave, tunnel_frontiers
@@ -33,15 +34,4 @@ _EXPORTS: dict[str, str] = {
 __all__ = ["World", "load_world", "generate_cave", "tunnel_frontiers", "cave_depth"]
 
 
-def __getattr__(name: str) -> Any:
-    """Import a public name's submodule on first use; unknown names (and submodules) raise AttributeError."""
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, __all__)
