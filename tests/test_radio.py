@@ -15,7 +15,7 @@ from executive.messages import BROADCAST, MessageFactory, encode
 from executive.zenoh_transport import MissionKeys, ZenohTransport
 from sim.positions import PositionHistory, PositionReport
 from sim.radio import REASONS, LinkFaults, LinkRule, Outage, Radio, RadioFaults, load_faults
-from sim.world_service import WorldClient, WorldService
+from sim.world_service import WorldClient, WorldService, wait_for_world
 from zenoh_helpers import chain_world, client, hub, new_mission, wait_until  # noqa: F401  (hub is a fixture)
 
 
@@ -156,6 +156,7 @@ def test_a_message_stamped_before_a_move_is_judged_at_the_old_location(hub: str,
         a = stack.enter_context(ZenohTransport("a", mission, hub))
         b = stack.enter_context(ZenohTransport("b", mission, hub))
         fa = MessageFactory(mission, "a")
+        wait_for_world(b.session, mission, timeout=10.0)  # the world's queryables have reached b
         mover = WorldClient(b.session, mission, "b")
         mover.move("B", 0)
         mover.move("C", 1)  # b is now at C (step 2), out of a's range

@@ -39,6 +39,7 @@ class Setup:
         self.world = stack.enter_context(
             WorldService(self.session, chain_world(), self.mission, time_scale=MOVE, robots=["r1"])
         )
+        wait_for_world(self.robot_session, self.mission, timeout=10.0)  # its queryables have reached the robot's session
         self.r1 = WorldClient(self.robot_session, self.mission, "r1", timeout=2.0)
 
 
@@ -166,6 +167,7 @@ def test_closing_refuses_a_move_under_way(hub: str) -> None:  # noqa: F811
     with client(hub) as session, client(hub) as robot:
         world = WorldService(session, chain_world(), mission, time_scale=5.0, robots=["r1"])
         errors: list[BaseException] = []
+        wait_for_world(robot, mission, timeout=10.0)
         mover = WorldClient(robot, mission, "r1", timeout=1.0)
         mover.info()
 
@@ -203,6 +205,7 @@ def test_cavex_hub_and_world_commands_serve_and_stop_on_signals(tmp_path) -> Non
         procs.append(world_proc)
         assert f"for mission {mission}" in world_proc.stdout.readline()  # type: ignore[union-attr]
         with client(endpoint) as session:
+            wait_for_world(session, mission, timeout=10.0)
             robot = WorldClient(session, mission, "r1")
             robot.move("B", 0)
             assert robot.position().location == "B"
