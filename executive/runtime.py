@@ -667,12 +667,11 @@ class RobotRuntime:
                 )
                 self.factory = self.courier.factory
             self.schedule = None
-            if data.get("schedule") is not None and self.store is not None and self.store.holds(MASTER):
+            if self.store is not None and self.store.holds(MASTER):
                 self.adopt(self.store.get(MASTER))
-            elif self.store is not None and self.store.holds(MASTER):  # m arrived after the engine's last save
-                self.adopt(self.store.get(MASTER))
-                held = next(h for h in self.store.snapshot().holdings if h.label == MASTER)
-                self.received_plan_at = self.schedule.cycle_step(held.step) if self.schedule and held.step is not None else 0
+                if data.get("schedule") is None:  # m was stored (and saved) just before it was adopted
+                    held = next(h for h in self.store.snapshot().holdings if h.label == MASTER)
+                    self.received_plan_at = self.schedule.cycle_step(held.step) if held.step is not None else 0
             self.mission_over = bool(data.get("mission_over", self.mission_over))
             return {"move": data.get("move"), "exploring": data.get("exploring")}
 

@@ -36,19 +36,27 @@ def _cavex(*args: str) -> list[str]:
     return [sys.executable, "-m", "cavex", *args]
 
 
-def _lost_report(robot: str, lost: dict[str, Any], known: set[str], log_dir: Path, mission: str) -> LostData:
-    """What only a lost robot held, from its last checkpoint against what reached the base from it."""
+def _last_runtime(log_dir: Path, robot: str, mission: str) -> tuple[dict[str, Any] | None, str]:
+    """The runtime part of a robot's last checkpoint, or None and why there is none."""
     from executive.checkpoint import CheckpointFile
-    from executive.store import MapFragment, union_fragments
 
-    why = f"robot {robot!r} lost for good in cycle {lost['cycle']} ({lost['reason']})"
     try:
         saved = CheckpointFile(log_dir / "checkpoints", robot, mission).load()
     except CavexError as exc:
-        return LostData(label=robot, reason=f"{why}; what it held is unknown: {exc}")
+        return None, f"what it held is unknown: {exc}"
     if saved is None:
-        return LostData(label=robot, reason=f"{why}; it left no checkpoint, what it held is unknown")
-    runtime = saved.body["runtime"]
+        return None, "it left no checkpoint, what it held is unknown"
+    return saved.body["runtime"], ""
+
+
+def _lost_report(robot: str, lost: dict[str, Any], known: set[str], last: tuple[dict[str, Any] | None, str]) -> LostData:
+    """What only a lost robot held, from its last checkpoint against what reached the base from it."""
+    from executive.store import MapFragment, union_fragments
+
+    why = f"robot {robot!r} lost for good in cycle {lost['cycle']} ({lost['reason']})"
+    runtime, unknown = last
+    if runtime is None:
+        return LostData(label=robot, reason=f"{why}; {unknown}")
     exploring = (runtime.get("exploring") or {}).get("sightings", [])  # what it sensed on the walk it never finished
     held = union_fragments(robot, [MapFragment.model_validate(f) for f in runtime.get("collected", [])]
                            + [MapFragment.model_validate(s["seen"]) for s in exploring])
@@ -85,16 +93,17 @@ def mission_result(
     known_ids = set(base.get("known", []))
     known = len(known_ids)
     gone: dict[str, Any] = base.get("lost", {})
-    lost = [_lost_report(r, gone[r], known_ids, log_dir, mission) for r in sorted(gone, key=location_order) if log_dir is not None]
+    last = {r: _last_runtime(log_dir, r, mission) for r in sorted(gone, key=location_order)} if log_dir is not None else {}
+    lost = [_lost_report(r, gone[r], known_ids, saved) for r, saved in last.items()]
     survivors = {r: s for r, s in summaries.items() if r not in gone}
     lost += [LostData(label=r, reason=s.get("error") or "robot did not finish") for r, s in survivors.items() if not s.get("completed")]
     for rid in scenario.team():
         if rid not in summaries and rid not in gone:
             lost.append(LostData(label=rid, reason="robot process wrote no summary"))
     moves = {r: int(s.get("moves") or 0) for r, s in summaries.items()}
-    for r in gone:
-        if r not in moves and log_dir is not None:
-            moves[r] = _saved_moves(log_dir, r, mission)
+    for r, (runtime, _why) in last.items():
+        if r not in moves:
+            moves[r] = int(runtime.get("moves", 0)) if runtime is not None else 0
     alive = [r for r in scenario.team() if r not in gone]
     return MissionResult(
         world=world_name,
@@ -113,17 +122,6 @@ def mission_result(
         lost_data=lost,
         events=events,
     )
-
-
-def _saved_moves(log_dir: Path, robot: str, mission: str) -> int:
-    """The moves a robot that left no summary had made, from its last checkpoint (0 if none is readable)."""
-    from executive.checkpoint import CheckpointFile
-
-    try:
-        saved = CheckpointFile(log_dir / "checkpoints", robot, mission).load()
-    except CavexError:
-        return 0
-    return int(saved.body["runtime"].get("moves", 0)) if saved is not None else 0
 
 
 def _stop(procs: list[subprocess.Popen[bytes]], grace: float = 5.0) -> None:
