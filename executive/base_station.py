@@ -42,7 +42,7 @@ from planner.cycle import CyclePlan, MissionState, Phase, StateFrontier, StateRo
 from planner.homing import homecoming
 from planner.network import Network, location_order
 
-__all__ = ["STALL_CYCLES", "BaseStation", "Delivery", "planning_map"]
+__all__ = ["STALL_CYCLES", "BaseStation", "Delivery", "cycle_length", "plan_moves", "planning_map"]
 
 STALL_CYCLES = 3
 """Cycles in a row in which the base station learns nothing, after which the mission gives up."""
@@ -91,7 +91,8 @@ class Delivery:
     step: int
 
 
-def _moves(cyc: CyclePlan) -> int:
+def plan_moves(cyc: CyclePlan) -> int:
+    """Moves in a cycle's pre- and post-exploration plans, all robots together."""
     return sum(
         1
         for phase in (cyc.pre, cyc.post)
@@ -308,7 +309,7 @@ class BaseStation:
             learned = self._outlook() != before
             self._stalled = 0 if learned else self._stalled + 1
             _net, frontiers = self.known()
-            if not learned and not _moves(cyc) and not cyc.exploration:
+            if not learned and not plan_moves(cyc) and not cyc.exploration:
                 self.reason = (
                     f"no progress in cycle {cyc.cycle}: the base station learned nothing and no robot moved "
                     f"({len(frontiers)} frontier(s) open, {len(cyc.exploration)} explorer(s) assigned)"

@@ -59,7 +59,7 @@ from typing import IO, Any, Literal
 from pydantic import Field
 
 from cavex.errors import ExecutiveError, FieldError, InvalidInput, InvalidPlan, Violation
-from executive.base_station import BaseStation
+from executive.base_station import BaseStation, plan_moves
 from executive.exploration import Exploration, WorldSensing, explore
 from executive.store import MapFragment, union_fragments
 from planner.check import holdings
@@ -215,12 +215,6 @@ def plan_summaries(cycles: list[CyclePlan]) -> list[PlanSummary]:
                 ext, internal, horizon = ext + e, internal + i, horizon + phase.plan.horizon
         out.append(PlanSummary(cycle=cyc.cycle, horizon=horizon, ext_com=ext, int_com=internal, planning_seconds=cyc.planning_seconds))
     return out
-
-
-def _moves(plan: Plan | None) -> int:
-    if plan is None:
-        return 0
-    return sum(1 for path in plan.trajectories.values() for a, b in zip(path, path[1:]) if a != b)
 
 
 # --------------------------------------------------------------- the mission
@@ -521,7 +515,7 @@ class Mission:
                 exploration=timing.exploration_end - timing.exploration_start,
                 post=timing.post_end - timing.post_start,
                 explorers=len(cyc.exploration),
-                plan_moves=_moves(cyc.pre.plan) + _moves(cyc.post.plan),
+                plan_moves=plan_moves(cyc),
                 exploration_moves=sum(w.moves for w in walks),
                 ext_com=summary.ext_com,
                 int_com=summary.int_com,
