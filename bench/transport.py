@@ -6,8 +6,11 @@ Usage (from the repository root)::
 
 For each team size N it starts a world process (``cavex world``, which hosts
 the radio medium) and N robot processes (``python -m bench.transport_robot``),
-all clients of one hub (a router session inside this process), every robot at
-the base so that all are in range. It then measures:
+every robot at the base so that all are in range. With ``--topology world``
+(the default, what ``cavex run`` does) the world process is the router every
+robot connects to; with ``--topology hub`` all are clients of a separate hub
+(a router session inside this process), so each message passes the hub, the
+world and the hub again. It then measures:
 
 discovery
     from the launch of the first robot process until every robot sees every
@@ -66,10 +69,10 @@ from rich.console import Console  # noqa: E402
 from rich.table import Table  # noqa: E402
 
 from bench.transport_robot import bench_key  # noqa: E402
-from executive.zenoh_config import open_session, zenoh_config  # noqa: E402
+from executive.zenoh_config import free_port, local_endpoint  # noqa: E402
 from planner.files import write_json  # noqa: E402
 from sim.cave import generate_cave  # noqa: E402
-from sim.hub import start_router  # noqa: E402
+from sim.hub import connect_when_up, start_router  # noqa: E402
 from sim.world_service import wait_for_world  # noqa: E402
 
 console = Console(width=max(150, Console().width))
@@ -184,11 +187,13 @@ def _stop(procs: list[subprocess.Popen[bytes]], sig: int, grace: float) -> None:
 class Case:
     """One team size: its world process, its robots, its measurements."""
 
-    def __init__(self, n: int, endpoint: str, world_file: Path, tmp: Path, quick: bool,
+    def __init__(self, n: int, endpoint: str | None, world_file: Path, tmp: Path, quick: bool,
                  env: dict[str, str] | None = None) -> None:
         self.n = n
         self.env = env
-        self.endpoint = endpoint
+        self.hub = endpoint is not None
+        """Whether everything connects to a hub; else the world is the router, on a free port."""
+        self.endpoint = endpoint if endpoint is not None else local_endpoint(free_port())
         self.world_file = world_file
         self.tmp = tmp / f"n{n}"
         self.tmp.mkdir(parents=True, exist_ok=True)
@@ -228,11 +233,12 @@ class Case:
         idle = 3.0 if self.quick else 10.0
         stream = 1.0 if self.quick else 2.0
         self.world = self._spawn(
-            ["-m", "cavex", "world", str(self.world_file), "--mission", self.mission, "--connect", self.endpoint,
-             "--time-scale", "0", "--log-dir", str(self.tmp)],
+            ["-m", "cavex", "world", str(self.world_file), "--mission", self.mission,
+             "--connect" if self.hub else "--listen", self.endpoint, "--time-scale", "0", "--log-dir", str(self.tmp)],
             "world",
         )
-        self.session = open_session(zenoh_config("client", connect=[self.endpoint]), "bench controller")
+        world = self.world
+        self.session = connect_when_up(self.endpoint, "bench controller", 30.0, alive=lambda: world.poll() is None)
         reports = Reports(self.session, self.mission)
         try:
             wait_for_world(self.session, self.mission, timeout=15.0)
@@ -385,8 +391,9 @@ def _check(result: dict[str, Any]) -> dict[str, bool]:
     }
 
 
-def _table(results: list[dict[str, Any]]) -> Table:
-    t = Table(title="cavex transport: hub + world/radio process + N robot processes (loopback)")
+def _table(results: list[dict[str, Any]], topology: str) -> Table:
+    shape = "the world/radio process as router" if topology == "world" else "hub + world/radio process"
+    t = Table(title=f"cavex transport: {shape} + N robot processes (loopback)")
     for col in ("robots", "discovery s\nlaunch / open", "idle CPU %\nmean / max", "RSS / PSS MiB\nmax / mean",
                 "pair 500 Hz µs\np50 / p99", "all 20 Hz µs\nstaggered", "all 20 Hz µs\naligned burst",
                 "delivered\npair / all", "msg/s\n1 pair", "targets"):
@@ -415,6 +422,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--robots", default="5,10,20", help="team sizes, comma-separated")
     p.add_argument("--quick", action="store_true", help="3 s idle window and 1 s streams (default 10 s and 2 s)")
     p.add_argument("--json", type=Path, help="also write the results here")
+    p.add_argument("--topology", choices=("world", "hub"), default="world",
+                   help="world: the world process is the router (as in cavex run); hub: a separate router")
     p.add_argument("--bytecode-cache", action="store_true",
                    help="start the processes with a bytecode cache (even where PYTHONDONTWRITEBYTECODE is set)")
     args = p.parse_args(argv)
@@ -425,7 +434,7 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="cavex-bench-") as tmp:
         env = child_env(Path(tmp) / "pycache" if args.bytecode_cache else None)
         baseline = baseline_memory(env)
-        hub, endpoint = start_router()
+        hub, endpoint = start_router() if args.topology == "hub" else (None, None)
         try:
             world_file = Path(tmp) / "world.json"
             write_json(world_file, generate_cave(10, seed=0))
@@ -435,8 +444,9 @@ def main(argv: list[str] | None = None) -> int:
                 result["targets"] = _check(result)
                 results.append(result)
         finally:
-            hub.close()
-    console.print(_table(results))
+            if hub is not None:
+                hub.close()
+    console.print(_table(results, args.topology))
     console.print(
         f"for scale: a process that only imports the robot's modules (no session) has RSS {baseline['rss_mib']} MiB, "
         f"PSS {baseline['pss_mib']} MiB; child processes ran "
@@ -456,6 +466,7 @@ def main(argv: list[str] | None = None) -> int:
             "machine": {"python": platform.python_version(), "cpus": os.cpu_count(), "platform": platform.platform()},
             "zenoh": version("eclipse-zenoh"),
             "quick": args.quick,
+            "topology": args.topology,
             "bytecode_cache": args.bytecode_cache,
             "targets": TARGETS,
             "baseline_imports_only": baseline,

@@ -24,7 +24,7 @@ import typer  # noqa: E402
 from rich.console import Console  # noqa: E402
 from rich.markup import escape  # noqa: E402
 
-from cavex.errors import CavexError  # noqa: E402
+from cavex.errors import CavexError, FieldError, InvalidInput  # noqa: E402
 
 __all__ = ["app", "main"]
 
@@ -239,7 +239,12 @@ def _wait_for_signal() -> None:
 def world_cmd(
     world_file: Path = typer.Argument(..., help="cavex-world/1 file: the ground truth."),
     mission: str = typer.Option(..., "--mission", help="Mission id: the prefix of every key (cavex/<mission>/...)."),
-    connect: list[str] = typer.Option(..., "--connect", help="Hub endpoint, e.g. tcp/127.0.0.1:7447 (repeatable)."),
+    listen: Optional[list[str]] = typer.Option(
+        None, "--listen", help="Be the mission's router here, e.g. tcp/127.0.0.1:7447: robots connect to it (repeatable)."
+    ),
+    connect: Optional[list[str]] = typer.Option(
+        None, "--connect", help="A router to join, e.g. a hub at tcp/127.0.0.1:7447 (repeatable)."
+    ),
     time_scale: float = typer.Option(1.0, help="Wall seconds per simulated second (0: moves are instant)."),
     faults: Optional[Path] = typer.Option(None, help="Radio fault injection file (RadioFaults JSON)."),
     log_dir: Optional[Path] = typer.Option(None, help="Write the radio's decision log (radio.jsonl) here."),
@@ -252,7 +257,10 @@ def world_cmd(
     """Run the simulated world and its radio medium until Ctrl-C / SIGTERM.
 
     The radio lives inside this process, so positions have one authority and
-    each message is judged at the step it was sent.
+    each message is judged at the step it was sent. With --listen this process
+    is also the router the robots connect to (what cavex run does: a message
+    then passes no other process between two robots); with only --connect it
+    joins a hub as a client.
     """
     from executive.checkpoint import CheckpointFile
     from executive.zenoh_config import open_session, zenoh_config
@@ -264,7 +272,18 @@ def world_cmd(
     fault_model = load_faults(faults) if faults is not None else None
     if time_scale < 0:
         raise CavexError(f"--time-scale must be >= 0, got {time_scale}")
-    session = open_session(zenoh_config("client", connect=connect, config_file=zenoh_file), "world session")
+    if listen:
+        from sim.hub import open_hub
+
+        session, endpoints = open_hub(listen, zenoh_file, connect=connect or ())
+        where_net = "listening on " + ", ".join(endpoints)
+    elif connect or zenoh_file is not None:
+        session = open_session(zenoh_config("client", connect=connect or (), config_file=zenoh_file), "world session")
+        where_net = "on " + ", ".join(connect or [str(zenoh_file)])
+    else:
+        raise InvalidInput("cavex world", [FieldError(
+            "--listen", "give --listen ENDPOINT (the world is the router) or --connect ENDPOINT (it joins a hub)"
+        )])
     try:
         folder = state_dir if state_dir is not None else log_dir
         state = CheckpointFile(folder, "world", mission) if folder is not None else None
@@ -277,7 +296,7 @@ def world_cmd(
             if service.restored:
                 where += f", carrying on from {state.path}"  # type: ignore[union-attr]
             console.print(
-                f"world {world.name or world_file.name} for mission {mission} on {', '.join(connect)} "
+                f"world {world.name or world_file.name} for mission {mission} {where_net} "
                 f"(move {service.move_seconds:g} s{where}); Ctrl-C to stop",
                 highlight=False,
                 soft_wrap=True,
@@ -301,7 +320,7 @@ def radio_cmd() -> None:
     """The radio medium runs inside the world process: use `cavex world`."""
     console.print(
         "the radio medium runs inside the world process (one authority for positions): "
-        "start it with `cavex world WORLD.json --mission ID --connect ENDPOINT [--faults FILE] [--log-dir DIR]`",
+        "start it with `cavex world WORLD.json --mission ID --listen ENDPOINT [--faults FILE] [--log-dir DIR]`",
         highlight=False,
         soft_wrap=True,
     )

@@ -27,6 +27,9 @@ executive.motion
     the ``Motion`` interface (move, sense), simulated and over the world service.
 executive.zenoh_transport, executive.zenoh_config
     the Zenoh transport and the one config builder of every process.
+executive.keys, executive.presence
+    the mission's key expressions, and a robot's inbox and liveliness token
+    (Zenoh only, so a robot process announces itself before loading the rest).
 executive.team, executive.trace, executive.process
     a team in one process (tests), executed traces as plans, one robot as an OS process.
 

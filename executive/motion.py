@@ -109,7 +109,7 @@ class WorldMotion:
     """
 
     def __init__(self, client: "object", patience: float = 60.0) -> None:
-        self.client = client  # sim.world_service.WorldClient
+        self.client = client  # sim.world_client.WorldClient
         self.moves = 0
         self.patience = patience
         self.last_known: str | None = None

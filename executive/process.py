@@ -17,18 +17,20 @@ import time
 from pathlib import Path
 from typing import Any
 
+from typing import TYPE_CHECKING
+
 from cavex.errors import ExecutiveError
-from executive.auth import AuthenticatedTransport, with_mission_key
 from executive.checkpoint import CheckpointFile
-from executive.motion import WorldMotion
-from executive.registry import Registry
-from executive.runtime import OPERATIONS, RobotConfig, RobotHost, RobotRuntime
+
+if TYPE_CHECKING:
+    from executive.runtime import RobotRuntime
 
 __all__ = ["run_robot_process", "summary_of"]
 
 
 def summary_of(runtime: RobotRuntime, completed: bool, error: str | None = None) -> dict[str, Any]:
     """What the launcher needs from one robot after the mission."""
+    from executive.auth import AuthenticatedTransport
     out: dict[str, Any] = {
         "robot": runtime.robot,
         "completed": completed,
@@ -73,28 +75,45 @@ def run_robot_process(
     Its checkpoint lives in ``checkpoint_dir`` (default ``<log_dir>/checkpoints``);
     started again with the same command after a crash, it resumes from there.
     """
+    from cavex.textfile import read_text
+    from executive.presence import Presence
     from executive.zenoh_config import open_session, zenoh_config
-    from executive.zenoh_transport import ZenohTransport, install_signal_handlers
-    from sim.scenario import load_scenario
-    from sim.world_service import WorldClient, wait_for_world
 
-    scenario, _base_dir = load_scenario(scenario_path)
-    team = scenario.team()
-    if robot not in team:
-        raise ExecutiveError(f"robot {robot!r} is not in scenario {scenario.name!r}; its robots are {', '.join(team)}")
-    logs = Path(log_dir) if log_dir else None
-    if logs is not None:
-        logs.mkdir(parents=True, exist_ok=True)
-    folder = Path(checkpoint_dir) if checkpoint_dir else (logs / "checkpoints" if logs is not None else None)
-    checkpoint = CheckpointFile(folder, robot, mission) if folder is not None else None
-    resuming = checkpoint is not None and (checkpoint.path.exists() or checkpoint.previous.exists())
+    read_text(scenario_path)  # a missing file is reported before anything touches the network
     session = open_session(zenoh_config("client", connect=connect, config_file=zenoh_file), f"robot {robot}")
-    log_file = open(logs / f"{robot}.jsonl", "a" if resuming else "w", encoding="utf-8") if logs is not None else None
-    host: RobotHost | None = None
+    log_file = None
     parent = os.getppid()
     try:
+        # The inbox and the liveliness token come first, with nothing but Zenoh loaded: teammates and the
+        # world see this robot while it loads pydantic, the scenario and the engine (20 robots started at
+        # once on two cores see each other in under a second, not 2.5 s), and what reaches it meanwhile
+        # waits in the inbox. A robot whose scenario turns out bad withdraws its token as it exits.
+        presence = Presence(session, mission, robot)
+        from executive.auth import with_mission_key
+        from executive.zenoh_transport import ZenohTransport, install_signal_handlers
+        from sim.scenario import load_scenario
+        from sim.world_client import WorldClient, wait_for_world
+
+        scenario, _base_dir = load_scenario(scenario_path)
+        team = scenario.team()
+        if robot not in team:
+            raise ExecutiveError(
+                f"robot {robot!r} is not in scenario {scenario.name!r}; its robots are {', '.join(team)}"
+            )
+        logs = Path(log_dir) if log_dir else None
+        if logs is not None:
+            logs.mkdir(parents=True, exist_ok=True)
+        folder = Path(checkpoint_dir) if checkpoint_dir else (logs / "checkpoints" if logs is not None else None)
+        checkpoint = CheckpointFile(folder, robot, mission) if folder is not None else None
+        resuming = checkpoint is not None and (checkpoint.path.exists() or checkpoint.previous.exists())
+        if logs is not None:
+            log_file = open(logs / f"{robot}.jsonl", "a" if resuming else "w", encoding="utf-8")
+        transport = with_mission_key(ZenohTransport(robot, mission, session, presence=presence), team, key_file)
         world_info = wait_for_world(session, mission, timeout=30.0)
-        transport = with_mission_key(ZenohTransport(robot, mission, session), team, key_file)
+        from executive.motion import WorldMotion
+        from executive.registry import Registry
+        from executive.runtime import OPERATIONS, RobotConfig, RobotHost, RobotRuntime
+
         motion = WorldMotion(WorldClient(session, mission, robot, timeout=30.0))
         cfg = RobotConfig(
             robot=robot,

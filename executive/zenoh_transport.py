@@ -29,14 +29,16 @@ key expression                        written by -> read by        payload
 
 The world places a robot at the base when its ``alive`` token appears.
 
-Zenoh runs subscriber callbacks on its own threads. :class:`ZenohTransport`'s
-receive callback runs on Zenoh's network thread itself (``indirect=False``:
-no Python thread in between, one thread hand-over less per message) and only
-copies the received bytes into a thread-safe queue, so it never holds that
-thread up. The bytes are decoded (and counted in ``stats.decode_errors`` when
-they do not decode) on the thread that calls :meth:`ZenohTransport.recv`, or
-on the transport's own dispatcher thread once a callback is set with
-:meth:`ZenohTransport.on_receive`.
+The subscriber on ``rx/<robot>`` and the liveliness token belong to the
+robot's :class:`~executive.presence.Presence`, which needs nothing but Zenoh:
+a robot process declares it before loading anything else and hands it to its
+transport (``presence=``); a transport made without one declares its own. The
+receive callback runs on Zenoh's network thread itself and only queues the
+bytes; they are decoded (and counted in ``stats.decode_errors`` when they do
+not decode) on the thread that calls :meth:`ZenohTransport.recv`, or on the
+transport's own dispatcher thread once a callback is set with
+:meth:`ZenohTransport.on_receive`. The keys are built by
+:class:`~executive.keys.MissionKeys`.
 
 A process that exits with an open Zenoh session whose subscribers have Python
 callbacks hangs for ever, so always close: use the transport as a context
@@ -48,22 +50,20 @@ from __future__ import annotations
 
 import logging
 import queue
-import re
 import signal
 import threading
 import time
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
-from functools import cached_property
 from types import FrameType
 
 import zenoh
 
-from cavex.errors import FieldError, InvalidInput, TransportError
-from executive.messages import BROADCAST, Message
+from cavex.errors import TransportError
+from executive.keys import BROADCAST_CHUNK, PREFIX, MissionKeys, check_id
+from executive.messages import Message
+from executive.presence import Presence
 from executive.transport import Callback, Transport
 from executive.zenoh_config import open_session, zenoh_config, zenoh_message
-from planner.validation import ID_PATTERN
 
 __all__ = [
     "PREFIX",
@@ -75,80 +75,8 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-PREFIX = "cavex"
-"""First chunk of every cavex key expression."""
-
-BROADCAST_CHUNK = "~all"
-"""The ``<receiver>`` chunk of a broadcast's tx key (``~`` cannot occur in a robot id)."""
-
-_ID = re.compile(ID_PATTERN)
-
 _STOP = object()
 """Put on the raw queue to stop the dispatcher thread."""
-
-
-@dataclass(frozen=True)
-class MissionKeys:
-    """The key expressions of one mission (see the module docstring's table)."""
-
-    mission: str
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.mission, str) or not _ID.match(self.mission):
-            raise InvalidInput("mission", [FieldError("mission", f"bad id {self.mission!r} (must match {ID_PATTERN})")])
-
-    @cached_property
-    def root(self) -> str:
-        """``cavex/<mission>``."""
-        return f"{PREFIX}/{self.mission}"
-
-    @cached_property
-    def _tx_head(self) -> str:
-        return f"{self.root}/tx/"
-
-    def tx(self, sender: str, receiver: str) -> str:
-        """Where ``sender`` publishes a message for ``receiver`` (``"*"``: broadcast)."""
-        return f"{self.root}/tx/{sender}/{BROADCAST_CHUNK if receiver == BROADCAST else receiver}"
-
-    @property
-    def tx_all(self) -> str:
-        """What the radio medium subscribes to: every robot's outgoing messages."""
-        return f"{self.root}/tx/**"
-
-    def rx(self, robot: str) -> str:
-        """Where the radio medium delivers messages to ``robot``."""
-        return f"{self.root}/rx/{robot}"
-
-    def pos(self, robot: str = "*") -> str:
-        """Where the world publishes ``robot``'s position (``"*"``: every robot's)."""
-        return f"{self.root}/pos/{robot}"
-
-    def world(self, operation: str, robot: str | None = None) -> str:
-        """A world queryable: ``move``, ``sense``, ``position`` (per robot, ``"*"`` to serve all) or ``info``."""
-        return f"{self.root}/world/{operation}" + ("" if robot is None else f"/{robot}")
-
-    def events(self, source: str = "*") -> str:
-        """Where ``source`` (e.g. ``radio``) publishes its events."""
-        return f"{self.root}/events/{source}"
-
-    def alive(self, robot: str = "*") -> str:
-        """``robot``'s liveliness token (``"*"``: every robot's)."""
-        return f"{self.root}/alive/{robot}"
-
-    def parse_tx(self, key: str) -> tuple[str, str] | None:
-        """``(sender, receiver)`` of a tx key (receiver ``"*"`` for a broadcast); ``None`` if it is not one."""
-        head = self._tx_head
-        if not key.startswith(head):
-            return None
-        parts = key[len(head) :].split("/")
-        if len(parts) != 2 or not all(parts):
-            return None
-        sender, receiver = parts
-        return sender, BROADCAST if receiver == BROADCAST_CHUNK else receiver
-
-    def last_chunk(self, key: str) -> str:
-        """The last chunk of ``key`` (the robot of a ``pos``, ``alive`` or ``rx`` key)."""
-        return key.rsplit("/", 1)[-1]
 
 
 def _session_from(what: zenoh.Session | zenoh.Config | str, robot: str) -> tuple[zenoh.Session, bool]:
@@ -187,6 +115,11 @@ class ZenohTransport(Transport):
         send each message at once instead of letting Zenoh batch it. Off by
         default: an idle link sends a batch at once anyway, and an express put
         costs 10 times the CPU (see :class:`sim.radio.Radio`).
+    presence
+        this robot's :class:`~executive.presence.Presence` on the same session,
+        declared earlier (what queued in its inbox meanwhile is received
+        first); default: the transport declares one (``liveliness`` applies
+        only then). The transport's :meth:`close` withdraws it either way.
 
     Raises
     ------
@@ -206,56 +139,35 @@ class ZenohTransport(Transport):
         liveliness: bool = True,
         close_session: bool | None = None,
         express: bool = False,
+        presence: Presence | None = None,
     ) -> None:
-        if not isinstance(robot_id, str) or not _ID.match(robot_id):
-            raise InvalidInput("robot", [FieldError("robot_id", f"bad id {robot_id!r} (must match {ID_PATTERN})")])
+        check_id("robot", "robot_id", robot_id)
         super().__init__(robot_id, mission)
         self.keys = MissionKeys(mission)
         self.express = express
-        # Every piece of state the Zenoh callbacks touch exists before anything is declared:
-        # a callback may fire before its declare_* call returns.
-        self._raw: queue.SimpleQueue[object] = queue.SimpleQueue()
-        self._peers: set[str] = set()
-        self._peers_cond = threading.Condition()
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._pub_lock = threading.Lock()
         self._dispatcher: threading.Thread | None = None
         self._close_lock = threading.Lock()
-        self._token: zenoh.LivelinessToken | None = None
-        self._alive_sub: zenoh.Subscriber | None = None
-        self._sub: zenoh.Subscriber | None = None
+        self.presence: Presence | None = None
         self.session, opened = _session_from(session_or_config, robot_id)
         self._owns_session = opened if close_session is None else close_session
-        try:
-            self._sub = self.session.declare_subscriber(
-                self.keys.rx(robot_id), zenoh.handlers.Callback(self._on_sample, indirect=False)
-            )  # see the module docstring: the callback only queues the bytes
-            if liveliness:
-                live = self.session.liveliness()
-                self._alive_sub = live.declare_subscriber(self.keys.alive("*"), self._on_alive, history=True)
-                self._token = live.declare_token(self.keys.alive(robot_id))
-        except zenoh.ZError as exc:
-            self.close()
-            raise TransportError(f"transport of {robot_id!r}: cannot declare on Zenoh: {zenoh_message(exc)}") from None
-        except BaseException:
-            self.close()
-            raise
-
-    # ------------------------------------------------------ Zenoh threads
-    def _on_sample(self, sample: zenoh.Sample) -> None:
-        """Zenoh's network thread: only copy the bytes; decoding happens on the receiving side."""
-        if self._closed or sample.kind != zenoh.SampleKind.PUT:
-            return
-        self._raw.put(sample.payload.to_bytes())
-
-    def _on_alive(self, sample: zenoh.Sample) -> None:
-        robot = self.keys.last_chunk(str(sample.key_expr))
-        with self._peers_cond:
-            if sample.kind == zenoh.SampleKind.PUT:
-                self._peers.add(robot)
-            else:
-                self._peers.discard(robot)
-            self._peers_cond.notify_all()
+        if presence is not None:
+            if (presence.robot, presence.keys.mission) != (robot_id, mission) or presence.session is not self.session:
+                self.close()
+                raise TransportError(
+                    f"transport of {robot_id!r} in mission {mission!r} was given the presence of "
+                    f"{presence.robot!r} in mission {presence.keys.mission!r}"
+                    + ("" if presence.session is self.session else " on another session")
+                )
+            self.presence = presence
+        else:
+            try:
+                self.presence = Presence(self.session, mission, robot_id, liveliness=liveliness)
+            except BaseException:
+                self.close()
+                raise
+        self._raw: queue.SimpleQueue[object] = self.presence.inbox
 
     # ------------------------------------------------------------- sending
     def _publisher(self, receiver: str) -> zenoh.Publisher:
@@ -336,37 +248,22 @@ class ZenohTransport(Transport):
     # ------------------------------------------------------------ liveliness
     def peers(self) -> set[str]:
         """Ids of the robots whose liveliness token is seen now, this robot excluded."""
-        with self._peers_cond:
-            return self._peers - {self.robot}
+        return self.presence.peers() if self.presence is not None else set()
 
     def wait_for_peers(self, robots: Iterable[str], timeout: float) -> bool:
         """Wait until every robot of ``robots`` is alive; ``False`` if ``timeout`` seconds passed first."""
-        wanted = set(robots) - {self.robot}
-        deadline = time.monotonic() + timeout
-        with self._peers_cond:
-            while not wanted <= self._peers:
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    return False
-                self._peers_cond.wait(left)
-            return True
+        return self.presence is not None and self.presence.wait_for_peers(robots, timeout)
 
     # ------------------------------------------------------------ lifetime
     def close(self) -> None:
         """Undeclare everything, close the session if this transport owns it, stop the dispatcher; idempotent."""
         with self._close_lock:
-            if self._closed and self._sub is None and self._token is None and not self._publishers:
+            presence = self.presence
+            if self._closed and (presence is None or presence.closed) and not self._publishers:
                 return
             self._closed = True
-            entities = (("token", self._token), ("alive subscriber", self._alive_sub), ("subscriber", self._sub))
-            for name, entity in entities:
-                if entity is None:
-                    continue
-                try:
-                    entity.undeclare()
-                except zenoh.ZError as exc:  # a closed session: nothing left to undeclare
-                    log.debug("%s: undeclaring the %s: %s", self.robot, name, zenoh_message(exc))
-            self._token = self._alive_sub = self._sub = None
+            if presence is not None:
+                presence.close()
             with self._pub_lock:
                 publishers, self._publishers = list(self._publishers.values()), {}
             for pub in publishers:
@@ -376,7 +273,8 @@ class ZenohTransport(Transport):
                     pass
             if self._owns_session and not self.session.is_closed():
                 self.session.close()
-            self._raw.put(_STOP)
+            if presence is not None:
+                self._raw.put(_STOP)
         thread = self._dispatcher
         if thread is not None and thread is not threading.current_thread():
             thread.join(timeout=2.0)

@@ -9,6 +9,8 @@ from typing import Any, TypeVar
 from pydantic import BaseModel, ConfigDict, ValidationError
 
 from cavex.errors import FieldError, InvalidInput
+from cavex.ids import ID_PATTERN
+from cavex.textfile import read_text
 
 __all__ = [
     "Strict",
@@ -22,7 +24,6 @@ __all__ = [
     "raise_if",
 ]
 
-ID_PATTERN = r"^[A-Za-z0-9_.:-]{1,64}$"
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -97,22 +98,6 @@ def parse_model(cls: type[M], data: Any, source: str) -> M:
         raise InvalidInput(source, field_errors(exc)) from None
     except RecursionError:
         raise InvalidInput(source, "nested too deeply") from None
-
-
-def read_text(path: str | Path) -> str:
-    """The UTF-8 text of a file; :class:`InvalidInput` naming the file if it is missing, unreadable or not UTF-8."""
-    path = Path(path)
-    source = str(path)
-    try:
-        return path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InvalidInput(source, "file not found") from None
-    except IsADirectoryError:
-        raise InvalidInput(source, "is a directory, not a file") from None
-    except UnicodeDecodeError as exc:
-        raise InvalidInput(source, f"not UTF-8 text (byte {exc.start})") from None
-    except OSError as exc:
-        raise InvalidInput(source, f"cannot read file: {exc.strerror or exc}") from None
 
 
 def _no_constant(name: str) -> Any:

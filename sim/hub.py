@@ -1,17 +1,25 @@
-"""The hub: a plain Zenoh router every cavex process connects to as a client (no zenohd needed).
+"""The hub: the Zenoh router every cavex process connects to as a client (no zenohd needed).
 
 A Python session opened in ``router`` mode routes between its clients by
 itself; nothing else has to be installed. By default the hub listens on one
 loopback port only; across machines it listens on the endpoints it is given
 (``cavex hub --listen tcp/10.0.0.1:7447``). Multicast scouting is off either
 way (see :mod:`executive.zenoh_config`).
+
+The router session can live in any process. ``cavex run`` makes the world
+process the router (``cavex world --listen``): every radio message goes from
+its sender to the radio inside the world and on to its receiver, so between
+two robots it passes one process instead of three (hub, world, hub), which
+halves its latency. A separate ``cavex hub`` suits hosts on a network where
+the world may move or restart on its own.
 """
 
 from __future__ import annotations
 
 import json
 import re
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import zenoh
@@ -19,7 +27,7 @@ import zenoh
 from cavex.errors import FieldError, InvalidInput, TransportError
 from executive.zenoh_config import free_port, local_endpoint, open_session, zenoh_config
 
-__all__ = ["start_router", "open_hub"]
+__all__ = ["start_router", "open_hub", "connect_when_up"]
 
 _ATTEMPTS = 5
 """How many free ports to try when another process takes the chosen one first."""
@@ -54,7 +62,9 @@ def start_router(port: int | None = None) -> tuple[zenoh.Session, str]:
     raise last
 
 
-def open_hub(endpoints: Sequence[str], config_file: str | Path | None = None) -> tuple[zenoh.Session, list[str]]:
+def open_hub(
+    endpoints: Sequence[str], config_file: str | Path | None = None, connect: Sequence[str] = ()
+) -> tuple[zenoh.Session, list[str]]:
     """Open a router session for hosts on a network; returns it and the endpoints it listens on.
 
     Parameters
@@ -65,6 +75,9 @@ def open_hub(endpoints: Sequence[str], config_file: str | Path | None = None) ->
     config_file
         a JSON5 Zenoh config to start from (see :func:`executive.zenoh_config.zenoh_config`);
         without ``endpoints`` the hub listens where the file says.
+    connect
+        other routers to link to (router to router), e.g. a world process
+        that is a router joining a hub.
 
     The caller closes the session.
 
@@ -83,7 +96,7 @@ def open_hub(endpoints: Sequence[str], config_file: str | Path | None = None) ->
         )
     if not endpoints and config_file is None:
         raise InvalidInput("hub", [FieldError("listen", "no endpoint to listen on")])
-    conf = zenoh_config("router", listen=list(endpoints), config_file=config_file)
+    conf = zenoh_config("router", listen=list(endpoints), connect=list(connect), config_file=config_file)
     listening = list(endpoints) or _listen_endpoints(conf)
     return open_session(conf, f"router on {', '.join(listening)}"), listening
 
@@ -94,3 +107,30 @@ def _listen_endpoints(conf: zenoh.Config) -> list[str]:
     if isinstance(value, dict):
         value = value.get("router", [])
     return [str(e) for e in value]
+
+
+def connect_when_up(
+    endpoint: str, what: str, timeout: float = 30.0, alive: Callable[[], bool] | None = None
+) -> zenoh.Session:
+    """A client session of the router at ``endpoint``, retried until that router listens.
+
+    For a router in a process just started (``cavex world --listen``): a
+    client's ``open`` fails at once while nobody listens, so this tries again
+    every 50 ms for up to ``timeout`` seconds, and gives up early once
+    ``alive()`` says the router's process has ended.
+
+    Raises
+    ------
+    TransportError
+        naming ``what`` and the endpoint, when the router never answered.
+    """
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            return open_session(zenoh_config("client", connect=[endpoint]), what)
+        except TransportError as exc:
+            if time.monotonic() > deadline:
+                raise TransportError(f"no router answered at {endpoint} within {timeout:g} s: {exc}") from None
+            if alive is not None and not alive():
+                raise TransportError(f"the router at {endpoint} ended before it answered: {exc}") from None
+        time.sleep(0.05)

@@ -1,9 +1,10 @@
 """``cavex run``: a whole mission as separate OS processes talking over Zenoh.
 
-The launcher opens a Zenoh router session on a free 127.0.0.1 port, starts the
-world process (ground truth, moves, sensing and the radio medium, which judges
-every message at the step it was sent) and one process per robot, the base
-station included.  It shows progress from the base station's event log, stops
+The launcher starts the world process (ground truth, moves, sensing and the
+radio medium, which judges every message at the step it was sent) as the
+mission's Zenoh router on a free 127.0.0.1 port, then one process per robot,
+the base station included, each a client of that router: a radio message
+passes no process but the world between two robots (see :mod:`sim.hub`).  It shows progress from the base station's event log, stops
 every process at the end or on failure (never leaving orphans), and writes the
 ``cavex-mission/1`` result.
 """
@@ -22,7 +23,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from cavex.errors import CavexError, ExecutiveError
+from cavex.errors import CavexError, ExecutiveError, TransportError
 from planner.cycle import CyclePlan
 from planner.network import location_order
 from planner.files import write_json
@@ -168,6 +169,9 @@ class _LogFollower:
         return out
 
 
+_PORT_ATTEMPTS = 3
+"""How many free ports the launcher tries for the world's router."""
+
 WORLD = "world"
 """The world process's name among the supervised ones (and in a scenario's crashes)."""
 
@@ -258,7 +262,8 @@ def run_scenario(
     progress: Callable[[int, str], None] | None = None,
 ) -> MissionResult:
     """Run ``scenario`` as one process per robot; always stops every process it started."""
-    from sim.hub import start_router
+    from executive.zenoh_config import free_port, local_endpoint
+    from sim.hub import connect_when_up
     from sim.world_service import wait_for_world
 
     log_dir.mkdir(parents=True, exist_ok=True)
@@ -283,17 +288,12 @@ def run_scenario(
         raise SystemExit(128 + signum)  # unwinds through the finally below, which stops every process
 
     previous = signal.signal(signal.SIGTERM, terminated) if threading.current_thread() is threading.main_thread() else None
-    session, endpoint = start_router()
+    session = None
     try:
         team = scenario.team()
-        world_cmd = _cavex(
-            "world", str(world_file), "--mission", mission, "--connect", endpoint,
-            "--time-scale", str(scenario.time_scale), "--log-dir", str(log_dir), *faults_args,
-            *[x for r in team for x in ("--robot", r)],
-        )
         robots: dict[str, subprocess.Popen[bytes]] = {}
         """Every supervised process: the robots and, under the name ``world``, the world with its radio."""
-        commands: dict[str, list[str]] = {WORLD: world_cmd}
+        commands: dict[str, list[str]] = {}
 
         def launch(rid: str) -> None:
             rout = open(log_dir / f"{rid}.out", "ab")
@@ -302,7 +302,25 @@ def run_scenario(
             robots[rid] = p
 
         (log_dir / "world.out").write_bytes(b"")
-        launch(WORLD)
+        for attempt in range(_PORT_ATTEMPTS):  # another process may take the free port before the world binds it
+            endpoint = local_endpoint(free_port())
+            commands[WORLD] = _cavex(
+                "world", str(world_file), "--mission", mission, "--listen", endpoint,
+                "--time-scale", str(scenario.time_scale), "--log-dir", str(log_dir), *faults_args,
+                *[x for r in team for x in ("--robot", r)],
+            )
+            launch(WORLD)
+            world_proc = robots[WORLD]
+            try:
+                session = connect_when_up(endpoint, "launcher session", 30.0, alive=lambda: world_proc.poll() is None)
+                break
+            except TransportError as exc:
+                if world_proc.poll() is None:
+                    raise
+                if attempt == _PORT_ATTEMPTS - 1:
+                    said = (log_dir / "world.out").read_text(errors="replace").strip().splitlines()[-5:]
+                    raise ExecutiveError(f"the world process exited ({exc}); it said: " + " / ".join(said)) from None
+        assert session is not None
         wait_for_world(session, mission, timeout=30.0)
         for rid in team:
             commands[rid] = _cavex("robot", "--id", rid, "--scenario", str(scenario_copy), "--mission", mission,
@@ -333,7 +351,8 @@ def run_scenario(
                     pass
     finally:
         _stop(procs)
-        session.close()
+        if session is not None:
+            session.close()
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
     summaries: dict[str, dict[str, Any]] = {}

@@ -51,7 +51,7 @@ from pydantic import Field, model_validator
 
 from cavex.errors import DecodeError, FieldError
 from executive.messages import BROADCAST, decode
-from executive.zenoh_transport import MissionKeys
+from executive.keys import MissionKeys
 from executive.zenoh_config import zenoh_message
 from planner.network import Network
 from planner.validation import Strict, load_model, raise_if

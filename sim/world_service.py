@@ -30,7 +30,8 @@ A robot joins (is placed at the base at step 0) when it is named in
 ``robots``, when its liveliness token ``cavex/<m>/alive/<robot>`` appears, or
 at its first request, whichever comes first.
 
-:class:`WorldClient` is the motion and sensing interface a robot's executive uses.
+:class:`~sim.world_client.WorldClient` (re-exported here) is the motion and sensing interface a robot's
+executive uses; it lives in its own module so that a robot does not load the radio.
 """
 
 from __future__ import annotations
@@ -39,7 +40,6 @@ import json
 import logging
 import re
 import threading
-import time
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -47,14 +47,14 @@ from typing import TYPE_CHECKING, Any
 
 import zenoh
 
-from cavex.errors import ExecutiveError, TransportError
 from executive.checkpoint import CheckpointFile
 from executive.zenoh_config import zenoh_message
-from executive.zenoh_transport import MissionKeys
+from executive.keys import MissionKeys
 from planner.validation import ID_PATTERN
 from sim.positions import PositionHistory, PositionReport
 from sim.radio import Radio, RadioFaults
 from sim.timers import Timers
+from sim.world_client import WorldClient, WorldRefused, wait_for_world
 
 if TYPE_CHECKING:  # a robot process imports this module for its client only
     from sim.world import World
@@ -67,16 +67,6 @@ RADIO_LOG = "radio.jsonl"
 """File name of the radio's decision log inside ``log_dir``."""
 
 _ID = re.compile(ID_PATTERN)
-
-
-class WorldRefused(ExecutiveError):
-    """The world refused a robot's request (a move along a non-edge, sensing while moving, ...)."""
-
-    def __init__(self, robot: str, operation: str, reason: str) -> None:
-        self.robot = robot
-        self.operation = operation
-        self.reason = reason
-        super().__init__(f"world refused {operation} of robot {robot!r}: {reason}")
 
 
 class _Refusal(Exception):
@@ -450,98 +440,3 @@ class WorldService:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-class WorldClient:
-    """A robot's motion and sensing interface to the world process.
-
-    Parameters
-    ----------
-    session
-        an open Zenoh session (the robot's; the client never closes it).
-    mission
-        the mission id.
-    robot
-        this robot's id.
-    timeout
-        seconds to wait for an answer, on top of a move's own duration.
-    """
-
-    def __init__(self, session: zenoh.Session, mission: str, robot: str, *, timeout: float = 5.0) -> None:
-        self.session = session
-        self.mission = mission
-        self.robot = robot
-        self.keys = MissionKeys(mission)
-        self.timeout = timeout
-        self._info: dict[str, Any] | None = None
-
-    def _get(self, operation: str, key: str, payload: bytes | None = None, timeout: float | None = None) -> list[bytes]:
-        wait = self.timeout if timeout is None else timeout
-        out: list[bytes] = []
-        try:
-            replies = self.session.get(key, payload=payload, timeout=wait)
-            for reply in replies:
-                if reply.ok is not None:
-                    out.append(reply.ok.payload.to_bytes())
-                else:
-                    reason = reply.err.payload.to_string() if reply.err is not None else "unknown error"
-                    raise WorldRefused(self.robot, operation, reason)
-        except zenoh.ZError as exc:
-            raise TransportError(f"robot {self.robot!r}: {operation} request failed: {zenoh_message(exc)}") from None
-        if not out:
-            raise TransportError(
-                f"robot {self.robot!r}: no answer to {operation} on {key} within {wait:g} s "
-                f"(is `cavex world` running for mission {self.mission!r}?)"
-            )
-        return out
-
-    def info(self) -> dict[str, Any]:
-        """The world's name, base and timing (asked once, then remembered)."""
-        if self._info is None:
-            self._info = json.loads(self._get("info", self.keys.world("info"))[0])
-        return self._info
-
-    def move(self, to: str, step: int) -> None:
-        """Move along a mobility edge to ``to``, starting at plan step ``step``; returns when arrived.
-
-        Raises
-        ------
-        WorldRefused
-            if the world refuses (no such edge, already moving, a stale step).
-        TransportError
-            if the world does not answer in time.
-        """
-        timeout = float(self.info()["move_seconds"]) + self.timeout
-        payload = json.dumps({"to": to, "step": step}).encode()
-        self._get("move", self.keys.world("move", self.robot), payload, timeout=timeout)
-
-    def sense(self) -> dict[str, Any]:
-        """The neighbourhood this robot sees where it stands (see :meth:`WorldService.sense`).
-
-        Keys: ``robot``, ``step``, ``location``, ``locations``, ``mobility_edges``, ``communication_edges``.
-        """
-        return json.loads(self._get("sense", self.keys.world("sense", self.robot))[0])
-
-    def position(self) -> PositionReport:
-        """Where this robot is (``moving_to`` is set during a move)."""
-        return PositionReport.model_validate_json(self._get("position", self.keys.world("position", self.robot))[0])
-
-
-def wait_for_world(session: zenoh.Session, mission: str, timeout: float = 5.0) -> dict[str, Any]:
-    """Wait until the world of ``mission`` answers ``info``; returns its info.
-
-    Raises
-    ------
-    TransportError
-        if no world answers within ``timeout`` seconds.
-    """
-    keys = MissionKeys(mission)
-    deadline = time.monotonic() + timeout
-    while True:
-        left = deadline - time.monotonic()
-        for reply in session.get(keys.world("info"), timeout=max(min(left, 0.5), 0.05)):
-            if reply.ok is not None:
-                return json.loads(reply.ok.payload.to_bytes())
-        if time.monotonic() >= deadline:
-            raise TransportError(f"no world answers for mission {mission!r} within {timeout:g} s")
-        time.sleep(0.02)

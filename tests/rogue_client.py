@@ -30,8 +30,8 @@ import zenoh
 
 from executive.auth import MissionKey, sign
 from executive.messages import BROADCAST, MessageFactory, decode, encode
-from executive.zenoh_config import open_session, zenoh_config
 from executive.zenoh_transport import MissionKeys
+from sim.hub import connect_when_up
 
 FIRST_SEQ = 10**9
 """The rogue numbers its forgeries from here, far above any robot's counter."""
@@ -48,7 +48,7 @@ class Rogue:
         self.robots = robots
         self.replay_after = replay_after
         self.burst = burst
-        self.session = open_session(zenoh_config("client", connect=[endpoint]), "rogue session")
+        self.session = connect_when_up(endpoint, "rogue session", 30.0)  # the world may not listen yet
         self.captured: list[tuple[float, str, str, bytes]] = []  # (time, sender, receiver, bytes)
         self.lock = threading.Lock()
         self.published: Counter[str] = Counter()

@@ -50,7 +50,7 @@ def _signing_in_robot_processes() -> bool:
 
 
 def _world_process(log_dir: Path, timeout: float) -> tuple[str, str]:
-    """``(endpoint, mission)`` from the command line of the mission's world process."""
+    """``(endpoint, mission)`` from the command line of the mission's world process (the router of ``cavex run``)."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         for proc in Path("/proc").iterdir():
@@ -62,7 +62,7 @@ def _world_process(log_dir: Path, timeout: float) -> tuple[str, str]:
                 continue
             args = [a.decode(errors="replace") for a in argv]
             if "world" in args and "--log-dir" in args and args[args.index("--log-dir") + 1] == str(log_dir):
-                return args[args.index("--connect") + 1], args[args.index("--mission") + 1]
+                return args[args.index("--listen") + 1], args[args.index("--mission") + 1]
         time.sleep(0.1)
     raise AssertionError(f"no world process for {log_dir} within {timeout} s")
 

@@ -54,3 +54,8 @@ def test_the_robot_transport_imports_neither_the_planner_models_nor_networkx() -
 def test_the_world_service_does_not_load_the_cave_generator() -> None:
     loaded = _modules_after("import sim.world_service")
     assert "sim.cave" not in loaded and "sim.radio" in loaded
+
+
+def test_a_robot_loads_neither_the_radio_nor_the_world_service() -> None:
+    loaded = _modules_after("import executive.process, executive.runtime, executive.motion, sim.world_client")
+    assert not {"sim.radio", "sim.world_service", "sim.cave"} & loaded, sorted({"sim.radio", "sim.world_service"} & loaded)
