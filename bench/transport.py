@@ -6,7 +6,8 @@ Usage (from the repository root)::
 
 For each team size N it starts a world process (``cavex world``, which hosts
 the radio medium) and N robot processes (``python -m bench.transport_robot``),
-every robot at the base so that all are in range. With ``--topology world``
+every robot at the base so that all are in range, then the same number of
+real ``cavex robot`` processes (:class:`RealTeam`). With ``--topology world``
 (the default, what ``cavex run`` does) the world process is the router every
 robot connects to; with ``--topology hub`` all are clients of a separate hub
 (a router session inside this process), so each message passes the hub, the
@@ -14,10 +15,15 @@ world and the hub again. It then measures:
 
 discovery
     from the launch of the first robot process until every robot sees every
-    other robot's liveliness token (and, separately, from the slowest robot's
-    session open until then, i.e. without Python start-up).
+    other robot's liveliness token: for the stand-ins as each one reports it
+    (and, separately, from the slowest one's session open until then, i.e.
+    without Python start-up); for the real robots until this process, a client
+    of the same router, has seen every token (each robot subscribes to the
+    tokens, with history, before it declares its own, so it sees the same).
 idle CPU and memory
-    per robot process while nothing is sent: CPU % over a window, RSS and PSS.
+    per robot process while nothing is sent (stand-ins) and while a real robot
+    waits at the base for a plan, its heartbeats going on: CPU % over a
+    window, RSS and PSS.
 latency
     one-way, sender to receiver through the radio (median, p99): one pair at
     500 Hz; every robot sending to the next one at 20 Hz, staggered over the
@@ -35,8 +41,9 @@ every robot compile cavex's sources again at start-up, about 10 % of its
 start-up CPU. By default the environment is left as it is.
 
 Targets (for 20 robots): median < 1 ms and p99 < 5 ms through the radio
-(judged on the pair and the staggered streams), an idle robot < 1 % CPU and
-< 60 MiB RSS, discovery < 2 s from launch. Every process started is
+(judged on the stand-ins' pair and staggered streams), an idle real robot
+< 1 % CPU and < 60 MiB RSS, and 20 real robots discover each other < 2 s
+from launch. Every process started is
 stopped at the end, also on an error or Ctrl-C.
 """
 
@@ -344,6 +351,119 @@ class Case:
             self.session.close()
 
 
+class RealTeam:
+    """N real ``cavex robot`` processes (no base station, so each waits for a plan): discovery, idle CPU, memory.
+
+    The stand-in robots above can stream on command; these are the processes
+    a mission runs, with the BPMN engine, the runtime and its heartbeats (a
+    position report broadcast every second, which every teammate in range
+    receives), waiting at the base for a plan that does not come.
+    ``limits.lost_after`` is raised so that nobody gives the missing base
+    station up for lost during the measurement.
+    """
+
+    def __init__(self, n: int, endpoint: str | None, world_file: Path, tmp: Path, quick: bool,
+                 env: dict[str, str] | None = None) -> None:
+        self.n = n
+        self.env = env
+        self.hub = endpoint is not None
+        self.endpoint = endpoint if endpoint is not None else local_endpoint(free_port())
+        self.world_file = world_file
+        self.tmp = tmp / f"real{n}"
+        self.tmp.mkdir(parents=True, exist_ok=True)
+        self.quick = quick
+        self.mission = f"real{n}-{os.getpid()}"
+        self.team = [f"r{i}" for i in range(1, n + 1)]
+
+    def _spawn(self, args: list[str], name: str) -> subprocess.Popen[bytes]:
+        log = open(self.tmp / f"{name}.out", "wb")
+        try:
+            return subprocess.Popen([sys.executable, "-m", "cavex", *args], cwd=_ROOT, stdout=log,
+                                    stderr=subprocess.STDOUT, env=self.env)
+        finally:
+            log.close()
+
+    def _waiting(self, robot: str) -> bool:
+        """Whether ``robot``'s event log shows it waiting for a plan."""
+        try:
+            text = (self.tmp / f"{robot}.jsonl").read_text()
+        except OSError:
+            return False
+        return '"element": "Task_wait_plan"' in text and '"task_event": "pending"' in text
+
+    def run(self) -> dict[str, Any]:
+        idle = 3.0 if self.quick else 10.0
+        scenario = self.tmp / "scenario.json"
+        scenario.write_text(json.dumps({
+            "format": "cavex-scenario/1", "name": "bench", "world": str(self.world_file), "robots": self.n,
+            "time_scale": 0.0, "limits": {"lost_after": 3600, "max_wall_seconds": 3600},
+        }))
+        world = self._spawn(["world", str(self.world_file), "--mission", self.mission,
+                             "--connect" if self.hub else "--listen", self.endpoint, "--time-scale", "0"], "world")
+        procs: list[subprocess.Popen[bytes]] = []
+        session = connect_when_up(self.endpoint, "bench controller", 30.0, alive=lambda: world.poll() is None)
+        seen: dict[str, float] = {}
+        lock = threading.Lock()
+
+        def on_alive(sample: zenoh.Sample) -> None:
+            if sample.kind == zenoh.SampleKind.PUT:
+                with lock:
+                    seen.setdefault(str(sample.key_expr).rsplit("/", 1)[-1], time.monotonic())
+
+        alive = session.liveliness().declare_subscriber(f"cavex/{self.mission}/alive/*", on_alive, history=True)
+        try:
+            wait_for_world(session, self.mission, timeout=15.0)
+            launched = time.monotonic()
+            for r in self.team:
+                procs.append(self._spawn(
+                    ["robot", "--id", r, "--scenario", str(scenario), "--mission", self.mission,
+                     "--connect", self.endpoint, "--log-dir", str(self.tmp)], r,
+                ))
+            deadline = launched + 60.0
+            while time.monotonic() < deadline:
+                with lock:
+                    if set(self.team) <= set(seen):
+                        break
+                if any(p.poll() is not None for p in procs):
+                    raise RuntimeError(f"a robot process ended early; see {self.tmp}/*.out")
+                time.sleep(0.005)
+            else:
+                raise RuntimeError(f"not every robot's token appeared within 60 s: {sorted(set(self.team) - set(seen))}")
+            all_seen = max(seen[r] for r in self.team) - launched
+            while not all(self._waiting(r) for r in self.team):
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f"not every robot reached 'Wait for plan' within 60 s; see {self.tmp}")
+                time.sleep(0.05)
+            ready = time.monotonic() - launched
+            time.sleep(2.0)  # a few heartbeats: the steady idle state
+            pids = {r: p.pid for r, p in zip(self.team, procs)}
+            before = {r: _cpu_seconds(pid) for r, pid in pids.items()}
+            t0 = time.monotonic()
+            time.sleep(idle)
+            elapsed = time.monotonic() - t0
+            cpu = {r: 100.0 * (_cpu_seconds(pid) - before[r]) / elapsed for r, pid in pids.items()}
+            mem = {r: _memory_mib(pid) for r, pid in pids.items()}
+            return {
+                "robots": self.n,
+                "discovery_s": round(all_seen, 3),
+                "ready_s": round(ready, 3),
+                "idle": {
+                    "seconds": round(elapsed, 2),
+                    "cpu_pct_mean": round(statistics.mean(cpu.values()), 3),
+                    "cpu_pct_max": round(max(cpu.values()), 3),
+                    "rss_mib_max": round(max(m[0] for m in mem.values()), 1),
+                    "pss_mib_mean": (round(statistics.mean(m[1] for m in mem.values()), 1)
+                                     if all(m[1] is not None for m in mem.values()) else None),
+                    "threads_max": max(len(os.listdir(f"/proc/{pid}/task")) for pid in pids.values()),
+                },
+            }
+        finally:
+            _stop(procs, signal.SIGTERM, 10.0)
+            _stop([world], signal.SIGINT, 5.0)
+            alive.undeclare()
+            session.close()
+
+
 _BASELINE = "import time, executive.zenoh_transport, executive.messages; print('up', flush=True); time.sleep(60)"
 
 
@@ -376,37 +496,43 @@ def baseline_memory(env: dict[str, str] | None = None) -> dict[str, float | None
 
 
 def _check(result: dict[str, Any]) -> dict[str, bool]:
-    """Which targets ``result`` meets; latency is judged on the pair and the staggered team streams.
+    """Which targets ``result`` meets.
 
-    The aligned streams (every robot sends in the same instant, as at a plan
-    step) measure the queueing of a burst of N messages and are reported apart.
+    Latency is judged on the stand-ins' pair and staggered team streams (the
+    aligned streams, every robot sending in the same instant as at a plan
+    step, measure the queueing of a burst of N messages and are reported
+    apart); idle CPU, memory and discovery on the real ``cavex robot`` processes.
     """
     lat = [result["latency_pair_500hz"], result["latency_all_20hz_staggered"]]
+    real = result["real"]
     return {
         "p50_us": all(x["p50_us"] is not None and x["p50_us"] < TARGETS["p50_us"] for x in lat),
         "p99_us": all(x["p99_us"] is not None and x["p99_us"] < TARGETS["p99_us"] for x in lat),
-        "idle_cpu_pct": result["idle"]["cpu_pct_max"] < TARGETS["idle_cpu_pct"],
-        "rss_mib": result["idle"]["rss_mib_max"] < TARGETS["rss_mib"],
-        "discovery_s": result["discovery"]["launch_to_all_seen_s"] < TARGETS["discovery_s"],
+        "idle_cpu_pct": real["idle"]["cpu_pct_max"] < TARGETS["idle_cpu_pct"],
+        "rss_mib": real["idle"]["rss_mib_max"] < TARGETS["rss_mib"],
+        "discovery_s": real["discovery_s"] < TARGETS["discovery_s"],
     }
 
 
 def _table(results: list[dict[str, Any]], topology: str) -> Table:
     shape = "the world/radio process as router" if topology == "world" else "hub + world/radio process"
     t = Table(title=f"cavex transport: {shape} + N robot processes (loopback)")
-    for col in ("robots", "discovery s\nlaunch / open", "idle CPU %\nmean / max", "RSS / PSS MiB\nmax / mean",
+    for col in ("robots", "real robots\ndiscovery s", "real robots\nidle CPU %\nmean / max",
+                "real robots\nRSS / PSS MiB\nmax / mean", "stand-ins\ndiscovery s\nidle CPU % max",
                 "pair 500 Hz µs\np50 / p99", "all 20 Hz µs\nstaggered", "all 20 Hz µs\naligned burst",
                 "delivered\npair / all", "msg/s\n1 pair", "targets"):
         t.add_column(col, justify="right")
     for r in results:
-        d, i, th = r["discovery"], r["idle"], r["throughput"]
+        d, i, th, real = r["discovery"], r["idle"], r["throughput"], r["real"]
+        ri = real["idle"]
         p, a, st = r["latency_pair_500hz"], r["latency_all_20hz"], r["latency_all_20hz_staggered"]
         ok = r["targets"]
         t.add_row(
             str(r["robots"]),
-            f"{d['launch_to_all_seen_s']:.2f} / {d['last_open_to_all_seen_s']:.2f}",
-            f"{i['cpu_pct_mean']:.2f} / {i['cpu_pct_max']:.2f}",
-            f"{i['rss_mib_max']:.0f} / {i['pss_mib_mean'] if i['pss_mib_mean'] is not None else '-'}",
+            f"{real['discovery_s']:.2f}",
+            f"{ri['cpu_pct_mean']:.2f} / {ri['cpu_pct_max']:.2f}",
+            f"{ri['rss_mib_max']:.1f} / {ri['pss_mib_mean'] if ri['pss_mib_mean'] is not None else '-'}",
+            f"{d['launch_to_all_seen_s']:.2f}\n{i['cpu_pct_max']:.2f}",
             f"{p['p50_us']:.0f} / {p['p99_us']:.0f}",
             f"{st['p50_us']:.0f} / {st['p99_us']:.0f}",
             f"{a['p50_us']:.0f} / {a['p99_us']:.0f}",
@@ -441,6 +567,7 @@ def main(argv: list[str] | None = None) -> int:
             for n in sizes:
                 console.print(f"[bold]{n} robots[/] ...", highlight=False)
                 result = Case(n, endpoint, world_file, Path(tmp), args.quick, env).run()
+                result["real"] = RealTeam(n, endpoint, world_file, Path(tmp), args.quick, env).run()
                 result["targets"] = _check(result)
                 results.append(result)
         finally:

@@ -313,8 +313,14 @@ class RobotRuntime:
         self.mission_over = self.schedule.final
 
     def on_message(self, msg: Message) -> None:
-        """Route a received message to the courier of the cycle its step belongs to."""
-        self.wake.set()
+        """Route a received message to the courier of the cycle its step belongs to.
+
+        Every message but a teammate's position report wakes the host loop; a
+        report wakes it only while the team regroups (the base station waits
+        for the survivors' reports then); else the next turn reads it.
+        """
+        if not isinstance(msg, PositionMessage) or self.regroup:
+            self.wake.set()
         with self.lock:
             now = time.monotonic()
             self.last_seen[msg.sender] = now
@@ -445,6 +451,27 @@ class RobotRuntime:
         }
         if gone:
             self.lose(gone)
+
+    def quiet(self) -> bool:
+        """Whether nothing is under way that needs the host loop before the next heartbeat.
+
+        True while the robot waits for a plan with every message acknowledged:
+        no plan being carried out, no regroup, no walk home. Then the loop
+        naps until the next heartbeat (a message that matters wakes it at once).
+        """
+        with self.lock:
+            return (
+                self.schedule is None
+                and not self.regroup
+                and (self.courier is None or self.courier.done)
+                and not (self.home_walk is not None and self.home_walk.is_alive())
+            )
+
+    def until_heartbeat(self) -> float:
+        """Seconds until the next position report is due (0 if due now; infinite before the first cycle)."""
+        if self.factory is None:  # nothing to number a report with yet: none is sent
+            return float("inf")
+        return max(0.0, max(self._next_heartbeat, self._next_watch) - time.monotonic())  # it goes out in watch()
 
     def lose(self, robots: set[str]) -> None:
         """Teammates gone for good: give up the cycle, drive home on known locations, keep the data."""
@@ -951,14 +978,19 @@ class RobotHost:
         return True
 
     IDLE_WAIT = 0.1
-    """Longest nap of an idle loop: re-sends (every ``resend_interval``) and liveliness checks still run."""
+    """Longest nap of an idle loop while something is under way: re-sends (every ``resend_interval``) still run."""
+
+    QUIET_WAIT = 1.0
+    """Longest nap of a :meth:`RobotRuntime.quiet` robot (waiting for a plan): it wakes for its heartbeat."""
 
     def _idle_wait(self) -> float:
+        rt = self.runtime
+        cap = min(self.QUIET_WAIT, max(rt.config.poll_seconds, rt.until_heartbeat())) if rt.quiet() else self.IDLE_WAIT
         due = self.engine.next_due()
         if due is None:
-            return self.IDLE_WAIT
+            return cap
         left = (due - datetime.now(timezone.utc)).total_seconds()
-        return min(self.IDLE_WAIT, max(self.runtime.config.poll_seconds, left))
+        return min(cap, max(rt.config.poll_seconds, left))
 
     def linger(self, deadline: float | None = None) -> None:
         """After the mission, keep acknowledging until the radio has been quiet for a while.

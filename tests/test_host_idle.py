@@ -1,0 +1,63 @@
+"""A robot waiting for a plan naps until its next heartbeat; anything under way keeps the short nap."""
+
+from __future__ import annotations
+
+import pytest
+
+from executive.messages import MessageFactory
+from executive.motion import SimulatedMotion
+from executive.runtime import RobotConfig, RobotHost, RobotRuntime
+from executive.transport import InMemoryNetwork
+from sim.cave import generate_cave
+
+
+@pytest.fixture
+def waiting():
+    """r1 of team (base, r1, r2), its workflow pending at 'Wait for plan'."""
+    world = generate_cave(12, seed=3)
+    net = InMemoryNetwork()
+    team = ("base", "r1", "r2")
+    rt = RobotRuntime(RobotConfig(robot="r1", mission="m1", team=team), net.attach("r1", "m1"),
+                      SimulatedMotion(world.network, "r1", world.base))
+    host = RobotHost(rt)
+    host.start()
+    for _ in range(50):
+        host.step()
+        if any(t.info.get("kind") == "plan" for t in host.engine.pending()):
+            break
+    else:
+        pytest.fail(f"r1 never waited for a plan: {[t.info for t in host.engine.pending()]}")
+    try:
+        yield rt, host, net
+    finally:
+        net.close()
+
+
+def test_a_robot_waiting_for_a_plan_naps_until_its_heartbeat(waiting) -> None:
+    rt, host, _net = waiting
+    assert rt.schedule is None and rt.quiet()
+    rt._next_watch = 0.0
+    rt.watch()  # sends the first heartbeat
+    nap = host._idle_wait()
+    assert 0.5 < nap <= RobotHost.QUIET_WAIT, nap
+
+
+def test_something_under_way_keeps_the_short_nap(waiting) -> None:
+    rt, host, _net = waiting
+    rt.regroup = True
+    assert not rt.quiet()
+    assert host._idle_wait() <= RobotHost.IDLE_WAIT
+
+
+def test_only_messages_that_matter_wake_a_quiet_robot(waiting) -> None:
+    rt, _host, _net = waiting
+    factory = MessageFactory("m1", "r2")
+    rt.wake.clear()
+    rt.on_message(factory.position("A", 0, idle=True))
+    assert not rt.wake.is_set() and rt.reports["r2"][0] == "A"  # recorded, read at the next turn
+    rt.on_message(factory.heartbeat("r1", step=0))
+    assert rt.wake.is_set()
+    rt.wake.clear()
+    rt.regroup = True  # the base station waits for the survivors' reports: they wake it
+    rt.on_message(factory.position("A", 1, idle=True))
+    assert rt.wake.is_set()
