@@ -21,7 +21,7 @@ PREFIX = "cavex"
 """First chunk of every cavex key expression."""
 
 BROADCAST = "*"
-"""The ``receiver`` of a message meant for every robot in range (``executive.messages`` uses the same)."""
+"""The ``receiver`` of a message meant for every robot in range (``executive.messages`` re-exports it)."""
 
 BROADCAST_CHUNK = "~all"
 """The ``<receiver>`` chunk of a broadcast's tx key (``~`` cannot occur in a robot id)."""

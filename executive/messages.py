@@ -24,20 +24,37 @@ rely on, so a robot must never reuse a sequence number (persist the counter of
 equal bytes; a later HMAC in ``sig`` can be computed over the encoding of the
 message with ``sig`` set to ``None``. :func:`decode` turns any bytes into a message
 or raises :class:`~cavex.errors.DecodeError` with the reason, never anything else.
+
+Both run for every message on the air (the sender encodes, the radio and the
+receiver decode), often right after the process wakes up, when every line of
+Python costs ten times what it costs warm. So :func:`decode` first hands the
+bytes to pydantic-core, which parses and validates them in one call, and takes
+the strict path (:func:`json.loads` with its checks, then validation, which says
+what is wrong) only when that call fails or a quick scan of the bytes finds
+something pydantic-core's parser reads otherwise than :mod:`json` (``NaN``,
+``Infinity``, a number that may overflow or is very long, a byte that is not
+printable ASCII). Both paths accept the same bytes and return equal messages
+(``tests/test_messages_fast.py`` checks it), but for the nesting limit: the
+fast path takes up to 200 levels wherever it is called from, the strict path's
+limit shrinks when the caller's stack is already deep (past ~750 frames at the
+default recursion limit).
 """
 
 from __future__ import annotations
 
 import json
+import json.encoder
 import math
+import re
 import threading
 import time
 from collections.abc import Callable
 from typing import Annotated, Any, Literal, TypeAlias, TypeVar
 
-from pydantic import BaseModel, ConfigDict, Field, JsonValue, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, JsonValue, TypeAdapter, ValidationError, field_validator
 
 from cavex.errors import DecodeError, TransportError
+from executive.keys import BROADCAST
 from planner.validation import ID_PATTERN, field_errors
 
 __all__ = [
@@ -64,8 +81,6 @@ MESSAGE_FORMAT = "cavex-msg/1"
 MAX_MESSAGE_BYTES = 16 * 1024 * 1024
 """Largest message :func:`decode` accepts, so a corrupt length cannot exhaust memory."""
 
-BROADCAST = "*"
-"""The ``receiver`` of a message meant for every robot in range."""
 
 RECEIVER_PATTERN = r"^(\*|[A-Za-z0-9_.:-]{1,64})$"
 
@@ -186,8 +201,37 @@ _STRICT = json.JSONEncoder(allow_nan=False)
 """What :func:`json_value` checks a payload with (``json.dumps(value, allow_nan=False)``)."""
 
 
+def _canonical_writer() -> Callable[[Any, int], Any] | None:
+    """The C encoder that ``_CANONICAL.encode`` builds on every call, built once (``None`` without ``_json``).
+
+    Same arguments as :meth:`json.JSONEncoder.iterencode` passes, except the
+    circular-reference ``markers``: they are ``None`` because what it writes is a
+    fresh ``model_dump(mode="json")`` tree, which is never circular (pydantic
+    rejects a circular payload before), and a shared dict could keep stale
+    entries after a failed call.
+    """
+    make, c = json.encoder.c_make_encoder, _CANONICAL
+    if make is None or c.indent is not None:  # then iterencode does not use it either
+        return None
+    strings = json.encoder.encode_basestring_ascii if c.ensure_ascii else json.encoder.encode_basestring
+    return make(
+        None, c.default, strings, c.indent, c.key_separator, c.item_separator, c.sort_keys, c.skipkeys, c.allow_nan
+    )
+
+
+_WRITE = _canonical_writer()
+
+_DUMP_AS_IS = frozenset(MESSAGE_KINDS.values())
+"""Models whose ``model_dump(mode="json")`` is exactly their serializer's ``to_python(mode="json")``."""
+
+
 def encode(msg: _Envelope) -> bytes:
     """The message as compact UTF-8 JSON with sorted keys.
+
+    The bytes are those of ``json.dumps(msg.model_dump(mode="json"),
+    separators=(",", ":"), sort_keys=True, allow_nan=False)``; for the five wire
+    models it skips the Python layers in between (the same serializer and the
+    same C encoder do the work), because it runs for every message sent.
 
     Raises
     ------
@@ -195,7 +239,10 @@ def encode(msg: _Envelope) -> bytes:
         if a payload holds something JSON cannot carry (NaN, infinity).
     """
     try:
-        text = _CANONICAL.encode(msg.model_dump(mode="json"))
+        if type(msg) in _DUMP_AS_IS and _WRITE is not None:
+            text = "".join(_WRITE(msg.__pydantic_serializer__.to_python(msg, mode="json"), 0))
+        else:
+            text = _CANONICAL.encode(msg.model_dump(mode="json"))
     except ValueError as exc:
         raise TransportError(f"cannot encode {msg.kind} message {msg.sender}#{msg.seq}: {exc}") from None
     return text.encode("utf-8")
@@ -248,8 +295,67 @@ def _fail(reason: str) -> DecodeError:
     return DecodeError(f"cannot decode message: {reason}")
 
 
+def _shape_table() -> bytes:
+    """The ``bytes.translate`` table of :func:`decode`'s scan: what the fast parser may read otherwise than :mod:`json`.
+
+    Digits become ``0``, ``e``/``E`` become ``e``, ``.`` stays, whatever may end
+    a number in compact JSON (``,`` ``]`` ``}`` space) becomes ``,``, control
+    characters and non-ASCII bytes become NUL, everything else ``x``; ``+`` and
+    ``-`` are deleted by the caller, so a sign does not hide the digits after it.
+    """
+    table = bytearray(b"x" * 256)
+    for b in (*range(0x20), *range(0x7F, 0x100)):
+        table[b] = 0
+    for b in b"0123456789":
+        table[b] = ord("0")
+    table[ord("e")] = table[ord("E")] = ord("e")
+    table[ord(".")] = ord(".")
+    for b in b",]} ":
+        table[b] = ord(",")
+    return bytes(table)
+
+
+_SHAPE = _shape_table()
+
+_LONG_DIGITS = b"0" * 19
+"""19 digits in a row, the quick test before :data:`_LONG_INTEGER` (``in`` is cheaper than a search, cold or warm)."""
+
+_LONG_INTEGER = re.compile(rb"(?<![.0])0{19}")
+"""19 digits or more that are not a fraction (not after a ``.``): a number's integer part may be beyond int64.
+
+pydantic-core takes integers of up to 4300 digits, whatever
+``sys.set_int_max_str_digits`` allows :mod:`json`, and turns a float beyond the
+float range into infinity; a long fraction is harmless (both parsers round
+correctly, and it cannot overflow).
+"""
+
+_LONG_EXPONENT = re.compile(rb"e000+,")
+"""An exponent of three or more digits at the end of a number: it might overflow to infinity.
+
+Searched only when the shape holds ``e000`` (a hex string such as an HMAC often
+does, a number seldom), so that the regular expression rarely runs.
+"""
+
+_FAST = TypeAdapter(Message).validator
+"""pydantic-core's validator of the ``kind``-discriminated union, for ``validate_json`` in one call."""
+
+
 def decode(data: bytes) -> Message:
     """Parse bytes from the wire into a message.
+
+    The fast path (one call of pydantic-core) answers when it accepts bytes that
+    a scan did not flag; anything else goes to the strict path, which names the
+    reason. Flagged, because pydantic-core would accept what :mod:`json` rejects
+    or read it otherwise:
+
+    - any type but ``bytes``, and more than :data:`MAX_MESSAGE_BYTES`;
+    - a byte that is not printable ASCII (:func:`encode` writes none): so no
+      question of UTF-8, BOM, control characters or other whitespace arises;
+    - ``NaN`` and ``Infinity``, numbers to pydantic-core;
+    - an integer part of 19 digits or more, an exponent of 3 digits or more: the
+      only numbers that can overflow (infinity to pydantic-core, an error to
+      :mod:`json`) or be too long for ``int()`` (see :data:`_LONG_INTEGER`);
+    - no ``format`` in an accepted message (the model has a default).
 
     Parameters
     ----------
@@ -263,6 +369,27 @@ def decode(data: bytes) -> Message:
         not UTF-8 JSON, not an object, missing or wrong ``format``, unknown ``kind``,
         or the path of every bad field. No other exception escapes.
     """
+    if type(data) is bytes and len(data) <= MAX_MESSAGE_BYTES:
+        shape = data.translate(_SHAPE, b"+-")
+        if (
+            b"\x00" not in shape
+            and (_LONG_DIGITS not in shape or _LONG_INTEGER.search(shape) is None)
+            and b"NaN" not in data
+            and b"Infinity" not in data
+            and (b"e000" not in shape or _LONG_EXPONENT.search(shape) is None)
+        ):
+            try:
+                msg = _FAST.validate_json(data)
+            except Exception:  # any failure at all: the strict path says why (or accepts after all)
+                pass
+            else:
+                if "format" in msg.__pydantic_fields_set__:
+                    return msg
+    return _decode_strict(data)
+
+
+def _decode_strict(data: bytes) -> Message:
+    """:func:`decode` without the fast path: :func:`json.loads`, checks, then validation, naming what is wrong."""
     if not isinstance(data, (bytes, bytearray, memoryview)):
         raise _fail(f"expected bytes, got {type(data).__name__}")
     if len(data) > MAX_MESSAGE_BYTES:

@@ -230,7 +230,7 @@ class PlanningModel:
     @property
     def num_constraints(self) -> int:
         """Number of constraints of the integer program."""
-        return len(self.lp.constraints)
+        return self.lp.numConstraints()
 
     # ------------------------------------------------------------------ building
     def _build(self) -> None:
