@@ -168,8 +168,9 @@ class _Map:
         self.pred: dict[str, set[str]] = {}
         self.explored: set[str] = set()
         if known is not None:
-            for a, b in known.mobility.edges:
-                self._arc(a, b)
+            for e in known.mobility_edges:  # the arcs themselves: building ``known.mobility`` would load networkx
+                for a, b in e.arcs():
+                    self._arc(a, b)
             open_ = set(frontiers)
             self.explored = {lid for lid in known.ids if lid not in open_}
         self.sensed: list[str] = []

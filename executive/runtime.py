@@ -52,6 +52,7 @@ from executive.checkpoint import CheckpointFile
 from executive.store import InformationStore, MapFragment, union_fragments
 from executive.transport import Transport
 from planner.cycle import CyclePlan
+from planner.network import first_move
 from planner.plan import Communication
 from planner.problem import MASTER
 
@@ -501,18 +502,9 @@ class RobotRuntime:
         home = self.home()
         if here == home:
             return None
-        import networkx as nx
-
-        g = nx.DiGraph()
-        for net in [self.last_network, *self.collected]:
-            if net is None:
-                continue
-            for e in net.mobility_edges:
-                g.add_edges_from(e.arcs())
-        try:
-            return nx.shortest_path(g, here, home)[1]
-        except (nx.NetworkXNoPath, nx.NodeNotFound):
-            return None
+        arcs = [arc for net in [self.last_network, *self.collected] if net is not None
+                for e in net.mobility_edges for arc in e.arcs()]
+        return first_move(arcs, here, home)
 
     def walk_home(self) -> None:
         """Drive home while waiting for a plan (the safe behaviour of a robot that lost its team mate)."""
@@ -1075,12 +1067,11 @@ class RobotHost:
         assert rt.schedule is not None and job.result is not None
         here = rt.motion.position()
         if here != job.frontier:  # only if the walk was cut short
-            import networkx as nx
-
-            g = nx.Graph()
-            g.add_edges_from((e.u, e.v) for e in job.result.fragment.mobility_edges)
-            g.add_edges_from((e.u, e.v) for e in rt.schedule.cycle.pre.problem.network.mobility_edges)
-            rt.start_move(nx.shortest_path(g, here, job.frontier)[1], here)
+            edges = [*job.result.fragment.mobility_edges, *rt.schedule.cycle.pre.problem.network.mobility_edges]
+            hop = first_move([arc for e in edges for arc in e.arcs()], here, job.frontier)
+            if hop is None:
+                raise ExecutiveError(f"robot {rt.robot!r} at {here!r} knows no way back to its frontier {job.frontier!r}")
+            rt.start_move(hop, here)
             return True
         fragment = job.result.fragment
         with rt.lock:

@@ -108,8 +108,9 @@ def zenoh_config(
         multicast scouting on).
 
     Without a file the config has multicast scouting off (gossip on), exactly
-    the given endpoints, ``transport/link/tx/lease`` = :data:`LEASE_MS` and
-    ``connect/retry`` = :data:`RETRY`; a router also has ``scouting/delay`` 0,
+    the given endpoints, ``transport/link/tx/lease`` = :data:`LEASE_MS`,
+    ``connect/retry`` = :data:`RETRY` and shared memory off (it would map two
+    16 MiB pools into each process); a router also has ``scouting/delay`` 0,
     so that it opens at once instead of waiting 500 ms for scouted peers.
 
     Raises
@@ -145,6 +146,9 @@ def zenoh_config(
     _insert(conf, "scouting/gossip/enabled", True, source)
     _insert(conf, "transport/link/tx/lease", LEASE_MS, source)
     _insert(conf, "connect/retry", RETRY, source)
+    # Zenoh's shared memory maps two 16 MiB pools into every process that talks to a local peer: half a
+    # robot's memory, for messages of a few KiB that a copy moves faster than the SHM handshake.
+    _insert(conf, "transport/shared_memory/enabled", False, source)
     if mode == "router":
         # open() would wait the scouting delay (500 ms) for scouted peers; with multicast
         # off a router has none to wait for, so it opens at once.

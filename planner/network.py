@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import re
+from collections import deque
+from collections.abc import Iterable
 from functools import cached_property
 from typing import TYPE_CHECKING
 
@@ -14,7 +16,7 @@ from planner.validation import ID_PATTERN, Strict, raise_if
 if TYPE_CHECKING:  # networkx costs a process about 20 MiB: it loads where graphs are built
     import networkx as nx
 
-__all__ = ["Location", "MobilityEdge", "CommunicationEdge", "Network", "location_order"]
+__all__ = ["Location", "MobilityEdge", "CommunicationEdge", "Network", "location_order", "first_move"]
 
 _NUMBER = re.compile(r"(\d+)")
 
@@ -22,6 +24,38 @@ _NUMBER = re.compile(r"(\d+)")
 def location_order(lid: str) -> tuple:
     """Sort key of an id (location or robot): digit runs compare by value (``"9" < "10"``), the rest as text."""
     return tuple((0, int(part), part) if part.isdigit() else (1, 0, part) for part in _NUMBER.split(lid) if part)
+
+
+def first_move(arcs: Iterable[tuple[str, str]], source: str, target: str) -> str | None:
+    """The first location after ``source`` on a shortest way to ``target`` along ``arcs``; None at it or without a way.
+
+    Ties go to the smallest location by :func:`location_order`, so every run
+    takes the same way. A breadth-first search in plain Python: a robot finding
+    its way home does not load networkx (about 22 MiB of its memory).
+
+    >>> first_move([("A", "B"), ("B", "C"), ("A", "D"), ("D", "C")], "A", "C")
+    'B'
+    >>> first_move([("A", "B")], "B", "A") is None  # arcs are one way
+    True
+    """
+    succ: dict[str, set[str]] = {}
+    pred: dict[str, set[str]] = {}
+    for a, b in arcs:
+        succ.setdefault(a, set()).add(b)
+        pred.setdefault(b, set()).add(a)
+    if source == target:
+        return None
+    dist = {target: 0}
+    todo = deque([target])
+    while todo and source not in dist:
+        v = todo.popleft()
+        for u in pred.get(v, ()):
+            if u not in dist:
+                dist[u] = dist[v] + 1
+                todo.append(u)
+    if source not in dist:
+        return None
+    return min((w for w in succ[source] if dist.get(w, -1) == dist[source] - 1), key=location_order)
 
 
 class Location(Strict):

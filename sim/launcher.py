@@ -306,7 +306,8 @@ def run_scenario(
             endpoint = local_endpoint(free_port())
             commands[WORLD] = _cavex(
                 "world", str(world_file), "--mission", mission, "--listen", endpoint,
-                "--time-scale", str(scenario.time_scale), "--log-dir", str(log_dir), *faults_args,
+                "--time-scale", str(scenario.time_scale), "--log-dir", str(log_dir),
+                "--state-dir", str(log_dir / "checkpoints"), *faults_args,  # cleared above with the robots
                 *[x for r in team for x in ("--robot", r)],
             )
             launch(WORLD)

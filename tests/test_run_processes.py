@@ -62,6 +62,10 @@ def test_mission_survives_delays_and_loss(tmp_path: Path) -> None:
     assert result is not None and result.complete and result.locations_known_at_base == 20
     radio = [json.loads(x) for x in (tmp_path / "lossy" / "radio.jsonl").read_text().splitlines()]
     assert any(d.get("reason") == "loss" for d in radio), "the radio did drop messages"
+    # the same command again, into the same folder: a new mission, which no saved state of the last one stops
+    r, again = _run(tmp_path, "lossy", faults=faults)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert again is not None and again.complete and again.locations_known_at_base == 20
 
 
 def test_sigterm_to_the_launcher_leaves_no_process(tmp_path: Path) -> None:
