@@ -721,8 +721,10 @@ class RobotRuntime:
         began = time.perf_counter()
         cyc = self.station.next_cycle()
         final = self.station.over
+        mapped, frontiers = self.station.known()
         self.event("planned", cycle=self.cycle, final=final, seconds=round(time.perf_counter() - began, 3),
-                   explorers=[a.robot for a in cyc.exploration], reason=self.station.reason or None)
+                   explorers=[a.robot for a in cyc.exploration], reason=self.station.reason or None,
+                   known=len(mapped.ids), frontiers=len(frontiers))
         return {"plan": cyc.model_dump(mode="json", by_alias=True), "start": self.next_start, "final": final,
                 "lost": sorted(self.station.lost)}
 

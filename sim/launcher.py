@@ -254,6 +254,38 @@ class _Supervisor:
         return False
 
 
+class _Status:
+    """What the progress line shows, from the base station's event log: cycle, map, data delivered."""
+
+    def __init__(self) -> None:
+        self.cycle = 0
+        self.known: int | None = None
+        self.frontiers: int | None = None
+        self.deliveries = 0
+        self.delivered_locations = 0
+
+    def update(self, events: list[dict[str, Any]]) -> bool:
+        """Take in new events; whether anything shown changed."""
+        changed = False
+        for e in events:
+            if e.get("kind") == "planned":
+                self.cycle = max(self.cycle, int(e.get("cycle", 0)))
+                self.known, self.frontiers = e.get("known"), e.get("frontiers")
+                changed = True
+            elif e.get("kind") == "information" and "step" in e:  # a fragment merged at the base station
+                self.deliveries += 1
+                self.delivered_locations += int(e.get("locations", 0))
+                changed = True
+        return changed
+
+    def note(self) -> str:
+        parts = [f"cycle {self.cycle}"]
+        if self.known is not None:
+            parts.append(f"{self.known} locations known, {self.frontiers} frontiers")
+        parts.append(f"{self.deliveries} map fragments at base ({self.delivered_locations} locations)")
+        return " · ".join(parts)
+
+
 def run_scenario(
     scenario: Scenario,
     scenario_file: Path,
@@ -330,18 +362,19 @@ def run_scenario(
             launch(rid)
         supervisor = _Supervisor(scenario, log_dir / "launcher.jsonl", launch)
         deadline = began + scenario.limits.max_wall_seconds + 30
-        last = cycles = -1
+        cycles = -1
+        status = _Status()
         base_log = _LogFollower(log_dir / "base.jsonl")
         while supervisor.running(robots):
             if time.monotonic() > deadline:
                 raise ExecutiveError(f"mission {scenario.name!r} exceeded {scenario.limits.max_wall_seconds} s")
-            cycles = max([cycles, 0] + [int(e.get("cycle", 0)) for e in base_log.new() if e.get("kind") == "planned"])
+            changed = status.update(base_log.new())
+            cycles = status.cycle
             supervisor.inject(cycles, robots)
             if supervisor.failed(robots):
                 break
-            if progress is not None and cycles != last:
-                progress(cycles, f"cycle {cycles}")
-                last = cycles
+            if progress is not None and changed:
+                progress(cycles, status.note())
             time.sleep(0.1)
         # a robot that failed takes the mission down: stop the others, keep what they wrote
         for r, p in robots.items():
