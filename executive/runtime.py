@@ -83,6 +83,10 @@ class RobotConfig:
     """Seconds without a sign of life (liveliness, any message) after which a teammate counts as lost."""
     heartbeat_interval: float = 1.0
     """Seconds between position reports broadcast over the radio (heartbeats)."""
+    quiet_heartbeat_interval: float = 3.0
+    """Seconds between heartbeats while the robot waits for a plan (:meth:`RobotRuntime.quiet`): nothing it
+    reports changes then, and a team of 20 waiting at the base hears a third of the reports (at most
+    ``lost_after / 3``, so a teammate still hears it several times before giving it up)."""
     regroup_timeout: float = 120.0
     """Seconds the base station waits for the survivors to come home after a loss."""
 
@@ -438,7 +442,9 @@ class RobotRuntime:
         for r in alive:
             self.last_seen[r] = now
         if now >= self._next_heartbeat and self.factory is not None:
-            self._next_heartbeat = now + self.config.heartbeat_interval
+            cfg = self.config
+            quiet = min(cfg.quiet_heartbeat_interval, cfg.lost_after / 3)
+            self._next_heartbeat = now + (max(cfg.heartbeat_interval, quiet) if self.quiet() else cfg.heartbeat_interval)
             try:
                 idle = self.schedule is None and not (self.home_walk is not None and self.home_walk.is_alive())
                 here = getattr(self.motion, "last_known", None) or self.motion.position()
@@ -975,7 +981,7 @@ class RobotHost:
     """Longest nap of an idle loop while something is under way: re-sends (every ``resend_interval``) still run."""
 
     QUIET_WAIT = 1.0
-    """Longest nap of a :meth:`RobotRuntime.quiet` robot (waiting for a plan): it wakes for its heartbeat."""
+    """Longest nap of a :meth:`RobotRuntime.quiet` robot (waiting for a plan): it checks on its teammates."""
 
     def _idle_wait(self) -> float:
         rt = self.runtime

@@ -48,8 +48,8 @@ from typing import TYPE_CHECKING, Any
 import zenoh
 
 from executive.checkpoint import CheckpointFile
-from executive.zenoh_config import zenoh_message
 from executive.keys import MissionKeys
+from executive.zenoh_config import zenoh_message
 from planner.validation import ID_PATTERN
 from sim.positions import PositionHistory, PositionReport
 from sim.radio import Radio, RadioFaults

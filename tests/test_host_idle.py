@@ -61,3 +61,19 @@ def test_only_messages_that_matter_wake_a_quiet_robot(waiting) -> None:
     rt.regroup = True  # the base station waits for the survivors' reports: they wake it
     rt.on_message(factory.position("A", 1, idle=True))
     assert rt.wake.is_set()
+
+
+def test_a_waiting_robot_reports_less_often_but_well_within_lost_after(waiting) -> None:
+    rt, _host, _net = waiting
+    rt._next_watch = rt._next_heartbeat = 0.0
+    rt.watch()
+    assert 2.5 < rt.until_heartbeat() <= rt.config.quiet_heartbeat_interval
+    rt.regroup = True  # under way again: every heartbeat_interval
+    rt._next_watch = rt._next_heartbeat = 0.0
+    rt.watch()
+    assert rt.until_heartbeat() <= rt.config.heartbeat_interval
+    rt.regroup = False
+    rt.config.lost_after = 4.5  # a short lost_after caps the quiet interval at a third of it
+    rt._next_watch = rt._next_heartbeat = 0.0
+    rt.watch()
+    assert rt.until_heartbeat() <= 1.5
