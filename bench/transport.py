@@ -191,33 +191,56 @@ def _stop(procs: list[subprocess.Popen[bytes]], sig: int, grace: float) -> None:
             p.wait()
 
 
-class Case:
-    """One team size: its world process, its robots, its measurements."""
+class _Team:
+    """What both kinds of team share: a folder, a mission id, the router endpoint and the world process."""
 
     def __init__(self, n: int, endpoint: str | None, world_file: Path, tmp: Path, quick: bool,
-                 env: dict[str, str] | None = None) -> None:
+                 env: dict[str, str] | None, name: str) -> None:
         self.n = n
         self.env = env
         self.hub = endpoint is not None
         """Whether everything connects to a hub; else the world is the router, on a free port."""
         self.endpoint = endpoint if endpoint is not None else local_endpoint(free_port())
         self.world_file = world_file
-        self.tmp = tmp / f"n{n}"
+        self.tmp = tmp / f"{name}{n}"
         self.tmp.mkdir(parents=True, exist_ok=True)
         self.quick = quick
-        self.mission = f"bench{n}-{os.getpid()}"
-        self.team = [f"r{i:02d}" for i in range(n)]
-        self.procs: list[subprocess.Popen[bytes]] = []
-        self.world: subprocess.Popen[bytes] | None = None
-        self.session: zenoh.Session | None = None
-        self._ids = iter(range(1, 10**6))
+        self.mission = f"{name}{n}-{os.getpid()}"
 
     def _spawn(self, args: list[str], name: str) -> subprocess.Popen[bytes]:
+        """``python ARGS`` in the repository, its output in ``<tmp>/<name>.log``."""
         log = open(self.tmp / f"{name}.log", "wb")
         try:
             return subprocess.Popen([sys.executable, *args], cwd=_ROOT, stdout=log, stderr=subprocess.STDOUT, env=self.env)
         finally:
             log.close()
+
+    def _start_world(self) -> tuple[subprocess.Popen[bytes], zenoh.Session]:
+        """The world process (the router, or a client of the hub) and this process's session, once it answers."""
+        world = self._spawn(
+            ["-m", "cavex", "world", str(self.world_file), "--mission", self.mission,
+             "--connect" if self.hub else "--listen", self.endpoint, "--time-scale", "0", "--log-dir", str(self.tmp)],
+            "world",
+        )
+        try:
+            session = connect_when_up(self.endpoint, "bench controller", 30.0, alive=lambda: world.poll() is None)
+        except BaseException:
+            _stop([world], signal.SIGINT, 3.0)
+            raise
+        return world, session
+
+
+class Case(_Team):
+    """One team size of stand-in robots: its world process, its robots, its measurements."""
+
+    def __init__(self, n: int, endpoint: str | None, world_file: Path, tmp: Path, quick: bool,
+                 env: dict[str, str] | None = None) -> None:
+        super().__init__(n, endpoint, world_file, tmp, quick, env, "bench")
+        self.team = [f"r{i:02d}" for i in range(n)]
+        self.procs: list[subprocess.Popen[bytes]] = []
+        self.world: subprocess.Popen[bytes] | None = None
+        self.session: zenoh.Session | None = None
+        self._ids = iter(range(1, 10**6))
 
     def ctl(self, robot: str, **cmd: Any) -> int:
         ident = next(self._ids)
@@ -239,13 +262,7 @@ class Case:
     def run(self) -> dict[str, Any]:
         idle = 3.0 if self.quick else 10.0
         stream = 1.0 if self.quick else 2.0
-        self.world = self._spawn(
-            ["-m", "cavex", "world", str(self.world_file), "--mission", self.mission,
-             "--connect" if self.hub else "--listen", self.endpoint, "--time-scale", "0", "--log-dir", str(self.tmp)],
-            "world",
-        )
-        world = self.world
-        self.session = connect_when_up(self.endpoint, "bench controller", 30.0, alive=lambda: world.poll() is None)
+        self.world, self.session = self._start_world()
         reports = Reports(self.session, self.mission)
         try:
             wait_for_world(self.session, self.mission, timeout=15.0)
@@ -351,37 +368,21 @@ class Case:
             self.session.close()
 
 
-class RealTeam:
+class RealTeam(_Team):
     """N real ``cavex robot`` processes (no base station, so each waits for a plan): discovery, idle CPU, memory.
 
     The stand-in robots above can stream on command; these are the processes
     a mission runs, with the BPMN engine, the runtime and its heartbeats (a
-    position report broadcast every second, which every teammate in range
-    receives), waiting at the base for a plan that does not come.
-    ``limits.lost_after`` is raised so that nobody gives the missing base
-    station up for lost during the measurement.
+    position report broadcast every few seconds while waiting, which every
+    teammate in range receives), waiting at the base for a plan that does not
+    come. ``limits.lost_after`` is raised so that nobody gives the missing
+    base station up for lost during the measurement.
     """
 
     def __init__(self, n: int, endpoint: str | None, world_file: Path, tmp: Path, quick: bool,
                  env: dict[str, str] | None = None) -> None:
-        self.n = n
-        self.env = env
-        self.hub = endpoint is not None
-        self.endpoint = endpoint if endpoint is not None else local_endpoint(free_port())
-        self.world_file = world_file
-        self.tmp = tmp / f"real{n}"
-        self.tmp.mkdir(parents=True, exist_ok=True)
-        self.quick = quick
-        self.mission = f"real{n}-{os.getpid()}"
+        super().__init__(n, endpoint, world_file, tmp, quick, env, "real")
         self.team = [f"r{i}" for i in range(1, n + 1)]
-
-    def _spawn(self, args: list[str], name: str) -> subprocess.Popen[bytes]:
-        log = open(self.tmp / f"{name}.out", "wb")
-        try:
-            return subprocess.Popen([sys.executable, "-m", "cavex", *args], cwd=_ROOT, stdout=log,
-                                    stderr=subprocess.STDOUT, env=self.env)
-        finally:
-            log.close()
 
     def _waiting(self, robot: str) -> bool:
         """Whether ``robot``'s event log shows it waiting for a plan."""
@@ -398,10 +399,8 @@ class RealTeam:
             "format": "cavex-scenario/1", "name": "bench", "world": str(self.world_file), "robots": self.n,
             "time_scale": 0.0, "limits": {"lost_after": 3600, "max_wall_seconds": 3600},
         }))
-        world = self._spawn(["world", str(self.world_file), "--mission", self.mission,
-                             "--connect" if self.hub else "--listen", self.endpoint, "--time-scale", "0"], "world")
+        world, session = self._start_world()
         procs: list[subprocess.Popen[bytes]] = []
-        session = connect_when_up(self.endpoint, "bench controller", 30.0, alive=lambda: world.poll() is None)
         seen: dict[str, float] = {}
         lock = threading.Lock()
 
@@ -416,7 +415,7 @@ class RealTeam:
             launched = time.monotonic()
             for r in self.team:
                 procs.append(self._spawn(
-                    ["robot", "--id", r, "--scenario", str(scenario), "--mission", self.mission,
+                    ["-m", "cavex", "robot", "--id", r, "--scenario", str(scenario), "--mission", self.mission,
                      "--connect", self.endpoint, "--log-dir", str(self.tmp)], r,
                 ))
             deadline = launched + 60.0
@@ -425,7 +424,7 @@ class RealTeam:
                     if set(self.team) <= set(seen):
                         break
                 if any(p.poll() is not None for p in procs):
-                    raise RuntimeError(f"a robot process ended early; see {self.tmp}/*.out")
+                    raise RuntimeError(f"a robot process ended early; see {self.tmp}/*.log")
                 time.sleep(0.005)
             else:
                 raise RuntimeError(f"not every robot's token appeared within 60 s: {sorted(set(self.team) - set(seen))}")

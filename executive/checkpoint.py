@@ -139,7 +139,9 @@ class CheckpointFile:
             raise CheckpointError(str(path), f"format is not {CHECKPOINT_FORMAT!r}")
         for key, want in (("robot", self.robot), ("mission", self.mission)):
             if doc.get(key) != want:
-                raise CheckpointError(str(path), f"is for {key} {doc.get(key)!r}, not {want!r}")
+                hint = (f" (left by an earlier mission? remove it, or keep this mission's state in another folder, "
+                        f"to start {want!r} afresh)" if key == "mission" else "")
+                raise CheckpointError(str(path), f"is for {key} {doc.get(key)!r}, not {want!r}{hint}")
         body, seq = doc.get("body"), doc.get("sequence")
         if not isinstance(body, dict) or not isinstance(seq, int):
             raise CheckpointError(str(path), "has no body or sequence")

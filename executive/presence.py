@@ -9,7 +9,7 @@ of all, right after opening its session: teammates and the world see the
 robot while it is still loading the rest, and whatever reaches it meanwhile
 waits in the inbox until :class:`~executive.zenoh_transport.ZenohTransport`
 decodes it. Twenty robot processes started at once on two cores thus see each
-other in under a second, against about 2.5 s when each announced itself only
+other in about a second (0.8-1.1 s), against 2.5 s when each announced itself only
 once it was ready to act.
 
 The inbox callback runs on Zenoh's network thread itself (``indirect=False``:

@@ -86,7 +86,7 @@ def run_robot_process(
     try:
         # The inbox and the liveliness token come first, with nothing but Zenoh loaded: teammates and the
         # world see this robot while it loads pydantic, the scenario and the engine (20 robots started at
-        # once on two cores see each other in under a second, not 2.5 s), and what reaches it meanwhile
+        # once on two cores see each other in about 1 s, not 2.5 s), and what reaches it meanwhile
         # waits in the inbox. A robot whose scenario turns out bad withdraws its token as it exits.
         presence = Presence(session, mission, robot)
         from executive.auth import with_mission_key
