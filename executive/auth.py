@@ -550,16 +550,7 @@ class AuthenticatedTransport(Transport):
             self.stats.received += 1
             if not fresh:
                 self.stats.duplicates += 1
-        callback = self._callback
-        if callback is None:
-            self._inbox.put(msg)
-            return
-        try:
-            callback(msg)
-        except Exception:  # a bad handler must not take the radio down with it
-            with self._lock:
-                self.stats.callback_errors += 1
-            log.exception("%s: receive callback failed on %s #%d from %s", self.robot, msg.kind, msg.seq, msg.sender)
+        self._deliver(msg)
 
     def _reject(self, exc: Rejected) -> None:
         with self._lock:

@@ -192,6 +192,13 @@ class Transport(ABC):
             return
         with self._lock:
             self.stats.received += 1
+        self._deliver(msg)
+
+    def _deliver(self, msg: Message) -> None:
+        """Hand an accepted message to the callback, or queue it for :meth:`recv` when there is none.
+
+        An exception of the callback is logged and counted in ``stats.callback_errors``.
+        """
         callback = self._callback
         if callback is None:
             self._inbox.put(msg)

@@ -16,24 +16,13 @@ from planner.cycle import CyclePlan, MissionState, StateFrontier, StateRobot, ch
 from planner.files import dump_model, write_json
 from planner.network import CommunicationEdge, Location, MobilityEdge, Network
 from planner.problem import MASTER, Collision
-from sim.cave import generate_cave, tunnel_frontiers
+from tests.cave_states import cave_state
 
 MIN_EXPLORATION = 4
 
 
 def _cave_state(locations: int, robots: int, seed: int = 0) -> MissionState:
-    world = generate_cave(locations=locations, seed=seed)
-    team = [StateRobot(id="base", at=world.base, static=True, explorer=False)]
-    team += [StateRobot(id=f"r{i}", at=world.base) for i in range(1, robots + 1)]
-    return MissionState(
-        name=f"cave{locations}",
-        network=world.network,
-        base_robot="base",
-        robots=team,
-        frontiers=[StateFrontier(location=f) for f in tunnel_frontiers(world)],
-        exploration_steps=MIN_EXPLORATION,
-        max_horizon=30,
-    )
+    return cave_state(locations, robots, seed=seed, steps=MIN_EXPLORATION, max_horizon=30)
 
 
 def _line(n: int) -> Network:

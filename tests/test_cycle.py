@@ -11,25 +11,14 @@ import pytest
 
 from cavex.errors import InvalidInput
 from planner.check import check_plan, holdings
-from planner.cycle import CyclePlan, MissionState, StateFrontier, StateRobot, check_cycle, load_cycle, plan_cycle
+from planner.cycle import CyclePlan, MissionState, check_cycle, load_cycle, plan_cycle
 from planner.files import dump_model
 from planner.problem import MASTER
-from sim.cave import generate_cave, tunnel_frontiers
+from tests.cave_states import cave_state
 
 
 def _state(locations: int, robots: int, seed: int = 2, steps: int = 4) -> MissionState:
-    world = generate_cave(locations=locations, seed=seed)
-    team = [StateRobot(id="base", at=world.base, static=True, explorer=False)]
-    team += [StateRobot(id=f"r{i}", at=world.base) for i in range(1, robots + 1)]
-    return MissionState(
-        name=f"cave{locations}",
-        network=world.network,
-        base_robot="base",
-        robots=team,
-        frontiers=[StateFrontier(location=f) for f in tunnel_frontiers(world)],
-        exploration_steps=steps,
-        max_horizon=16,
-    )
+    return cave_state(locations, robots, seed=seed, steps=steps, max_horizon=16)
 
 
 @pytest.fixture(scope="module")
