@@ -251,7 +251,8 @@ def world_cmd(
     robot: Optional[list[str]] = typer.Option(None, "--robot", help="Place this robot at the base now (repeatable)."),
     zenoh_file: Optional[Path] = typer.Option(None, "--zenoh-config", help="JSON5 Zenoh config to start from."),
     state_dir: Optional[Path] = typer.Option(
-        None, "--state-dir", help="Keep the positions here (default: LOG_DIR); the same command carries on after a crash."
+        None, "--state-dir",
+        help="Keep the positions here (default: LOG_DIR/checkpoints); the same command carries on after a crash.",
     ),
 ) -> None:
     """Run the simulated world and its radio medium until Ctrl-C / SIGTERM.
@@ -285,7 +286,7 @@ def world_cmd(
             "--listen", "give --listen ENDPOINT (the world is the router) or --connect ENDPOINT (it joins a hub)"
         )])
     try:
-        folder = state_dir if state_dir is not None else log_dir
+        folder = state_dir if state_dir is not None else (log_dir / "checkpoints" if log_dir is not None else None)
         state = CheckpointFile(folder, "world", mission) if folder is not None else None
         service = WorldService(
             session, world, mission, time_scale=time_scale, faults=fault_model, log_dir=log_dir, robots=robot or (),
