@@ -15,11 +15,14 @@ world and the hub again. It then measures:
 
 discovery
     from the launch of the first robot process until every robot sees every
-    other robot's liveliness token: for the stand-ins as each one reports it
-    (and, separately, from the slowest one's session open until then, i.e.
-    without Python start-up); for the real robots until this process, a client
-    of the same router, has seen every token (each robot subscribes to the
-    tokens, with history, before it declares its own, so it sees the same).
+    other robot's liveliness token. Each robot declares its presence (inbox,
+    token, the subscriber to the others' tokens) before it loads the rest, as
+    ``cavex robot`` does. For the stand-ins, as each one reports when its
+    presence heard the last teammate's token (and, separately, from the
+    slowest one's session open until then, i.e. without Python start-up); for
+    the real robots, until this process, a client of the same router, has
+    seen every token (each robot subscribes to the tokens, with history,
+    before it declares its own, so it sees the same).
 idle CPU and memory
     per robot process while nothing is sent (stand-ins) and while a real robot
     waits at the base for a plan, its heartbeats going on: CPU % over a

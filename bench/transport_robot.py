@@ -32,16 +32,16 @@ import queue  # noqa: E402
 import threading  # noqa: E402
 from typing import Any  # noqa: E402
 
+from typing import TYPE_CHECKING  # noqa: E402
+
 import zenoh  # noqa: E402
 
-from executive.messages import Message, MessageFactory  # noqa: E402
-from executive.zenoh_config import zenoh_config  # noqa: E402
-from executive.zenoh_transport import (  # noqa: E402
-    BROADCAST_CHUNK,
-    MissionKeys,
-    ZenohTransport,
-    install_signal_handlers,
-)
+from executive.keys import BROADCAST_CHUNK, MissionKeys  # noqa: E402
+from executive.presence import Presence  # noqa: E402
+from executive.zenoh_config import open_session, zenoh_config  # noqa: E402
+
+if TYPE_CHECKING:
+    from executive.messages import Message
 
 __all__ = ["bench_key", "main"]
 
@@ -55,6 +55,13 @@ class BenchRobot:
     """The robot side of the benchmark: counts and times what arrives, sends on command."""
 
     def __init__(self, robot: str, mission: str, endpoint: str, team: list[str]) -> None:
+        # As a real robot does (executive.process): the session and the presence first, the rest after.
+        session = open_session(zenoh_config("client", connect=[endpoint]), f"robot {robot}")
+        self.opened = time.monotonic()
+        presence = Presence(session, mission, robot)
+        from executive.messages import MessageFactory
+        from executive.zenoh_transport import ZenohTransport
+
         self.robot = robot
         self.mission = mission
         self.team = team
@@ -64,9 +71,9 @@ class BenchRobot:
         self._latencies: list[float] = []
         self._first: float | None = None
         self._last: float | None = None
-        self.transport = ZenohTransport(robot, mission, zenoh_config("client", connect=[endpoint]))
-        self.opened = time.monotonic()
-        self.session = self.transport.session
+        self.presence = presence
+        self.transport = ZenohTransport(robot, mission, session, presence=presence, close_session=True)
+        self.session = session
         self.factory = MessageFactory(mission, robot, clock=time.monotonic)
         self.transport.on_receive(self._on_message)
         self._ctl = self.session.declare_subscriber(bench_key(mission, "ctl", "*"), self._on_ctl)
@@ -116,7 +123,9 @@ class BenchRobot:
         seen = False
         while not seen and not self.stopping.is_set() and time.monotonic() < deadline:
             seen = self.transport.wait_for_peers(others, timeout=0.1)
-        self.report("discovered", ok=seen, at=time.monotonic(), peers=sorted(self.transport.peers()))
+        # when this process learned of the last teammate (its presence heard the tokens while it loaded the rest)
+        at = max((self.presence.appeared(r) or time.monotonic() for r in others), default=time.monotonic())
+        self.report("discovered", ok=seen, at=at, peers=sorted(self.transport.peers()))
         while True:
             cmd = self.commands.get()
             kind = cmd.get("cmd")
@@ -151,6 +160,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--team", required=True, help="comma-separated ids of every robot of the run")
     args = p.parse_args(argv)
     robot = BenchRobot(args.robot, args.mission, args.connect, args.team.split(","))
+    from executive.zenoh_transport import install_signal_handlers
+
     def stop() -> None:
         robot.stopping.set()
         robot.commands.put({"cmd": "quit"})

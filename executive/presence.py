@@ -68,6 +68,7 @@ class Presence:
         self.inbox: queue.SimpleQueue[object] = queue.SimpleQueue()
         """Received payloads as ``bytes``, in arrival order (a reader may put its own stop marker)."""
         self._peers: set[str] = set()
+        self._appeared: dict[str, float] = {}
         self._peers_cond = threading.Condition()
         self._closed = False
         self._close_lock = threading.Lock()
@@ -101,8 +102,10 @@ class Presence:
         with self._peers_cond:
             if sample.kind == zenoh.SampleKind.PUT:
                 self._peers.add(robot)
+                self._appeared[robot] = time.monotonic()
             else:
                 self._peers.discard(robot)
+                self._appeared.pop(robot, None)
             self._peers_cond.notify_all()
 
     # ------------------------------------------------------------ liveliness
@@ -110,6 +113,11 @@ class Presence:
         """Ids of the robots whose liveliness token is seen now, this robot excluded."""
         with self._peers_cond:
             return self._peers - {self.robot}
+
+    def appeared(self, robot: str) -> float | None:
+        """When (``time.monotonic()``) ``robot``'s token appeared to this robot, if it is seen now."""
+        with self._peers_cond:
+            return self._appeared.get(robot)
 
     def wait_for_peers(self, robots: Iterable[str], timeout: float) -> bool:
         """Wait until every robot of ``robots`` is alive; ``False`` if ``timeout`` seconds passed first."""

@@ -32,6 +32,7 @@ def test_what_reaches_a_presence_before_its_transport_is_received_first(hub: str
         presence = Presence(sb, mission, "b")
         with ZenohTransport("a", mission, sa) as a:
             assert a.wait_for_peers(["b"], timeout=2.0)  # b is seen before its transport exists
+            assert a.presence.appeared("b") <= time.monotonic() and a.presence.appeared("zz") is None
             for data in early:
                 sa.put(keys.rx("b"), data)
             assert wait_until(lambda: presence.inbox.qsize() == 3)
