@@ -4,9 +4,10 @@ The launcher starts the world process (ground truth, moves, sensing and the
 radio medium, which judges every message at the step it was sent) as the
 mission's Zenoh router on a free 127.0.0.1 port, then one process per robot,
 the base station included, each a client of that router: a radio message
-passes no process but the world between two robots (see :mod:`sim.hub`).  It shows progress from the base station's event log, stops
-every process at the end or on failure (never leaving orphans), and writes the
-``cavex-mission/1`` result.
+passes no process but the world between two robots (see :mod:`sim.hub`). It
+shows progress from the base station's event log (cycle, map, data delivered),
+stops every process at the end or on failure (never leaving orphans), and
+writes the ``cavex-mission/1`` result.
 """
 
 from __future__ import annotations
@@ -362,19 +363,17 @@ def run_scenario(
             launch(rid)
         supervisor = _Supervisor(scenario, log_dir / "launcher.jsonl", launch)
         deadline = began + scenario.limits.max_wall_seconds + 30
-        cycles = -1
         status = _Status()
         base_log = _LogFollower(log_dir / "base.jsonl")
         while supervisor.running(robots):
             if time.monotonic() > deadline:
                 raise ExecutiveError(f"mission {scenario.name!r} exceeded {scenario.limits.max_wall_seconds} s")
             changed = status.update(base_log.new())
-            cycles = status.cycle
-            supervisor.inject(cycles, robots)
+            supervisor.inject(status.cycle, robots)
             if supervisor.failed(robots):
                 break
             if progress is not None and changed:
-                progress(cycles, status.note())
+                progress(status.cycle, status.note())
             time.sleep(0.1)
         # a robot that failed takes the mission down: stop the others, keep what they wrote
         for r, p in robots.items():
