@@ -54,14 +54,13 @@ locations seen but not explored.
 
 from __future__ import annotations
 
-from collections import deque
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 from cavex.errors import ExecutiveError, FieldError, InvalidInput
 from executive.store import MapFragment
-from planner.network import CommunicationEdge, Location, MobilityEdge, Network, location_order
+from planner.network import CommunicationEdge, Location, MobilityEdge, Network, distances_to, location_order, shortest_way
 
 __all__ = ["Sighting", "Sensing", "WorldSensing", "Fork", "Exploration", "Explorer", "explore", "location_order"]
 
@@ -200,15 +199,7 @@ class _Map:
 
     def distances_to(self, target: str) -> dict[str, int]:
         """Fewest moves from every known location to ``target`` (backwards breadth-first search)."""
-        dist = {target: 0}
-        todo = deque([target])
-        while todo:
-            v = todo.popleft()
-            for u in self.pred.get(v, ()):
-                if u not in dist:
-                    dist[u] = dist[v] + 1
-                    todo.append(u)
-        return dist
+        return distances_to(self.pred, target)
 
     def fragment(self, robot: str) -> MapFragment:
         return MapFragment(
@@ -413,9 +404,6 @@ def _pending(world: _Map, way: list[str]) -> bool:
 
 def _shortest(world: _Map, source: str, target: str) -> list[str]:
     """A shortest known path from ``source`` to ``target`` (the new way back after a transit move)."""
-    back = world.distances_to(target)
-    path = [source]
-    while path[-1] != target:
-        here = path[-1]
-        path.append(min((w for w in world.succ[here] if back.get(w, -1) == back[here] - 1), key=location_order))
-    return path
+    way = shortest_way(world.succ, world.pred, source, target)
+    assert way is not None, f"no known way from {source} to {target}"  # the walker only asks for ways it has driven
+    return way

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import re
 from collections import deque
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from functools import cached_property
 from typing import TYPE_CHECKING
 
@@ -16,7 +16,7 @@ from planner.validation import ID_PATTERN, Strict, raise_if
 if TYPE_CHECKING:  # networkx costs a process about 20 MiB: it loads where graphs are built
     import networkx as nx
 
-__all__ = ["Location", "MobilityEdge", "CommunicationEdge", "Network", "location_order", "first_move"]
+__all__ = ["Location", "MobilityEdge", "CommunicationEdge", "Network", "location_order", "distances_to", "shortest_way", "first_move"]
 
 _NUMBER = re.compile(r"(\d+)")
 
@@ -26,12 +26,43 @@ def location_order(lid: str) -> tuple:
     return tuple((0, int(part), part) if part.isdigit() else (1, 0, part) for part in _NUMBER.split(lid) if part)
 
 
-def first_move(arcs: Iterable[tuple[str, str]], source: str, target: str) -> str | None:
-    """The first location after ``source`` on a shortest way to ``target`` along ``arcs``; None at it or without a way.
+def distances_to(pred: Mapping[str, Iterable[str]], target: str) -> dict[str, int]:
+    """Fewest moves from every location that can reach ``target`` to it, ``pred[v]`` being the locations with an arc to v.
 
-    Ties go to the smallest location by :func:`location_order`, so every run
-    takes the same way. A breadth-first search in plain Python: a robot finding
-    its way home does not load networkx (about 22 MiB of its memory).
+    A breadth-first search backwards, in plain Python (no networkx: a robot
+    finding its way does not load it, about 22 MiB of its memory).
+    """
+    dist = {target: 0}
+    todo = deque([target])
+    while todo:
+        v = todo.popleft()
+        for u in pred.get(v, ()):
+            if u not in dist:
+                dist[u] = dist[v] + 1
+                todo.append(u)
+    return dist
+
+
+def shortest_way(
+    succ: Mapping[str, Iterable[str]], pred: Mapping[str, Iterable[str]], source: str, target: str
+) -> list[str] | None:
+    """A shortest way from ``source`` to ``target`` (both ends included) along the arcs ``succ`` / ``pred``; None without one.
+
+    Each hop goes to the smallest location by :func:`location_order` among the
+    successors one move nearer, so every run takes the same way.
+    """
+    back = distances_to(pred, target)
+    if source not in back:
+        return None
+    path = [source]
+    while path[-1] != target:
+        here = path[-1]
+        path.append(min((w for w in succ[here] if back.get(w, -1) == back[here] - 1), key=location_order))
+    return path
+
+
+def first_move(arcs: Iterable[tuple[str, str]], source: str, target: str) -> str | None:
+    """The first location after ``source`` on a :func:`shortest_way` to ``target`` along ``arcs``; None at it or without a way.
 
     >>> first_move([("A", "B"), ("B", "C"), ("A", "D"), ("D", "C")], "A", "C")
     'B'
@@ -43,19 +74,8 @@ def first_move(arcs: Iterable[tuple[str, str]], source: str, target: str) -> str
     for a, b in arcs:
         succ.setdefault(a, set()).add(b)
         pred.setdefault(b, set()).add(a)
-    if source == target:
-        return None
-    dist = {target: 0}
-    todo = deque([target])
-    while todo and source not in dist:
-        v = todo.popleft()
-        for u in pred.get(v, ()):
-            if u not in dist:
-                dist[u] = dist[v] + 1
-                todo.append(u)
-    if source not in dist:
-        return None
-    return min((w for w in succ[source] if dist.get(w, -1) == dist[source] - 1), key=location_order)
+    way = shortest_way(succ, pred, source, target) if source != target else None
+    return way[1] if way else None
 
 
 class Location(Strict):
