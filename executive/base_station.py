@@ -37,10 +37,10 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 from executive.store import MapFragment, merge_fragments
-from planner.check import holdings
 from planner.cycle import CyclePlan, MissionState, Phase, StateFrontier, StateRobot, Timing, plan_cycle
 from planner.homing import homecoming
 from planner.network import Network, location_order
+from planner.schedule import CycleSchedule
 
 __all__ = ["STALL_CYCLES", "BaseStation", "Delivery", "cycle_length", "plan_moves", "planning_map"]
 
@@ -289,7 +289,7 @@ class BaseStation:
         the order they reached the base.
         """
         before = self._outlook()
-        arrival = self._arrivals(cyc)
+        arrival = CycleSchedule(cyc).arrivals(self.robot)
         got: list[Delivery] = []
         for label in sorted(received, key=location_order):
             fragment = received[label]
@@ -324,21 +324,6 @@ class BaseStation:
     def _outlook(self) -> tuple[frozenset[str], frozenset[str], frozenset[tuple[str, str]]]:
         net, frontiers = self.known()
         return frozenset(net.ids), frozenset(frontiers), frozenset(net.mobility.edges)
-
-    def _arrivals(self, cyc: CyclePlan) -> dict[str, int]:
-        """Cycle step at which each label first reaches the base station, in post-exploration if it does there.
-
-        What robots explore travels in post-exploration; a label that reaches
-        the base only in pre-exploration counts from there.
-        """
-        out: dict[str, int] = {}
-        for phase, offset in ((cyc.post, cyc.timing.post_start), (cyc.pre, 0)):
-            if phase.plan is None:
-                continue
-            for t, held in enumerate(holdings(phase.problem, phase.plan)):
-                for label in held.get(self.robot, ()):
-                    out.setdefault(label, offset + t)
-        return out
 
     # ------------------------------------------------------------- checkpoints
     def snapshot(self) -> dict[str, Any]:

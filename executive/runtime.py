@@ -46,17 +46,18 @@ from executive.engine import MISSION_OPERATIONS, RobotEngine
 from executive.exploration import Exploration, Explorer, Sighting, location_order
 from executive.messages import InfoMessage, Message, MessageFactory, PlanMessage, PositionMessage
 from executive.motion import Motion
-from executive.protocol import Courier, plan_leaders, plan_positions
+from executive.protocol import Courier, leaders
 from executive.registry import BpmnError, Pending, Registry
 from executive.checkpoint import CheckpointFile
 from executive.store import InformationStore, MapFragment, union_fragments
 from executive.transport import Transport
 from planner.cycle import CyclePlan
+from planner.schedule import CycleSchedule
 from planner.network import first_move
 from planner.plan import Communication
 from planner.problem import MASTER
 
-__all__ = ["RobotConfig", "RobotRuntime", "RobotHost", "OPERATIONS", "Schedule"]
+__all__ = ["RobotConfig", "RobotRuntime", "RobotHost", "OPERATIONS"]
 
 log = logging.getLogger("cavex.robot")
 
@@ -89,60 +90,6 @@ class RobotConfig:
     ``lost_after / 3``, so a teammate still hears it several times before giving it up)."""
     regroup_timeout: float = 120.0
     """Seconds the base station waits for the survivors to come home after a loss."""
-
-
-class Schedule:
-    """One robot's view of a cycle plan: messages and moves per cycle step k."""
-
-    def __init__(self, cycle: CyclePlan, start: int, final: bool = False) -> None:
-        self.cycle = cycle
-        self.start = start
-        self.final = final
-        t = cycle.timing
-        self.pre_end = t.pre_end
-        self.post_start = t.post_start
-        self.last = t.post_end if cycle.post.plan is not None else t.pre_end
-
-    def global_step(self, k: int) -> int:
-        return self.start + k
-
-    def cycle_step(self, step: int) -> int:
-        return step - self.start
-
-    @property
-    def end(self) -> int:
-        """The last global step of this cycle."""
-        return self.start + self.last
-
-    def communications(self, k: int) -> tuple[list[Communication], dict[str, str], dict[str, str]]:
-        """The messages of cycle step k (retimed to k), with the positions and leaders they assume."""
-        comms: list[Communication] = []
-        positions: dict[str, str] = {}
-        leaders: dict[str, str] = {}
-        phases = [(self.cycle.pre.plan, k)]
-        if self.cycle.post.plan is not None:
-            phases.append((self.cycle.post.plan, k - self.post_start))
-        for plan, t in phases:
-            if plan is None or not 0 <= t <= plan.horizon:
-                continue
-            comms += [c.model_copy(update={"t": k}) for c in plan.communications if c.t == t]
-            positions = plan_positions(plan, t)
-            leaders = plan_leaders(plan, t)
-        return comms, positions, leaders
-
-    def position(self, robot: str, k: int) -> str:
-        pre = self.cycle.pre.plan
-        post = self.cycle.post.plan
-        if post is not None and k >= self.post_start:
-            return post.trajectories[robot][min(k - self.post_start, post.horizon)]
-        return pre.trajectories[robot][min(k, pre.horizon)]
-
-    def move(self, robot: str, k: int) -> str | None:
-        """Where the robot must drive between k and k + 1 (None: it stays)."""
-        if k >= self.last:
-            return None
-        here, there = self.position(robot, k), self.position(robot, k + 1)
-        return there if there != here else None
 
 
 def _sighting(seen: MapFragment, location: str) -> Sighting:
@@ -213,7 +160,7 @@ class RobotRuntime:
         self.lock = threading.RLock()
         self.cycle = 0
         self.next_start = 0  # global step at which the next cycle starts
-        self.schedule: Schedule | None = None
+        self.schedule: CycleSchedule | None = None
         self.k = 0
         self.store: InformationStore | None = None
         self.courier: Courier | None = None
@@ -314,7 +261,7 @@ class RobotRuntime:
         self.last_network = cyc.pre.problem.network
         self.home_location = next(r.start for r in cyc.pre.problem.robots if r.id == cyc.base_robot)
         self.cycle = cyc.cycle  # a robot the last plans could not reach joins at this cycle
-        self.schedule = Schedule(cyc, int(payload["start"]), bool(payload.get("final")))
+        self.schedule = CycleSchedule(cyc, int(payload["start"]), bool(payload.get("final")))
         self.mission_over = self.schedule.final
 
     def on_message(self, msg: Message) -> None:
@@ -425,6 +372,14 @@ class RobotRuntime:
 
     def global_step(self) -> int:
         return self.schedule.global_step(self.k) if self.schedule else self.next_start
+
+    def begin_exchange(self) -> None:
+        """Start the Communication Action of step k: the schedule's messages, in its positions and leaders."""
+        sch = self.schedule
+        assert sch is not None and self.courier is not None
+        m = sch.messages(self.k)
+        self.courier.begin(self.k, m.communications, positions=m.positions, leaders=leaders(m.positions, m.named),
+                           step=sch.global_step(self.k), abandon=True)
 
     def record_position(self) -> None:
         if self.schedule is not None:
@@ -830,11 +785,8 @@ def communicate(ctx: RobotRuntime, step: int) -> Pending:
     with ctx.lock:
         if ctx.regroup:
             return Pending(kind="comm", k=ctx.k)
-        sch = ctx.schedule
-        assert sch is not None and ctx.courier is not None
         ctx.record_position()
-        comms, positions, leaders = sch.communications(ctx.k)
-        ctx.courier.begin(ctx.k, comms, positions=positions, leaders=leaders, step=sch.global_step(ctx.k), abandon=True)
+        ctx.begin_exchange()
     return Pending(kind="comm", k=ctx.k)
 
 
@@ -938,10 +890,8 @@ class RobotHost:
         underway, self._underway = self._underway, None
         assert underway is not None
         kinds = {t.info.get("kind") for t in self.engine.pending()}
-        sch = rt.schedule
-        if "comm" in kinds and sch is not None and rt.courier is not None:
-            comms, positions, leaders = sch.communications(rt.k)
-            rt.courier.begin(rt.k, comms, positions=positions, leaders=leaders, step=sch.global_step(rt.k), abandon=True)
+        if "comm" in kinds and rt.schedule is not None and rt.courier is not None:
+            rt.begin_exchange()
         mv = underway.get("move")
         if mv is not None:
             job = _Move(to=mv["to"], origin=mv["origin"], step=int(mv["step"]), done=bool(mv["done"]))
@@ -1086,7 +1036,7 @@ class RobotHost:
             assert rt.store is not None
             rt.collected.append(fragment)
             rt.store.replace(rt.robot, rt.own_fragment().model_dump(mode="json"), source=rt.robot)
-            rt.k = rt.schedule.post_start
+            rt.k = rt.schedule.rejoin(rt.robot)
             rt.explorer = None
         rt.event("information", label=rt.robot, locations=len(fragment.locations), forks=len(job.result.forks))
         return self.engine.complete(task_id, {"step": rt.k})

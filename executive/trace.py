@@ -9,23 +9,31 @@ recomputed, so ``check_plan(phase.problem, executed)`` verifies the execution.
 from __future__ import annotations
 
 from collections.abc import Iterable
+from typing import Literal
 
 from planner.cycle import CyclePlan
 from planner.extract import build_plan
 from planner.plan import Communication, Plan, SolverInfo
-from planner.problem import Problem
+from planner.schedule import CycleSchedule
 
 __all__ = ["executed_phases", "executed_phase"]
 
 
 def executed_phase(
-    problem: Problem,
-    horizon: int,
-    offset: int,
-    cycle: int,
+    schedule: CycleSchedule,
+    phase: Literal["pre", "post"],
     records: Iterable[tuple[str, list[dict], list[dict]]],
 ) -> Plan:
-    """The executed plan of one phase: steps ``offset .. offset + horizon`` of ``cycle``."""
+    """The executed plan of one phase of ``schedule``'s cycle.
+
+    A robot's step t is where it stood at the cycle step at which the schedule
+    has it execute that plan step; outside its part of the plan it stays where
+    its previous step left it, as the plan says.
+    """
+    problem = (schedule.cycle.pre if phase == "pre" else schedule.cycle.post).problem
+    plan = schedule.pre if phase == "pre" else schedule.post
+    assert plan is not None
+    cycle = schedule.cycle.cycle
     trajectories: dict[str, list[str]] = {}
     comms: list[Communication] = []
     for robot, trace, sent in records:
@@ -34,24 +42,27 @@ def executed_phase(
         at = {r["k"]: r["at"] for r in trace if r["cycle"] == cycle}
         path: list[str] = []
         last = problem.by_id[robot].start
-        for t in range(horizon + 1):
-            last = at.get(offset + t, last)
+        steps: dict[int, int] = {}
+        for t in range(plan.horizon + 1):
+            k = schedule.phase_step(phase, robot, t)
+            if k is not None:
+                steps[k] = t
+                last = at.get(k, last)
             path.append(last)
         trajectories[robot] = path
         seen = set()
         for s in sent:
             key = (s["k"], s["to"], s["info"])
-            if s["cycle"] == cycle and offset <= s["k"] <= offset + horizon and key not in seen:
+            if s["cycle"] == cycle and s["k"] in steps and key not in seen:
                 seen.add(key)
-                comms.append(Communication(t=s["k"] - offset, sender=robot, receiver=s["to"], info=s["info"]))
+                comms.append(Communication(t=steps[s["k"]], sender=robot, receiver=s["to"], info=s["info"]))
     comms.sort(key=lambda c: (c.t, c.sender, c.receiver, c.info))
     return build_plan(problem, trajectories, comms, SolverInfo(name="executed", status="feasible", seconds=0.0))
 
 
 def executed_phases(cycle: CyclePlan, records: list[tuple[str, list[dict], list[dict]]]) -> tuple[Plan, Plan | None]:
     """The executed pre- and post-exploration plans of ``cycle`` from every robot's records."""
-    pre = executed_phase(cycle.pre.problem, cycle.pre.plan.horizon, 0, cycle.cycle, records)
-    post = None
-    if cycle.post.plan is not None:
-        post = executed_phase(cycle.post.problem, cycle.post.plan.horizon, cycle.timing.post_start, cycle.cycle, records)
+    schedule = CycleSchedule(cycle)
+    pre = executed_phase(schedule, "pre", records)
+    post = executed_phase(schedule, "post", records) if cycle.post.plan is not None else None
     return pre, post

@@ -25,7 +25,9 @@ within it.
 
 Executing a cycle plan
 ----------------------
-Cycle steps count from the cycle's start.  Pre-plan step t is cycle step t;
+These rules are implemented once, by :class:`planner.schedule.CycleSchedule`,
+which the robot runtime, the simulator, the base station and the executed
+trace all use.  Cycle steps count from the cycle's start.  Pre-plan step t is cycle step t;
 post-plan step s is cycle step ``timing.post_start + s`` (this may be before
 the pre plan's end: phases of different clusters overlap).  Every robot
 belongs to the cluster in which it stands at the end of the pre plan

@@ -32,7 +32,7 @@ plan. A cycle lasts ``timing.post_end`` steps of its
 :class:`~planner.cycle.CyclePlan`: without clusters that is pre + exploration
 + post one after the other (exploration lasts the budget when anybody
 explores, 0 otherwise); with clusters each robot follows its cluster's clock
-(:meth:`Mission._schedule`), so phases of different clusters overlap. Cycles
+(:class:`planner.schedule.CycleSchedule`), so phases of different clusters overlap. Cycles
 follow each other without gaps, and planning takes no mission time.
 ``steps`` of the result is the step at which the last fragment with news
 reached the base station; the homecoming after it is not counted (it is in
@@ -66,6 +66,7 @@ from planner.check import holdings
 from planner.cycle import CyclePlan, check_cycle, plan_cycle
 from planner.network import Network
 from planner.plan import Plan
+from planner.schedule import CycleSchedule
 from planner.problem import Problem
 from planner.validation import ID_PATTERN, Strict
 from sim.scenario import Scenario
@@ -385,7 +386,7 @@ class Mission:
             explore(self.sensing, a.robot, a.frontier, a.index, a.steps, known=problem.network, frontiers=frontier_ids)
             for a in cyc.exploration
         ]
-        paths = self._schedule(cyc, {w.robot: w for w in walks})
+        paths = CycleSchedule(cyc).paths({w.robot: w.path for w in walks})
         pre, post = cyc.pre.plan, cyc.post.plan
         for c in pre.communications if pre is not None else ():
             self.trace.messages.append((start + c.t, c.sender, c.receiver, c.info))
@@ -417,52 +418,6 @@ class Mission:
         phase = cyc.post if cyc.post.plan is not None else cyc.pre
         held = holdings(phase.problem, phase.plan)[-1][BASE_ROBOT] if phase.plan is not None else frozenset()
         return {r: union_fragments(r, self.collected[r]) for r in self.team if r in held and self.collected[r]}
-
-    def _schedule(self, cyc: CyclePlan, walks: dict[str, Exploration]) -> dict[str, list[str]]:
-        """Every robot's positions at cycle steps 0 .. ``timing.post_end`` (see :mod:`planner.cycle`).
-
-        A robot follows the pre plan until its cluster is done with it; an
-        explorer then walks its Algorithm 1 path from cycle step ``start`` for
-        ``steps`` steps; from post-plan step ``rejoin`` on (an explorer) or from
-        the post plan's start (everyone else) it follows the post plan. In
-        between it waits, which both plans also say. Without clusters this is
-        pre, exploration, post one after the other.
-        """
-        timing = cyc.timing
-        pre, post = cyc.pre.plan, cyc.post.plan
-        L = timing.post_end
-        done = {r: c.pre_end for c in cyc.cluster_timing for r in c.robots}
-        out: dict[str, list[str]] = {}
-        for r in self.trace.robots:
-            a = cyc.explorer(r)
-            T_pre = pre.horizon if pre is not None else 0
-            p_end = min(done.get(r, T_pre), T_pre)
-            stand = pre.trajectories[r][T_pre] if pre is not None else self.pos[r]
-            path: list[str] = []
-            for s in range(L + 1):
-                if pre is not None and s <= p_end:
-                    path.append(pre.trajectories[r][s])
-                elif a is not None and a.start <= s <= a.start + a.steps:
-                    path.append(walks[r].path[s - a.start])
-                elif post is not None and s >= timing.post_start:
-                    path.append(post.trajectories[r][s - timing.post_start])
-                else:
-                    path.append(stand)
-            if post is not None and post.trajectories[r][0] != stand:
-                raise ExecutiveError(
-                    f"cycle {cyc.cycle}: robot {r!r} ends the pre plan at {stand!r} "
-                    f"but starts the post plan at {post.trajectories[r][0]!r}"
-                )
-            if a is not None:
-                w = walks[r]
-                ends = (path[a.start], path[min(L, a.start + a.steps)])
-                if ends != (a.frontier, a.frontier) or w.path[-1] != a.frontier:
-                    raise ExecutiveError(
-                        f"cycle {cyc.cycle}: robot {r!r} explores from {a.frontier!r} at cycle steps "
-                        f"{a.start}..{a.start + a.steps}, but the plans have it at {ends[0]!r} and {ends[1]!r}"
-                    )
-            out[r] = path
-        return out
 
     def run(self) -> MissionResult:
         """Play the mission to its end and return its result."""

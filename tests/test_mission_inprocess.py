@@ -103,3 +103,38 @@ def test_cli_diagram_lists_operations(tmp_path) -> None:
     r = subprocess.run([str(cavex), "diagram", str(bad)], capture_output=True, text=True)
     assert r.returncode != 0
     assert "talk" in r.stderr and "communicate" in r.stderr and "Traceback" not in r.stderr
+
+
+@pytest.mark.slow
+def test_a_clustered_mission_through_the_runtime_is_executed_as_planned_and_as_simulated() -> None:
+    """Cycles split into clusters run on the real diagram by the one cycle schedule the simulator uses."""
+    from sim.mission import Mission
+
+    world = generate_cave(locations=30, seed=2)
+    team = run_team(world.network, world.base, 4, timeout=150, time_limit=5, clusters=2, exploration_steps=10)
+    assert not team.errors, team.errors
+    cycles = team.base.station.cycles
+    assert any(len(c.cluster_timing) > 1 for c in cycles), "the cycles were clustered"
+    assert _known(team) == set(world.network.ids)
+    records = _records(team)
+    for cyc in cycles:
+        for phase, executed in zip((cyc.pre, cyc.post), executed_phases(cyc, records)):
+            if phase.plan is None:
+                continue
+            assert check_plan(phase.problem, executed).valid
+            assert executed.trajectories == phase.plan.trajectories
+            planned = sorted((c.t, c.sender, c.receiver, c.info) for c in phase.plan.communications)
+            assert sorted((c.t, c.sender, c.receiver, c.info) for c in executed.communications) == planned
+    sim = Mission(world, 4, clusters=2, time_limit=5)
+    result = sim.run()
+
+    def moves_and_messages(cycle_plans):
+        return [
+            (p.trajectories, sorted((c.t, c.sender, c.receiver, c.info) for c in p.communications))
+            for c in cycle_plans
+            for p in (c.pre.plan, c.post.plan)
+            if p is not None
+        ]
+
+    assert moves_and_messages(sim.station.cycles) == moves_and_messages(cycles)
+    assert result.steps == team.base.station.steps

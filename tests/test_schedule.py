@@ -1,0 +1,77 @@
+"""The one cycle schedule (planner.schedule) on real cycle plans, clustered and not."""
+
+from __future__ import annotations
+
+import pytest
+
+from cavex.errors import ExecutiveError
+from executive.trace import executed_phases
+from planner.check import check_plan
+from planner.schedule import CycleSchedule
+from sim.cave import generate_cave
+from sim.mission import Mission
+
+
+@pytest.fixture(scope="module", params=["off", 2])
+def cycles(request):
+    world = generate_cave(locations=30, seed=2)
+    sim = Mission(world, 4, clusters=request.param, time_limit=5)
+    sim.run()
+    return sim.station.cycles
+
+
+def test_each_robot_follows_pre_then_explores_then_post(cycles) -> None:
+    for cyc in cycles:
+        s = CycleSchedule(cyc)
+        assert s.last == (cyc.timing.post_end if cyc.post.plan is not None else cyc.timing.pre_end)
+        for r in s.robots:
+            for k in range(s.last + 1):
+                doing = s.activity(r, k)
+                if doing == "pre":
+                    assert s.position(r, k) == cyc.pre.plan.trajectories[r][min(k, cyc.pre.plan.horizon)]
+                elif doing == "post":
+                    assert k >= s.rejoin(r) and s.position(r, k) == cyc.post.plan.trajectories[r][k - s.post_start]
+                else:
+                    assert s.position(r, k) == s.stand(r)
+                    a = s.exploration(r)
+                    assert doing == "wait" or (a is not None and a.start <= k <= a.start + a.steps)
+                to = s.move(r, k)
+                assert to is None or (k < s.last and to == s.position(r, k + 1) != s.position(r, k))
+
+
+def test_messages_of_a_step_are_those_of_both_plans_retimed(cycles) -> None:
+    for cyc in cycles:
+        s = CycleSchedule(cyc)
+        got = sorted((c.t, c.sender, c.receiver, c.info) for k in range(s.last + 1) for c in s.messages(k).communications)
+        want = sorted((c.t, c.sender, c.receiver, c.info) for c in cyc.pre.plan.communications)
+        if cyc.post.plan is not None:
+            want = sorted(want + [(s.post_start + c.t, c.sender, c.receiver, c.info) for c in cyc.post.plan.communications])
+        assert got == want
+
+
+def test_a_trace_that_follows_the_schedule_is_the_plan_again(cycles) -> None:
+    """Records made from the schedule's own positions and messages rebuild both plans exactly."""
+    for cyc in cycles:
+        s = CycleSchedule(cyc)
+        walks = {a.robot: [a.frontier] * (a.steps + 1) for a in cyc.exploration}
+        paths = s.paths(walks)
+        records = []
+        for r in s.robots:
+            trace = [{"cycle": cyc.cycle, "k": k, "at": at} for k, at in enumerate(paths[r])]
+            sent = [{"cycle": cyc.cycle, "k": k, "to": c.receiver, "info": c.info}
+                    for k in range(s.last + 1) for c in s.messages(k).communications if c.sender == r]
+            records.append((r, trace, sent))
+        for phase, executed in zip((cyc.pre, cyc.post), executed_phases(cyc, records)):
+            if phase.plan is None:
+                continue
+            assert check_plan(phase.problem, executed).valid
+            assert executed.trajectories == phase.plan.trajectories
+
+
+def test_a_walk_that_does_not_end_at_its_frontier_is_refused(cycles) -> None:
+    cyc = next(c for c in cycles if c.exploration)
+    a = cyc.exploration[0]
+    walks = {x.robot: [x.frontier] * (x.steps + 1) for x in cyc.exploration}
+    walks[a.robot] = [a.frontier] * a.steps + ["elsewhere"]
+    with pytest.raises(ExecutiveError, match=f"robot '{a.robot}' ends its exploration at 'elsewhere'"):
+        CycleSchedule(cyc).paths(walks)
