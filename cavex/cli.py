@@ -402,7 +402,7 @@ def diagram(
     """Check a robot diagram against the mission's operations and list its service tasks."""
     from executive.engine import MISSION_OPERATIONS, RobotEngine
     from executive.registry import Registry
-    from executive.runtime import OPERATIONS
+    from executive.operations import OPERATIONS
 
     registry = Registry()
     registry.update(OPERATIONS)

@@ -20,7 +20,11 @@ executive.engine
     ``RobotEngine``: any BPMN diagram on SpiffWorkflow 3.2, with error boundaries, signals,
     timers, asynchronous tasks and a task tree kept small for missions of any length.
 executive.runtime
-    the mission's operations for ``bpmn/robot.bpmn`` and ``RobotHost``, the loop that drives them.
+    ``RobotRuntime``: one robot's mission state, the context every operation receives.
+executive.operations
+    ``OPERATIONS``: the mission's operations, one per service task of ``bpmn/robot.bpmn``.
+executive.host
+    ``RobotHost``: the loop that drives the engine, completes pending tasks and keeps the checkpoint.
 executive.exploration
     Algorithm 1: communication-free exploration beyond a frontier.
 executive.motion

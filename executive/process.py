@@ -112,7 +112,9 @@ def run_robot_process(
         world_info = wait_for_world(session, mission, timeout=30.0)
         from executive.motion import WorldMotion
         from executive.registry import Registry
-        from executive.runtime import OPERATIONS, RobotConfig, RobotHost, RobotRuntime
+        from executive.host import RobotHost
+        from executive.operations import OPERATIONS
+        from executive.runtime import RobotConfig, RobotRuntime
 
         motion = WorldMotion(WorldClient(session, mission, robot, timeout=30.0))
         cfg = RobotConfig(

@@ -1,25 +1,11 @@
-"""One robot's mission: the operations of ``bpmn/robot.bpmn`` and the loop that drives them.
+"""One robot's mission state: :class:`RobotRuntime`, the context every operation receives.
 
-:class:`RobotRuntime` is the context every handler receives: who the robot
-is, its transport and motion, what it holds, and where it is in the current
-cycle plan.  :data:`OPERATIONS` binds the diagram's service tasks to handlers:
-
-=====================  ===================================================================
-``is_leader``          the base station plans (OK); every other robot waits (EBE)
-``plan_cycle``         COPS: merge the map, plan the next cycle (or bring everyone home)
-``wait_for_plan``      Pending until the cycle's plan (``m``) arrives; join at that step
-``should_explore``     OK at the step after a robot reached its frontier, else EBE
-``communicate``        Pending until the step's messages are sent, acknowledged, received
-``transition``         Pending while the robot drives this step's mobility edge
-``plan_finished``      OK after the cycle's last step, else EBE (next step)
-``explore``            Pending: Algorithm 1 beyond the frontier, until the timer or budget
-``return_to_frontier`` Pending: drive back to the frontier over known locations
-``store_information``  Pending for the whole mission (the background information store)
-=====================  ===================================================================
-
-:class:`RobotHost` runs the engine: it pumps the workflow, completes pending
-tasks when their condition holds, feeds received messages to the courier, and
-writes a JSON-lines event log.
+It holds who the robot is, its transport and motion, what it holds, where it
+is in the current cycle plan (a :class:`~planner.schedule.CycleSchedule`),
+its moves and exploration walks under way, and what it knows of its
+teammates.  The operations that read and change it are in
+:mod:`executive.operations`; the loop that drives the engine is
+:class:`executive.host.RobotHost`.
 
 Steps on the wire are mission-wide: cycle c covers global steps
 ``start_c .. start_c + L_c`` and the next cycle starts one step later, so a
@@ -35,29 +21,29 @@ import logging
 import threading
 import time
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
-from pathlib import Path
 from typing import Any, Callable, Literal, TextIO
 
-
-from cavex.errors import CavexError, CheckpointError, ExecutiveError, TransportError
+from cavex.errors import CavexError, ExecutiveError, TransportError
 from executive.base_station import BaseStation
-from executive.engine import MISSION_OPERATIONS, RobotEngine
+from executive.checkpoint import CheckpointFile
 from executive.exploration import Exploration, Explorer, Sighting, location_order
-from executive.messages import InfoMessage, Message, MessageFactory, PlanMessage, PositionMessage
+from executive.messages import (
+    InfoMessage,
+    Message,
+    MessageFactory,
+    PlanMessage,
+    PositionMessage,
+)
 from executive.motion import Motion
 from executive.protocol import Courier, leaders
-from executive.registry import BpmnError, Pending, Registry
-from executive.checkpoint import CheckpointFile
 from executive.store import InformationStore, MapFragment, union_fragments
 from executive.transport import Transport
 from planner.cycle import CyclePlan
-from planner.schedule import CycleSchedule
 from planner.network import first_move
-from planner.plan import Communication
 from planner.problem import MASTER
+from planner.schedule import CycleSchedule
 
-__all__ = ["RobotConfig", "RobotRuntime", "RobotHost", "OPERATIONS"]
+__all__ = ["RobotConfig", "RobotRuntime", "ExplorationJob", "MoveJob"]
 
 log = logging.getLogger("cavex.robot")
 
@@ -105,7 +91,7 @@ def _sighting(seen: MapFragment, location: str) -> Sighting:
 
 
 @dataclass
-class _Exploring:
+class ExplorationJob:
     """An exploration running on its worker thread, with the log that lets a restart replay it.
 
     ``sightings`` (``{"at", "seen"}``) and ``moves`` (``[to, step, done]``) are
@@ -130,7 +116,7 @@ class _Exploring:
 
 
 @dataclass
-class _Move:
+class MoveJob:
     to: str
     origin: str
     step: int
@@ -170,9 +156,9 @@ class RobotRuntime:
         self.last_message_at = time.monotonic()
         self.received_plan_at: int | None = None
         self.mission_over = False
-        self.explorer: _Exploring | None = None
+        self.explorer: ExplorationJob | None = None
         self.explore_step = 0
-        self.move_job: _Move | None = None
+        self.move_job: MoveJob | None = None
         self.trace: list[dict[str, Any]] = []
         self.sent: list[dict[str, Any]] = []
         self.collected: list[MapFragment] = []
@@ -322,9 +308,9 @@ class RobotRuntime:
         else:
             step = self.global_step()
         self.event("move_started", to=to, step=self.global_step())
-        self.drive(_Move(to=to, origin=origin, step=step), lambda: self.motion.move(to, step))
+        self.drive(MoveJob(to=to, origin=origin, step=step), lambda: self.motion.move(to, step))
 
-    def drive(self, job: _Move, move: Callable[[], None]) -> None:
+    def drive(self, job: MoveJob, move: Callable[[], None]) -> None:
         """Run ``move`` (one move) on a worker thread; it counts once made, and the host loop sees it done."""
 
         def run() -> None:
@@ -514,7 +500,7 @@ class RobotRuntime:
             return True
         return False
 
-    def explore_beyond(self, job: _Exploring) -> None:
+    def explore_beyond(self, job: ExplorationJob) -> None:
         """Algorithm 1 beyond the frontier (on the exploration thread); replays ``job``'s log first."""
         sch = self.schedule
         assert sch is not None
@@ -562,13 +548,13 @@ class RobotRuntime:
         job.done = True
         self.wake.set()
 
-    def _moved(self, job: _Exploring, i: int) -> None:
+    def _moved(self, job: ExplorationJob, i: int) -> None:
         with self.lock:
             self.moves += 1
             job.moves[i][2] = True
         self.save()
 
-    def start_exploring(self, job: _Exploring) -> None:
+    def start_exploring(self, job: ExplorationJob) -> None:
         job.thread = threading.Thread(target=self.explore_beyond, args=(job,), name=f"{self.robot}-explore", daemon=True)
         self.explorer = job
         job.thread.start()
@@ -707,336 +693,3 @@ class RobotRuntime:
                        "length": self.regroup_end() - self.schedule.start}
         for d in self.station.absorb(self.schedule.cycle, received, **options):
             self.event("information", label=d.label, locations=len(received[d.label].locations), step=d.step)
-
-
-# --------------------------------------------------------------------- operations
-OPERATIONS = Registry()
-
-
-@OPERATIONS.operation()
-def store_information(ctx: RobotRuntime) -> Pending:
-    """The background information store: runs beside the whole mission."""
-    return Pending(kind="storage")
-
-
-@OPERATIONS.operation()
-def is_leader(ctx: RobotRuntime, cycle: int) -> dict[str, Any]:
-    """The base station leads (plans); every other robot returns EBE and waits for the plan."""
-    with ctx.lock:
-        ctx.new_cycle(cycle + 1, ctx.next_start)
-    if not ctx.is_base:
-        raise BpmnError("NOT_LEADER", f"{ctx.robot} waits for the plan of cycle {cycle + 1}")
-    return {"cycle": cycle + 1}
-
-
-@OPERATIONS.operation("plan_cycle")
-def cops(ctx: RobotRuntime, cycle: int) -> dict[str, Any]:
-    """COPS: plan the cycle at the base station; the base station holds m from now on."""
-    payload = ctx.plan()
-    with ctx.lock:
-        assert ctx.store is not None
-        ctx.store.add(MASTER, payload, source=ctx.robot, step=ctx.next_start)
-        ctx.adopt(payload)
-        ctx.k = 0
-    return {"cycle": cycle, "step": 0, "mission_over": ctx.mission_over}
-
-
-@OPERATIONS.operation()
-def wait_for_plan(ctx: RobotRuntime, cycle: int) -> Pending:
-    """A robot without m stays idle (and keeps answering) until the plan reaches it."""
-    return Pending(kind="plan", cycle=cycle)
-
-
-@OPERATIONS.operation()
-def should_explore(ctx: RobotRuntime, step: int) -> dict[str, Any]:
-    """OK (explore) at the step after the robot reached its frontier; EBE otherwise."""
-    sch = ctx.schedule
-    a = sch.cycle.explorer(ctx.robot) if sch is not None and not ctx.regroup else None
-    if a is None or a.steps <= 0 or ctx.k != a.start + 1 or ctx.explorer is not None:
-        raise BpmnError("NOT_EXPLORING", f"{ctx.robot} follows the plan at step {ctx.k}")
-    # out and back within the budget, one move per step from the step at which it stands at the frontier
-    # (that step's messages are behind it), so it stands at its frontier again when post-exploration starts
-    assert sch is not None
-    ctx.start_exploring(_Exploring(frontier=a.frontier, index=a.index, budget=a.steps, start_step=sch.global_step(a.start)))
-    # The Exploration Timer lasts the budget's nominal time; when it ends the exploration action, the
-    # walk (which keeps to its budget and ends at the frontier) finishes during Transit to Return Node.
-    seconds = a.steps * ctx.config.step_seconds
-    return {"exploration_timer": f"PT{seconds:.3f}S", "step": ctx.k}
-
-
-@OPERATIONS.operation()
-def explore(ctx: RobotRuntime, step: int) -> Pending:
-    """Algorithm 1 beyond the frontier, until the Exploration Timer or the budget ends it."""
-    return Pending(kind="explore")
-
-
-@OPERATIONS.operation()
-def return_to_frontier(ctx: RobotRuntime, step: int) -> Pending:
-    """Transit to Return Node: drive back to the frontier over known locations."""
-    return Pending(kind="return")
-
-
-@OPERATIONS.operation()
-def communicate(ctx: RobotRuntime, step: int) -> Pending:
-    """Communication Action: this step's messages, PreIntCom, ExtCom, PostIntCom, until all are done.
-
-    After a loss (regroup) the cycle's remaining messages are given up.
-    """
-    with ctx.lock:
-        if ctx.regroup:
-            return Pending(kind="comm", k=ctx.k)
-        ctx.record_position()
-        ctx.begin_exchange()
-    return Pending(kind="comm", k=ctx.k)
-
-
-@OPERATIONS.operation()
-def transition(ctx: RobotRuntime, step: int) -> dict[str, Any] | Pending:
-    """Transition Action: drive this step's mobility edge (the Action Timer runs beside it).
-
-    After a loss (regroup) it drives one step home instead.
-    """
-    sch = ctx.schedule
-    assert sch is not None
-    if ctx.regroup:
-        hop = None if ctx.is_base else ctx.next_hop_home()
-        if hop is None:
-            return {}
-        ctx.start_move(hop, ctx.motion.position())
-        return Pending(kind="move", to=hop)
-    to = sch.move(ctx.robot, ctx.k)
-    if to is None:
-        return {}
-    ctx.start_move(to, sch.position(ctx.robot, ctx.k))
-    return Pending(kind="move", to=to)
-
-
-@OPERATIONS.operation()
-def plan_finished(ctx: RobotRuntime, step: int) -> dict[str, Any]:
-    """OK after the cycle's last step; EBE (go on with the next step) before it.
-
-    After a loss (regroup) a robot is finished once it is home, the base
-    station once every survivor reported from home.
-    """
-    sch = ctx.schedule
-    assert sch is not None
-    if ctx.regroup:
-        done = ctx.regrouped() if ctx.is_base else ctx.next_hop_home() is None
-        if done:
-            if ctx.is_base:
-                ctx.absorb()
-            with ctx.lock:
-                ctx.next_start = ctx.regroup_end() + 1 if ctx.is_base else max(sch.end, ctx.global_step()) + 1
-            return {"step": ctx.k, "mission_over": False}
-        ctx.k += 1
-        raise BpmnError("PLAN_NOT_FINISHED", f"step {ctx.k}: driving home after a loss", step=ctx.k)
-    if ctx.k >= sch.last:
-        if ctx.is_base:
-            ctx.absorb()
-        with ctx.lock:
-            ctx.next_start = sch.end + 1
-        return {"step": ctx.k, "mission_over": ctx.mission_over}
-    ctx.k += 1
-    raise BpmnError("PLAN_NOT_FINISHED", f"step {ctx.k} of {sch.last}", step=ctx.k)
-
-
-# --------------------------------------------------------------------- host
-class RobotHost:
-    """Drives one robot's engine on the real diagram: pump, complete pending tasks, handle messages."""
-
-    LINGER_MAX = 30.0
-    """Longest time a robot keeps acknowledging after its mission ended (a teammate needs a few re-sends at most)."""
-
-    def __init__(
-        self,
-        runtime: RobotRuntime,
-        diagram: str | Path | None = None,
-        registry: Registry | None = None,
-        checkpoint: CheckpointFile | None = None,
-    ) -> None:
-        """With ``checkpoint``, resume from it when it holds one (a restart), and keep it up to date."""
-        self.runtime = runtime
-
-        def on_event(e: dict[str, Any]) -> None:
-            runtime.event("task", **{("task_event" if k == "kind" else k): v for k, v in e.items()})
-
-        saved = checkpoint.load() if checkpoint is not None else None
-        self._underway: dict[str, Any] | None = None
-        if saved is not None:
-            try:
-                self.engine = RobotEngine.restore(
-                    saved.body["engine"], registry or OPERATIONS, runtime, required=MISSION_OPERATIONS, on_event=on_event
-                )
-                self._underway = runtime.restore(saved.body["runtime"])
-            except (CavexError, KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
-                # its checksum held, so this is a checkpoint another version wrote, or a bug: say so, do not guess
-                raise CheckpointError(str(saved.path), f"cannot resume from it: {type(exc).__name__}: {exc}") from None
-            runtime.engine_text = saved.body["engine"]
-            runtime.event("restored", file=str(saved.path), sequence=saved.sequence, restarts=runtime.restarts,
-                          rejected=list(saved.rejected), cycle=runtime.cycle, k=runtime.k)
-            for why in saved.rejected:
-                log.error("%s: checkpoint %s; resumed from %s", runtime.robot, why, saved.path)
-        else:
-            self.engine = RobotEngine(
-                registry or OPERATIONS, runtime, diagram=diagram, required=MISSION_OPERATIONS, on_event=on_event
-            )
-        runtime.checkpoint = checkpoint
-        self.stop = threading.Event()
-        runtime.transport.on_receive(runtime.on_message)
-
-    def _resume(self) -> None:
-        """After a restart: take up again what the checkpoint says was under way."""
-        rt = self.runtime
-        underway, self._underway = self._underway, None
-        assert underway is not None
-        kinds = {t.info.get("kind") for t in self.engine.pending()}
-        if "comm" in kinds and rt.schedule is not None and rt.courier is not None:
-            rt.begin_exchange()
-        mv = underway.get("move")
-        if mv is not None:
-            job = _Move(to=mv["to"], origin=mv["origin"], step=int(mv["step"]), done=bool(mv["done"]))
-            if job.done:
-                rt.move_job = job
-            else:
-                rt.drive(job, lambda: rt.resume_move(job.to, job.origin, job.step))
-        ex = underway.get("exploring")
-        if ex is not None and kinds & {"explore", "return"}:
-            rt.start_exploring(_Exploring(
-                frontier=ex["frontier"], index=int(ex["index"]), budget=int(ex["budget"]), start_step=int(ex["start_step"]),
-                sightings=list(ex["sightings"]), moves=[list(m) for m in ex["moves"]],
-            ))
-
-    def start(self) -> None:
-        cfg = self.runtime.config
-        self.engine.start({"action_timer": f"PT{cfg.step_seconds:.3f}S", "exploration_timer": "PT0S"})
-
-    def run(self, timeout: float | None = None) -> bool:
-        """Run until the mission ends (True) or ``timeout`` seconds pass (False)."""
-        if not self.engine.started:
-            self.start()
-        deadline = None if timeout is None else time.monotonic() + timeout
-        wake = self.runtime.wake
-        while not self.engine.is_completed():
-            if self.stop.is_set() or (deadline is not None and time.monotonic() > deadline):
-                return False
-            if self.step():
-                time.sleep(self.runtime.config.poll_seconds)
-            else:  # nothing to do: sleep until a message, a finished move or walk, or the next timer
-                wake.wait(self._idle_wait())
-            wake.clear()
-        self.linger(deadline)
-        return True
-
-    IDLE_WAIT = 0.1
-    """Longest nap of an idle loop while something is under way: re-sends (every ``resend_interval``) still run."""
-
-    QUIET_WAIT = 1.0
-    """Longest nap of a :meth:`RobotRuntime.quiet` robot (waiting for a plan): it checks on its teammates."""
-
-    def _idle_wait(self) -> float:
-        rt = self.runtime
-        cap = min(self.QUIET_WAIT, max(rt.config.poll_seconds, rt.until_heartbeat())) if rt.quiet() else self.IDLE_WAIT
-        due = self.engine.next_due()
-        if due is None:
-            return cap
-        left = (due - datetime.now(timezone.utc)).total_seconds()
-        return min(cap, max(rt.config.poll_seconds, left))
-
-    def linger(self, deadline: float | None = None) -> None:
-        """After the mission, keep acknowledging until the radio has been quiet for a while.
-
-        A teammate whose last message we got but whose acknowledgement was lost
-        re-sends it; leaving at once would leave it waiting for ever.
-        """
-        rt = self.runtime
-        quiet = max(2.0, 8 * rt.config.resend_interval)
-        began = time.monotonic()
-        while time.monotonic() - rt.last_message_at < quiet and not self.stop.is_set():
-            if deadline is not None and time.monotonic() > deadline:
-                return
-            if time.monotonic() - began > self.LINGER_MAX:  # somebody keeps replaying old messages at us
-                rt.event("linger_cut", seconds=self.LINGER_MAX)
-                return
-            with rt.lock:
-                if rt.courier is not None:
-                    rt.courier.poll()
-            time.sleep(0.05)
-
-    def step(self) -> bool:
-        """One turn of the loop: pump the engine, complete what is done, save the checkpoint if anything changed.
-
-        Returns whether anything changed (else the loop may nap).
-
-        It holds the runtime's lock throughout, so a message is applied (and
-        checkpointed) between two turns, never in the middle of one.
-        """
-        rt = self.runtime
-        with rt.lock:
-            if self._underway is not None:
-                self._resume()
-            rt.watch()
-            changed = bool(self.engine.pump())
-            if rt.courier is not None:
-                rt.courier.poll()
-            for task in self.engine.pending():
-                kind = task.info.get("kind")
-                if kind == "plan":
-                    if rt.schedule is not None:
-                        rt.k = rt.received_plan_at or 0
-                        rt.event("plan_received", cycle=rt.cycle, k=rt.k)
-                        changed |= self.engine.complete(task.task_id, {"cycle": rt.cycle, "step": rt.k, "mission_over": rt.mission_over})
-                elif kind == "comm":
-                    if rt.regroup:
-                        changed |= self.engine.complete(task.task_id, {"step": rt.k})
-                    elif rt.courier is not None and rt.courier.done:
-                        if rt.courier.current is not None:
-                            for o in rt.courier.current.outgoing:
-                                rt.sent.append({"cycle": rt.cycle, "k": rt.k, "to": o[0], "info": o[1]})
-                        changed |= self.engine.complete(task.task_id, {"step": rt.k})
-                elif kind == "move":
-                    if rt.move_finished():
-                        changed |= self.engine.complete(task.task_id, {"step": rt.k})
-                elif kind == "explore":
-                    changed |= self._explore(task.task_id)
-                elif kind == "return":
-                    changed |= self._return(task.task_id)
-            if changed and rt.checkpoint is not None:
-                rt.engine_text = self.engine.serialize()
-                rt.save()
-            return changed
-
-    def _explore(self, task_id: str) -> bool:
-        """Exploration Action: done when Algorithm 1's walk (out and back) has ended."""
-        job = self.runtime.explorer
-        if job is not None and job.done:
-            if job.error is not None:
-                raise ExecutiveError(f"robot {self.runtime.robot!r} failed exploring: {job.error}")
-            return self.engine.complete(task_id, {"step": self.runtime.k})
-        return False
-
-    def _return(self, task_id: str) -> bool:
-        """Transit to Return Node: wait for the walk to end, drive to the frontier if it is not there, store the data."""
-        rt = self.runtime
-        job = rt.explorer
-        if job is None or not job.done or not rt.move_finished():
-            return False
-        if job.error is not None:
-            raise ExecutiveError(f"robot {rt.robot!r} failed exploring: {job.error}")
-        assert rt.schedule is not None and job.result is not None
-        here = rt.motion.position()
-        if here != job.frontier:  # only if the walk was cut short
-            edges = [*job.result.fragment.mobility_edges, *rt.schedule.cycle.pre.problem.network.mobility_edges]
-            hop = first_move([arc for e in edges for arc in e.arcs()], here, job.frontier)
-            if hop is None:
-                raise ExecutiveError(f"robot {rt.robot!r} at {here!r} knows no way back to its frontier {job.frontier!r}")
-            rt.start_move(hop, here)
-            return True
-        fragment = job.result.fragment
-        with rt.lock:
-            assert rt.store is not None
-            rt.collected.append(fragment)
-            rt.store.replace(rt.robot, rt.own_fragment().model_dump(mode="json"), source=rt.robot)
-            rt.k = rt.schedule.rejoin(rt.robot)
-            rt.explorer = None
-        rt.event("information", label=rt.robot, locations=len(fragment.locations), forks=len(job.result.forks))
-        return self.engine.complete(task_id, {"step": rt.k})

@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 
 from cavex.errors import ExecutiveError
 from executive.motion import SimulatedMotion
-from executive.runtime import RobotConfig, RobotHost, RobotRuntime
+from executive.host import RobotHost
+from executive.runtime import RobotConfig, RobotRuntime
 from executive.transport import Faults, InMemoryNetwork
 from planner.network import Network
 

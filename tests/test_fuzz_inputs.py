@@ -350,7 +350,7 @@ DIAGRAM = default_diagram().read_bytes()
 
 
 def registry() -> Registry:
-    from executive.runtime import OPERATIONS
+    from executive.operations import OPERATIONS
 
     reg = Registry()
     reg.update(OPERATIONS)

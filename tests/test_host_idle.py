@@ -6,7 +6,8 @@ import pytest
 
 from executive.messages import MessageFactory
 from executive.motion import SimulatedMotion
-from executive.runtime import RobotConfig, RobotHost, RobotRuntime
+from executive.host import RobotHost
+from executive.runtime import RobotConfig, RobotRuntime
 from executive.transport import InMemoryNetwork
 from sim.cave import generate_cave
 
