@@ -21,8 +21,8 @@ discovery
     presence heard the last teammate's token (and, separately, from the
     slowest one's session open until then, i.e. without Python start-up); for
     the real robots, until this process, a client of the same router, has
-    seen every token (each robot subscribes to the tokens, with history,
-    before it declares its own, so it sees the same).
+    seen every token (what the world waits for to place them; a real robot
+    does not follow the others' tokens, see :mod:`executive.vigil`).
 idle CPU and memory
     per robot process while nothing is sent (stand-ins) and while a real robot
     waits at the base for a plan, its heartbeats going on: CPU % over a

@@ -168,6 +168,8 @@ class BaseStation:
         """Why the robots were sent home (empty while the mission explores)."""
         self.lost: dict[str, tuple[int, str]] = {}
         """Robots gone for good: the cycle in which they were lost, and why."""
+        self.returned: set[str] = set()
+        """Robots that came back after they were given up and whose label has not reached the base station since."""
         self._stalled = 0
 
     # ------------------------------------------------------------- the map
@@ -266,6 +268,14 @@ class BaseStation:
                 self.positions.pop(r, None)
                 self.lost[r] = (cycle, reason)
 
+    def rejoin(self, robot: str, at: str) -> None:
+        """A robot given up came back (heard again, waiting at ``at``): later cycles are planned with it again."""
+        if robot in self.lost:
+            del self.lost[robot]
+            self.team = sorted([*self.team, robot], key=location_order)
+            self.positions[robot] = at
+            self.returned.add(robot)
+
     def received_from(self, robot: str) -> MapFragment:
         """Everything the base station got under ``robot``'s label."""
         from executive.store import union_fragments
@@ -289,6 +299,7 @@ class BaseStation:
         the order they reached the base.
         """
         before = self._outlook()
+        self.returned -= set(received)
         arrival = CycleSchedule(cyc).arrivals(self.robot)
         got: list[Delivery] = []
         for label in sorted(received, key=location_order):
@@ -341,6 +352,7 @@ class BaseStation:
             "stalled": self._stalled,
             "team": self.team,
             "lost": {r: list(v) for r, v in self.lost.items()},
+            "returned": sorted(self.returned),
         }
 
     def restore(self, data: Mapping[str, Any]) -> None:
@@ -357,6 +369,7 @@ class BaseStation:
         self._stalled = int(data.get("stalled", 0))
         self.team = list(data.get("team", self.team))
         self.lost = {r: (int(c), str(why)) for r, (c, why) in data.get("lost", {}).items()}
+        self.returned = set(data.get("returned", []))
 
     # ------------------------------------------------------------- the outcome
     @property

@@ -11,7 +11,8 @@ body that depends on ``kind``:
 ``ack``
     acknowledges the message ``(acked.sender, acked.seq)``.
 ``position``
-    where the sender is, at plan step ``step``.
+    where the sender is, at plan step ``step`` (its heartbeat); after a loss also
+    the cycle it gave up and the teammates it gave up for lost.
 ``heartbeat``
     "I am alive"; no body.
 
@@ -165,11 +166,17 @@ class AckMessage(_Envelope):
 
 
 class PositionMessage(_Envelope):
-    """Where the sender stands (at plan step ``step``); ``idle``: it has no plan to follow and waits for one."""
+    """Where the sender stands (at plan step ``step``); ``idle``: it has no plan to follow and waits for one.
+
+    ``gave_up``: the cycle the sender gave up after a loss (it drives home);
+    ``lost``: the teammates it gave up for lost (see :mod:`executive.vigil`).
+    """
 
     kind: Literal["position"] = "position"
     location: str = Field(pattern=ID_PATTERN)
     idle: bool = False
+    gave_up: int | None = Field(default=None, ge=1)
+    lost: list[Annotated[str, Field(pattern=ID_PATTERN)]] = Field(default_factory=list, max_length=1024)
 
 
 class HeartbeatMessage(_Envelope):
@@ -493,9 +500,13 @@ class MessageFactory:
         """The acknowledgement of ``msg``, addressed to its sender."""
         return self._build(AckMessage, msg.sender, msg.step, acked=msg.ref)
 
-    def position(self, location: str, step: int | None, receiver: str = BROADCAST, idle: bool = False) -> PositionMessage:
-        """A message telling ``receiver`` (default everyone) where this robot is (and whether it waits for a plan)."""
-        return self._build(PositionMessage, receiver, step, location=location, idle=idle)
+    def position(self, location: str, step: int | None, receiver: str = BROADCAST, idle: bool = False,
+                 gave_up: int | None = None, lost: list[str] | None = None) -> PositionMessage:
+        """A message telling ``receiver`` (default everyone) where this robot is (and whether it waits for a plan).
+
+        ``gave_up`` and ``lost``: the cycle it gave up after a loss, and whom it gave up for lost.
+        """
+        return self._build(PositionMessage, receiver, step, location=location, idle=idle, gave_up=gave_up, lost=lost or [])
 
     def heartbeat(self, receiver: str = BROADCAST, step: int | None = None) -> HeartbeatMessage:
         """A message telling ``receiver`` (default everyone) that this robot is alive."""

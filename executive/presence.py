@@ -1,16 +1,24 @@
-"""A robot's presence on the mission's network: its inbox, its liveliness token, the teammates it sees.
+"""A robot's presence on the mission's network: its inbox, its liveliness token, the tokens it follows.
 
 :class:`Presence` is the part of a robot's radio that Zenoh sees: the
 subscriber on ``cavex/<m>/rx/<robot>`` that queues every received payload as
-bytes, the liveliness token ``cavex/<m>/alive/<robot>`` and the subscriber
-that follows the other robots' tokens. It needs nothing but Zenoh (no
-pydantic, no message models, no engine), so a robot process declares it first
-of all, right after opening its session: teammates and the world see the
-robot while it is still loading the rest, and whatever reaches it meanwhile
-waits in the inbox until :class:`~executive.zenoh_transport.ZenohTransport`
-decodes it. Twenty robot processes started at once on two cores thus see each
-other in about a second (0.8-1.1 s), against 2.5 s when each announced itself only
-once it was ready to act.
+bytes, the liveliness token ``cavex/<m>/alive/<robot>`` and, if asked, the
+subscriber that follows the other robots' tokens. It needs nothing but Zenoh
+(no pydantic, no message models, no engine), so a robot process declares it
+first of all, right after opening its session: the world places the robot
+when its token appears, while the robot is still loading the rest, and
+whatever reaches it meanwhile waits in the inbox until
+:class:`~executive.zenoh_transport.ZenohTransport` decodes it. Twenty robot
+processes started at once on two cores are thus all placed in about a second
+(0.8-1.1 s), against 2.5 s when each announced itself only once it was ready
+to act.
+
+A token is no sign of life for a teammate. In ``cavex run`` tokens travel
+outside the simulated radio, and on a real radio a token vanishes whenever its
+robot is out of range; robots judge each other by what the radio forwards and
+by the plan (:mod:`executive.vigil`), so a robot process declares its token
+(for the world, and for tools that watch a mission) but does not follow the
+others' (``follow=False``). :meth:`Presence.peers` serves tools and tests.
 
 The inbox callback runs on Zenoh's network thread itself (``indirect=False``:
 no Python thread in between) and only copies the bytes into a thread-safe
@@ -48,7 +56,9 @@ class Presence:
     robot
         this robot's id.
     liveliness
-        declare the token and follow the other robots' tokens.
+        declare the token (and, with ``follow``, follow the other robots' tokens).
+    follow
+        follow the other robots' tokens (:meth:`peers`, :meth:`wait_for_peers`).
 
     Raises
     ------
@@ -58,7 +68,9 @@ class Presence:
         if the declarations fail (e.g. the session is closed).
     """
 
-    def __init__(self, session: zenoh.Session, mission: str, robot: str, *, liveliness: bool = True) -> None:
+    def __init__(
+        self, session: zenoh.Session, mission: str, robot: str, *, liveliness: bool = True, follow: bool = True
+    ) -> None:
         check_id("robot", "robot_id", robot)
         self.keys = MissionKeys(mission)
         self.robot = robot
@@ -81,7 +93,8 @@ class Presence:
             )
             if liveliness:
                 live = session.liveliness()
-                self._alive_sub = live.declare_subscriber(self.keys.alive("*"), self._on_alive, history=True)
+                if follow:
+                    self._alive_sub = live.declare_subscriber(self.keys.alive("*"), self._on_alive, history=True)
                 self._token = live.declare_token(self.keys.alive(robot))
         except zenoh.ZError as exc:
             self.close()

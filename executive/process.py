@@ -84,11 +84,11 @@ def run_robot_process(
     log_file = None
     parent = os.getppid()
     try:
-        # The inbox and the liveliness token come first, with nothing but Zenoh loaded: teammates and the
-        # world see this robot while it loads pydantic, the scenario and the engine (20 robots started at
-        # once on two cores see each other in about 1 s, not 2.5 s), and what reaches it meanwhile
+        # The inbox and the liveliness token come first, with nothing but Zenoh loaded: the world places
+        # this robot while it loads pydantic, the scenario and the engine (20 robots started at once on
+        # two cores are all placed in about 1 s, not 2.5 s), and what reaches it meanwhile
         # waits in the inbox. A robot whose scenario turns out bad withdraws its token as it exits.
-        presence = Presence(session, mission, robot)
+        presence = Presence(session, mission, robot, follow=False)  # tokens are no sign of life (executive.vigil)
         from executive.auth import with_mission_key
         from executive.zenoh_transport import ZenohTransport, install_signal_handlers
         from sim.scenario import load_scenario
@@ -130,6 +130,9 @@ def run_robot_process(
             clusters=scenario.planner.clusters,
             team=tuple(team),
             lost_after=scenario.limits.lost_after,
+            grace_steps=scenario.limits.grace_steps,
+            grace_seconds=scenario.limits.grace_seconds,
+            plan_wait_steps=scenario.limits.plan_wait_steps,
         )
         runtime = RobotRuntime(cfg, transport, motion, log_file=log_file)
         if runtime.is_base:

@@ -486,6 +486,17 @@ class StepExchange:
         """``(sender, label, phase)`` of each message this robot expects."""
         return [(i.sender, i.label, i.phase) for i in self._in]
 
+    def awaited(self) -> set[str]:
+        """The robots this one waits for now: whose message has not arrived, who has not acknowledged one sent.
+
+        A message not sent yet (its label has not arrived) waits for the label's
+        sender, not for its receiver.
+        """
+        with self._lock:
+            return {o.receiver for o in self._out if o.msg is not None and not o.acked} | {
+                i.sender for i in self._in if not self._arrived(i)
+            }
+
     def pending(self) -> list[str]:
         """What is still outstanding, one line each (for logs and timeout errors)."""
         out: list[str] = []

@@ -38,6 +38,7 @@ from executive.motion import Motion
 from executive.protocol import Courier, leaders
 from executive.store import InformationStore, MapFragment, union_fragments
 from executive.transport import Transport
+from executive.vigil import Vigil, first_step, handover, hear, keep_watch
 from planner.cycle import CyclePlan
 from planner.network import first_move
 from planner.problem import MASTER
@@ -67,7 +68,12 @@ class RobotConfig:
     team: tuple[str, ...] = ()
     """Every robot of the mission, this one included (whom to watch for signs of life)."""
     lost_after: float = 15.0
-    """Seconds without a sign of life (liveliness, any message) after which a teammate counts as lost."""
+    """Seconds a teammate stays suspect (silent while the plan expects contact) before it counts as lost."""
+    grace_steps: int = 10
+    grace_seconds: float = 2.0
+    """Silence while the plan expects contact that is not suspicious yet: this many plan steps and seconds."""
+    plan_wait_steps: int = 48
+    """Plan steps (beyond ``time_limit``) that the next cycle's plan may take to reach a robot waiting for it."""
     heartbeat_interval: float = 1.0
     """Seconds between position reports broadcast over the radio (heartbeats)."""
     quiet_heartbeat_interval: float = 3.0
@@ -176,13 +182,16 @@ class RobotRuntime:
         self.wake = threading.Event()
         """Set when the host loop has something to look at (a message, a finished move or walk)."""
         self.lost: set[str] = set()
-        """Teammates gone for good (no sign of life for ``lost_after`` seconds)."""
+        """Teammates given up for lost (:mod:`executive.vigil`)."""
+        self.vigil = Vigil(config.robot, config.team, grace=config.grace_steps * config.step_seconds + config.grace_seconds,
+                           lost_after=config.lost_after, now=clock())
+        self.handover: Any = None
+        """The message by which this robot, back after it was given up, hands the base station its label."""
         self.regroup = False
         """A teammate was lost this cycle: everybody drives home, the base replans without it."""
         self.regroup_since: float | None = None
         self.reports: dict[str, tuple[str, int | None, bool, float]] = {}
         """Teammates' last position reports: location, step, idle (waiting for a plan), when received."""
-        self.last_seen: dict[str, float] = {}
         self.last_network: Any = None
         """The map of the last plan this robot held (to find its way home on known locations)."""
         self.home_location: str | None = None
@@ -190,7 +199,6 @@ class RobotRuntime:
         self.walk_step = 0
         self._next_watch = 0.0
         self._next_heartbeat = 0.0
-        self._born = time.monotonic()
 
     # ----------------------------------------------------------------- logging
     def event(self, kind: str, **fields: Any) -> None:
@@ -249,6 +257,10 @@ class RobotRuntime:
         self.cycle = cyc.cycle  # a robot the last plans could not reach joins at this cycle
         self.schedule = CycleSchedule(cyc, int(payload["start"]), bool(payload.get("final")))
         self.mission_over = self.schedule.final
+        if not self.regroup:
+            self.lost -= set(self.schedule.robots)  # the base station counts on them again
+        owes = self.robot in payload.get("deliver", [])
+        self.handover = handover(self.schedule, self.robot, cyc.base_robot) if owes else None
 
     def on_message(self, msg: Message) -> None:
         """Route a received message to the courier of the cycle its step belongs to.
@@ -261,9 +273,10 @@ class RobotRuntime:
             self.wake.set()
         with self.lock:
             now = time.monotonic()
-            self.last_seen[msg.sender] = now
             if isinstance(msg, PositionMessage):
                 self.reports[msg.sender] = (msg.location, msg.step, msg.idle, now)
+            hear(self, msg)
+            if isinstance(msg, PositionMessage):
                 return
             if isinstance(msg, (PlanMessage, InfoMessage)):
                 self.last_message_at = now  # something a teammate needs acknowledged
@@ -364,7 +377,8 @@ class RobotRuntime:
         sch = self.schedule
         assert sch is not None and self.courier is not None
         m = sch.messages(self.k)
-        self.courier.begin(self.k, m.communications, positions=m.positions, leaders=leaders(m.positions, m.named),
+        extra = [self.handover] if self.handover is not None and self.handover.t == self.k else []
+        self.courier.begin(self.k, m.communications + extra, positions=m.positions, leaders=leaders(m.positions, m.named),
                            step=sch.global_step(self.k), abandon=True)
 
     def record_position(self) -> None:
@@ -373,15 +387,11 @@ class RobotRuntime:
 
     # ----------------------------------------------------------------- lost robots
     def watch(self) -> None:
-        """Signs of life: liveliness tokens and messages; report where we are; notice teammates gone."""
+        """Report where we are over the radio (the heartbeat); judge teammates by the plan (:mod:`executive.vigil`)."""
         now = time.monotonic()
         if now < self._next_watch:
             return
         self._next_watch = now + 0.25
-        peers = getattr(self.transport, "peers", None)
-        alive = peers() if callable(peers) else set()
-        for r in alive:
-            self.last_seen[r] = now
         if now >= self._next_heartbeat and self.factory is not None:
             cfg = self.config
             quiet = min(cfg.quiet_heartbeat_interval, cfg.lost_after / 3)
@@ -389,16 +399,11 @@ class RobotRuntime:
             try:
                 idle = self.schedule is None and not (self.home_walk is not None and self.home_walk.is_alive())
                 here = getattr(self.motion, "last_known", None) or self.motion.position()
-                self.transport.send(self.factory.position(here, self.global_step(), idle=idle))
+                self.transport.send(self.factory.position(here, self.global_step(), idle=idle, lost=sorted(self.lost),
+                                                          gave_up=self.cycle if self.regroup else None))
             except CavexError as exc:  # no radio for a moment; the next report will do
                 log.debug("%s: position report not sent: %s", self.robot, exc)
-        gone = {
-            r
-            for r in self.config.team
-            if r != self.robot and r not in self.lost and now - self.last_seen.get(r, self._born) > self.config.lost_after
-        }
-        if gone:
-            self.lose(gone)
+        keep_watch(self)
 
     def quiet(self) -> bool:
         """Whether nothing is under way that needs the host loop before the next heartbeat.
@@ -421,19 +426,19 @@ class RobotRuntime:
             return float("inf")
         return max(0.0, max(self._next_heartbeat, self._next_watch) - time.monotonic())  # it goes out in watch()
 
-    def lose(self, robots: set[str]) -> None:
-        """Teammates gone for good: give up the cycle, drive home on known locations, keep the data."""
+    def lose(self, robots: set[str], reason: str) -> None:
+        """Teammates given up for lost (none: a teammate gave up the cycle): give up the cycle, drive home, keep the data."""
         with self.lock:
             self.lost |= robots
             for r in sorted(robots):
-                self.event("lost", teammate=r, cycle=self.cycle, after=self.config.lost_after)
-                log.warning("%s: robot %s is lost (no sign of life for %g s)", self.robot, r, self.config.lost_after)
+                self.event("lost", teammate=r, cycle=self.cycle, reason=reason)
+                log.warning("%s: robot %s is lost (%s)", self.robot, r, reason)
             if self.station is not None:
-                self.station.lose(robots, self.cycle, f"no sign of life for {self.config.lost_after:g} s")
+                self.station.lose(robots, self.cycle, reason)
             if not self.regroup:
                 self.regroup = True
                 self.regroup_since = time.monotonic()
-                self.event("regroup", cycle=self.cycle, k=self.k)
+                self.event("regroup", cycle=self.cycle, k=self.k, reason=reason)
             if self.schedule is None and not self.is_base:
                 self.walk_home()
 
@@ -666,6 +671,7 @@ class RobotRuntime:
         """COPS: the next cycle's plan, or the homing plan once the base station stops exploring."""
         assert self.station is not None
         began = time.perf_counter()
+        self.next_start = first_step(self, self.next_start)
         cyc = self.station.next_cycle()
         final = self.station.over
         mapped, frontiers = self.station.known()
@@ -673,7 +679,7 @@ class RobotRuntime:
                    explorers=[a.robot for a in cyc.exploration], reason=self.station.reason or None,
                    known=len(mapped.ids), frontiers=len(frontiers))
         return {"plan": cyc.model_dump(mode="json", by_alias=True), "start": self.next_start, "final": final,
-                "lost": sorted(self.station.lost)}
+                "lost": sorted(self.station.lost), "deliver": sorted(self.station.returned)}
 
     def absorb(self) -> None:
         """End of a cycle at the base station: merge the fragments received, note where robots are.

@@ -51,6 +51,14 @@ def _last_runtime(log_dir: Path, robot: str, mission: str) -> tuple[dict[str, An
     return saved.body["runtime"], ""
 
 
+def _given_up(log_dir: Path) -> set[str]:
+    """The robots the base station's summary reports lost (none before it is written)."""
+    try:
+        return set(json.loads((log_dir / "base.summary.json").read_text()).get("lost", {}))
+    except (OSError, ValueError):
+        return set()
+
+
 def _lost_report(robot: str, lost: dict[str, Any], known: set[str], last: tuple[dict[str, Any] | None, str]) -> LostData:
     """What only a lost robot held, from its last checkpoint against what reached the base from it."""
     from executive.store import MapFragment, union_fragments
@@ -369,6 +377,8 @@ def run_scenario(
             if time.monotonic() > deadline:
                 raise ExecutiveError(f"mission {scenario.name!r} exceeded {scenario.limits.max_wall_seconds} s")
             changed = status.update(base_log.new())
+            if robots["base"].poll() == 0:  # the base station finished: robots it gave up are not waited for
+                supervisor.lost |= _given_up(log_dir)
             supervisor.inject(status.cycle, robots)
             if supervisor.failed(robots):
                 break

@@ -49,7 +49,13 @@ class Limits(Strict):
     max_restarts: int = Field(default=3, ge=0)
     """How often ``cavex run`` starts a robot process again that died of a signal (``kill -9``, a crash)."""
     lost_after: float = Field(default=15.0, gt=0)
-    """Seconds without a sign of life after which the team gives a robot up for lost."""
+    """Seconds a robot stays suspect (silent while the plan expects contact with it) before the team gives it up."""
+    grace_steps: int = Field(default=10, ge=0)
+    grace_seconds: float = Field(default=2.0, ge=0)
+    """Silence while the plan expects contact that is not suspicious yet: this many plan steps plus seconds."""
+    plan_wait_steps: int = Field(default=48, ge=0)
+    """Plan steps, beyond the planner's time limit, that the next cycle's plan may take to reach a waiting robot;
+    after that (and the grace and ``lost_after``) it gives the cycle up and drives home."""
 
 
 class Crash(Strict):
