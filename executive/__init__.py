@@ -18,7 +18,10 @@ executive.registry
     ``Registry``, ``Pending``, ``BpmnError``: how service tasks are bound to Python handlers.
 executive.engine
     ``RobotEngine``: any BPMN diagram on SpiffWorkflow 3.2, with error boundaries, signals,
-    timers, asynchronous tasks and a task tree kept small for missions of any length.
+    timers and asynchronous tasks.
+executive.diagram, executive.spiff, executive.task_events, executive.compaction
+    the robot diagram and its data contract; SpiffWorkflow's specs as the engine runs them;
+    the events a running engine reports; the task tree kept small for missions of any length.
 executive.runtime
     ``RobotRuntime``: one robot's mission state, the context every operation receives.
 executive.operations
