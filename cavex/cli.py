@@ -191,7 +191,8 @@ def plan_cycle_cmd(
 ) -> None:
     """Plan one mission cycle: pre-exploration, exploration assignment, post-exploration."""
     from planner import write_json
-    from planner.cycle import check_cycle, load_state, plan_cycle
+    from planner.cycle import check_cycle, plan_cycle
+    from planner.files import load_state
 
     if clusters not in ("auto", "off") and not clusters.isdigit():
         from cavex.errors import InvalidInput

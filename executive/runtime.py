@@ -38,7 +38,7 @@ from executive.motion import Motion
 from executive.protocol import Courier, leaders
 from executive.store import InformationStore, MapFragment, union_fragments
 from executive.transport import Transport
-from planner.cycle import CyclePlan
+from planner.cycle_plan import CyclePlan
 from planner.network import first_move
 from planner.problem import MASTER
 from planner.schedule import CycleSchedule

@@ -79,6 +79,7 @@ from cavex.errors import CavexError, FieldError, InvalidInput
 from planner.check import CheckReport, check_plan, holdings
 from planner.extract import build_plan
 from planner.network import Network
+from planner.phases import pre_problem, team_robots
 from planner.plan import Communication, Cost, Plan, SolverInfo
 from planner.problem import MASTER, Collision, Connectivity, Frontier, Problem, Robot
 
@@ -717,9 +718,8 @@ def plan_pre(state: Any, layout: Clustering, solve: Solve) -> PhasePatch:
     PatchError
         When the patched plan is invalid.
     """
-    from planner.cycle import _robots
 
-    robots = _robots(state)
+    robots = team_robots(state)
     chain = _m_chain(robots, {r.id: r.start for r in robots}, state.network.communication, [state.base_robot])
     first = _plan_pre(state, layout, solve, detour_staffed=False)
     if all(r.id in chain for r in robots if not r.static):
@@ -733,9 +733,8 @@ def plan_pre(state: Any, layout: Clustering, solve: Solve) -> PhasePatch:
 
 def _plan_pre(state: Any, layout: Clustering, solve: Solve, detour_staffed: bool) -> PhasePatch:
     """:func:`plan_pre` with one choice: may couriers detour to robots in clusters that get a local problem?"""
-    from planner.cycle import _robots, pre_problem
 
-    robots = _robots(state)
+    robots = team_robots(state)
     by_id = {r.id: r for r in robots}
     pos = {r.id: r.start for r in robots}
     base = state.base_robot

@@ -61,18 +61,28 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Literal
 
-from pydantic import Field, model_validator
-
 from cavex.errors import CavexError, FieldError, InvalidInput, SolverError
-from planner.check import check_plan, holdings
+from planner.check import check_plan
+from planner.cycle_plan import (
+    Assignment,
+    ClusterTiming,
+    CyclePlan,
+    MissionState,
+    Phase,
+    PhaseStats,
+    StateFrontier,
+    StateRobot,
+    Timing,
+)
 from planner.network import Network
+from planner.phases import assign_explorers, post_problem, pre_horizon, pre_problem, team_robots
 from planner.plan import Plan
-from planner.problem import MASTER, Collision, Connectivity, Frontier, Problem, Robot, team_errors
-from planner.validation import ID_PATTERN, Strict, load_model, raise_if
+from planner.problem import Problem
 
 if TYPE_CHECKING:
     from planner.clustering import Clustering
 
+# The formats and the phase problems are re-exported: a cycle's users find them here.
 __all__ = [
     "StateRobot",
     "StateFrontier",
@@ -87,269 +97,8 @@ __all__ = [
     "check_cycle",
     "pre_problem",
     "post_problem",
-    "load_state",
-    "load_cycle",
+    "initial_state",
 ]
-
-
-class StateRobot(Strict):
-    """A robot as the base station knows it: where it is and what it can do."""
-
-    id: str = Field(pattern=ID_PATTERN)
-    at: str = Field(pattern=ID_PATTERN)
-    static: bool = False
-    explorer: bool | None = None
-
-
-class StateFrontier(Strict):
-    """A frontier of the known map, with the reward model of spec section 1."""
-
-    location: str = Field(pattern=ID_PATTERN)
-    reward: float = Field(default=100.0, ge=0)
-    decay: float = Field(default=0.4, gt=0, le=1)
-
-
-class MissionState(Strict):
-    """What the base station knows at the start of a cycle (``cavex-state/1``)."""
-
-    format: Literal["cavex-state/1"] = "cavex-state/1"
-    name: str = "mission"
-    cycle: int = Field(default=1, ge=1)
-    network: Network
-    base_robot: str = Field(pattern=ID_PATTERN)
-    robots: list[StateRobot] = Field(min_length=1)
-    frontiers: list[StateFrontier] = Field(default_factory=list)
-    collision: Collision | None = None
-    exploration_steps: int = Field(default=10, ge=0)
-    """Steps each explorer spends beyond its frontier, out and back."""
-    max_horizon: int = Field(default=24, ge=1)
-    """Longest pre- or post-exploration horizon the planner will pose."""
-
-    @model_validator(mode="after")
-    def _check(self) -> "MissionState":
-        locs = set(self.network.ids)
-        errors, ids = team_errors(self.robots, locs, "at")
-        if self.base_robot not in ids:
-            errors.append(FieldError("base_robot", f"unknown robot {self.base_robot!r}"))
-        for i, f in enumerate(self.frontiers):
-            if f.location not in locs:
-                errors.append(FieldError(f"frontiers[{i}].location", f"unknown location {f.location!r}"))
-        raise_if(errors)
-        return self
-
-    @property
-    def base(self) -> StateRobot:
-        """The base station."""
-        return next(r for r in self.robots if r.id == self.base_robot)
-
-
-class Phase(Strict):
-    """One phase's problem and plan (spec forms); ``plan`` is None when there is nothing to do."""
-
-    problem: Problem
-    plan: Plan | None = None
-
-
-class Assignment(Strict):
-    """A robot sent to explore beyond a frontier."""
-
-    robot: str
-    frontier: str
-    index: int = Field(ge=0)
-    start: int = Field(ge=0)
-    """Cycle step at which it starts exploring (its cluster's end of pre-exploration)."""
-    steps: int = Field(ge=0)
-    """Exploration budget in steps, out and back to the frontier."""
-    rejoin: int = Field(default=0, ge=0)
-    """Post-plan step at which it rejoins the post plan (cycle step ``start + steps``)."""
-
-
-class Timing(Strict):
-    """When each phase runs, in steps from the cycle's start (the span over all clusters)."""
-
-    pre_start: int = 0
-    pre_end: int
-    exploration_start: int
-    exploration_end: int
-    post_start: int
-    """Cycle step of post-plan step 0."""
-    post_end: int
-
-
-class ClusterTiming(Strict):
-    """One cluster's clock within the cycle (cycle steps unless said otherwise).
-
-    Its robots are those standing in the cluster at the end of the pre plan.
-    They are done with the pre plan at ``pre_end``, explore (if assigned)
-    ``exploration_steps`` steps from there, and rejoin the post plan at
-    post-plan step ``post_plan_step``, which is cycle step ``post_start``.
-    Pre-exploration starts at cycle step 0 and post-exploration ends at
-    ``post_end`` for every cluster.
-    """
-
-    cluster: int = Field(ge=0)
-    entry: str
-    """The cluster's location nearest the base station."""
-    parent: int | None = None
-    locations: list[str] = Field(default_factory=list)
-    robots: list[str] = Field(default_factory=list)
-    idle: bool = False
-    """No frontier in it or beyond it."""
-    pre_start: int = 0
-    pre_end: int = Field(ge=0)
-    exploration_start: int = Field(ge=0)
-    exploration_steps: int = Field(ge=0)
-    post_start: int = Field(ge=0)
-    post_plan_step: int = Field(ge=0)
-    post_end: int = Field(ge=0)
-
-
-class PhaseStats(Strict):
-    """What planning one phase took: local problems solved, their MILP sizes, time, worst status."""
-
-    problems: int = 0
-    variables: int = 0
-    """Variables over all the phase's MILPs."""
-    max_variables: int = 0
-    """Variables of its largest MILP."""
-    seconds: float = 0.0
-    """Time spent building and solving MILPs."""
-    status: str = "none"
-    """``optimal`` when every MILP was solved to optimality; otherwise the worst status seen."""
-
-
-class CyclePlan(Strict):
-    """The plan of one mission cycle (``cavex-cycle/1``); see the module docstring for how to run it."""
-
-    format: Literal["cavex-cycle/1"] = "cavex-cycle/1"
-    name: str
-    cycle: int
-    base_robot: str
-    pre: Phase
-    exploration: list[Assignment]
-    post: Phase
-    timing: Timing
-    planning_seconds: float = 0.0
-    clusters: int = 1
-    cluster_timing: list[ClusterTiming] = Field(default_factory=list)
-    pre_stats: PhaseStats = Field(default_factory=PhaseStats)
-    post_stats: PhaseStats = Field(default_factory=PhaseStats)
-    notes: list[str] = Field(default_factory=list)
-    """What the planner had to work around (fallbacks, robots it could not reach)."""
-
-    def explorer(self, robot: str) -> Assignment | None:
-        """The robot's exploration assignment, if any."""
-        return next((a for a in self.exploration if a.robot == robot), None)
-
-    def holds_plan(self) -> set[str]:
-        """Robots that hold ``m`` at the end of pre-exploration."""
-        if self.pre.plan is None:
-            return {self.base_robot}
-        H = holdings(self.pre.problem, self.pre.plan)
-        return {r for r, labels in H[-1].items() if MASTER in labels}
-
-    def cluster_of(self, robot: str) -> ClusterTiming | None:
-        """The timing of the cluster the robot belongs to."""
-        return next((c for c in self.cluster_timing if robot in c.robots), None)
-
-    @property
-    def objective(self) -> float:
-        """Both phases' objectives together."""
-        return sum(p.plan.objective for p in (self.pre, self.post) if p.plan is not None)
-
-
-def load_state(path: str) -> MissionState:
-    """Read a ``cavex-state/1`` file (errors name the file and field)."""
-    return load_model(MissionState, path)
-
-
-def load_cycle(path: str) -> CyclePlan:
-    """Read a ``cavex-cycle/1`` file (errors name the file and field)."""
-    return load_model(CyclePlan, path)
-
-
-# ---------------------------------------------------------------------- planning
-def _robots(state: MissionState) -> list[Robot]:
-    out = []
-    for r in state.robots:
-        static = r.static or r.id == state.base_robot
-        explorer = r.explorer if r.explorer is not None else not static
-        if r.id == state.base_robot:
-            explorer = False
-        out.append(Robot(id=r.id, start=r.at, static=static, explorer=explorer))
-    return out
-
-
-def _pre_horizon(state: MissionState, robots: list[Robot]) -> int:
-    """Long enough that each explorer could reach a distinct one of the nearest frontiers."""
-    hops = state.network.hops
-    movers = [r for r in robots if r.explores and not r.static]
-    if not movers or not state.frontiers:
-        return 0
-    dist = sorted(min(hops[r.start].get(f.location, 10**6) for r in movers) for f in state.frontiers)
-    k = min(len(movers), len(dist))
-    return max(1, min(state.max_horizon, dist[k - 1]))
-
-
-def pre_problem(state: MissionState, horizon: int) -> Problem:
-    """Problem 1 of a cycle: send explorers to frontiers, distributing ``m`` from the base station."""
-    return Problem(
-        format="cavex-problem/1",
-        name=f"{state.name}-c{state.cycle}-pre",
-        network=state.network,
-        robots=_robots(state),
-        masters=[state.base_robot],
-        frontiers=[Frontier(location=f.location, reward=f.reward, decay=f.decay) for f in state.frontiers],
-        collision=state.collision,
-        horizon=horizon,
-    )
-
-
-def _assign(problem: Problem, plan: Plan, steps: int) -> list[Assignment]:
-    """Explorers standing at a frontier with ``m`` at T, indexed by arrival order per frontier."""
-    T = plan.horizon
-    held = holdings(problem, plan)[T]
-    frontier_at = {f.location for f in problem.frontiers}
-    by_frontier: dict[str, list[tuple[int, str]]] = {}
-    for r in problem.robots:
-        loc = plan.trajectories[r.id][T]
-        if not r.explores or loc not in frontier_at or MASTER not in held[r.id]:
-            continue
-        path = plan.trajectories[r.id]
-        arrived = T
-        while arrived > 0 and path[arrived - 1] == loc:
-            arrived -= 1
-        by_frontier.setdefault(loc, []).append((arrived, r.id))
-    out = []
-    for loc, robots in sorted(by_frontier.items()):
-        for i, (_t, rid) in enumerate(sorted(robots)):
-            out.append(Assignment(robot=rid, frontier=loc, index=i, start=T, steps=steps))
-    return out
-
-
-def post_problem(state: MissionState, pre: Problem, plan: Plan, explorers: list[Assignment]) -> Problem:
-    """Problem 2 of a cycle: bring every explorer's data to the base station."""
-    T = plan.horizon
-    held = holdings(pre, plan)[T]
-    robots = [
-        Robot(id=r.id, start=plan.trajectories[r.id][T], static=r.static, explorer=r.explorer) for r in pre.robots
-    ]
-    masters = sorted(r for r, labels in held.items() if MASTER in labels)
-    import networkx as nx
-
-    home = nx.single_source_shortest_path_length(state.network.mobility.reverse(copy=False), state.base.at)
-    need = [a.robot for a in explorers]
-    horizon = max((home.get(a.frontier, 0) for a in explorers), default=0)
-    return Problem(
-        format="cavex-problem/1",
-        name=f"{state.name}-c{state.cycle}-post",
-        network=state.network,
-        robots=robots,
-        masters=masters,
-        connectivity=[Connectivity(src=need, snk=[state.base_robot])] if need else [],
-        collision=state.collision,
-        horizon=horizon,
-    )
 
 
 class _Tally:
@@ -430,12 +179,12 @@ def _solve(
 
 def _whole_pre(state: MissionState, solver: str, time_limit: float | None, tally: _Tally) -> tuple[Problem, Plan]:
     """Problem 1 on the whole network, lengthened until someone reaches a frontier holding ``m``."""
-    robots = _robots(state)
-    T1 = _pre_horizon(state, robots)
+    robots = team_robots(state)
+    T1 = pre_horizon(state, robots)
     pre = pre_problem(state, T1)
     pre_plan = _solve(pre, solver, time_limit, tally=tally)
     # Robots that should explore but could not reach a frontier with m in time: give them longer.
-    while not _assign(pre, pre_plan, 0) and state.frontiers and T1 < state.max_horizon:
+    while not assign_explorers(pre, pre_plan, 0) and state.frontiers and T1 < state.max_horizon:
         T1 = min(state.max_horizon, T1 + 2)
         pre = pre_problem(state, T1)
         pre_plan = _solve(pre, solver, time_limit, tally=tally)
@@ -549,7 +298,9 @@ def plan_cycle(
     InvalidInput
         For a ``clusters`` value other than ``"auto"``, ``"off"`` or a whole number >= 1.
     """
+    # networkx and the clustering load only where cycles are planned (robots read plans, they do not make them)
     from planner.clustering import choose_clustering, plan_post, plan_pre
+
 
     began = time.perf_counter()
     layout = choose_clustering(state, clusters)
@@ -574,7 +325,7 @@ def plan_cycle(
             notes.append(f"clustered pre-exploration failed, planned unclustered: {exc}")
     if pre is None:
         pre, pre_plan = _whole_pre(state, solver, time_limit, pre_tally)
-    explorers = _assign(pre, pre_plan, state.exploration_steps)
+    explorers = assign_explorers(pre, pre_plan, state.exploration_steps)
     post = post_problem(state, pre, pre_plan, explorers)
     post_plan: Plan | None = None
     if explorers:

@@ -30,7 +30,7 @@ from planner.network import Network
 from planner.plan import Plan
 
 if TYPE_CHECKING:
-    from planner.cycle import CyclePlan
+    from planner.cycle_plan import CyclePlan
 from planner.problem import MASTER, Problem
 
 __all__ = ["cycle_png", "plan_png", "plan_gif", "network_png"]

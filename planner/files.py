@@ -10,11 +10,12 @@ from typing import Any
 
 from pydantic import BaseModel
 
+from planner.cycle_plan import CyclePlan, MissionState
 from planner.plan import Plan
 from planner.problem import Problem
 from planner.validation import load_model
 
-__all__ = ["load_problem", "load_plan", "write_json", "dump_model"]
+__all__ = ["load_problem", "load_plan", "load_state", "load_cycle", "write_json", "dump_model"]
 
 
 def load_problem(path: str | Path) -> Problem:
@@ -25,6 +26,16 @@ def load_problem(path: str | Path) -> Problem:
 def load_plan(path: str | Path) -> Plan:
     """Read a ``cavex-plan/1`` file; :class:`~cavex.errors.InvalidInput` names each bad field."""
     return load_model(Plan, path)
+
+
+def load_state(path: str | Path) -> MissionState:
+    """Read a ``cavex-state/1`` file (errors name the file and field)."""
+    return load_model(MissionState, path)
+
+
+def load_cycle(path: str | Path) -> CyclePlan:
+    """Read a ``cavex-cycle/1`` file (errors name the file and field)."""
+    return load_model(CyclePlan, path)
 
 
 def dump_model(model: BaseModel) -> dict[str, Any]:

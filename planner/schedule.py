@@ -32,7 +32,7 @@ from typing import Literal
 
 from cavex.errors import ExecutiveError
 from planner.check import holdings
-from planner.cycle import Assignment, CyclePlan
+from planner.cycle_plan import Assignment, CyclePlan
 from planner.plan import Communication, Plan
 
 __all__ = ["CycleSchedule", "StepMessages", "Activity"]

@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from cavex.errors import CavexError, ExecutiveError, TransportError
-from planner.cycle import CyclePlan
+from planner.cycle_plan import CyclePlan
 from planner.network import location_order
 from planner.files import write_json
 from sim.mission import LostData, MissionResult, plan_summaries

@@ -11,7 +11,8 @@ import pytest
 
 from cavex.errors import InvalidInput
 from planner.check import check_plan, holdings
-from planner.cycle import CyclePlan, MissionState, check_cycle, load_cycle, plan_cycle
+from planner.cycle import CyclePlan, MissionState, check_cycle, plan_cycle
+from planner.files import load_cycle
 from planner.files import dump_model
 from planner.problem import MASTER
 from tests.cave_states import cave_state
@@ -84,7 +85,7 @@ def test_state_errors_name_the_field(tmp_path: Path) -> None:
     data["base_robot"] = "ghost"
     f = tmp_path / "state.json"
     f.write_text(json.dumps(data))
-    from planner.cycle import load_state
+    from planner.files import load_state
 
     with pytest.raises(InvalidInput) as err:
         load_state(str(f))

@@ -30,7 +30,7 @@ from executive.engine import MISSION_OPERATIONS, RobotEngine, default_diagram, l
 from executive.messages import MessageFactory, decode, encode
 from executive.registry import Registry
 from planner.check import check_plan
-from planner.cycle import load_cycle, load_state
+from planner.files import load_cycle, load_state
 from planner.files import load_plan, load_problem
 from sim.radio import load_faults
 from sim.scenario import load_scenario

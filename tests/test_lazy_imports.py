@@ -59,3 +59,9 @@ def test_the_world_service_does_not_load_the_cave_generator() -> None:
 def test_a_robot_loads_neither_the_radio_nor_the_world_service() -> None:
     loaded = _modules_after("import executive.process, executive.runtime, executive.motion, sim.world_client")
     assert not {"sim.radio", "sim.world_service", "sim.cave"} & loaded, sorted({"sim.radio", "sim.world_service"} & loaded)
+
+
+def test_a_robot_reads_cycle_plans_without_networkx_the_clustering_or_the_solver() -> None:
+    loaded = _modules_after("import executive.host, executive.operations, executive.runtime, planner.cycle")
+    heavy = {"networkx", "planner.clustering", "planner.milp", "pulp"}
+    assert not heavy & loaded, sorted(heavy & loaded)
