@@ -12,9 +12,17 @@ message and an exit status instead of a traceback::
     ├── SolverError ............. the MILP solver failed or found no plan in time (exit 4)
     ├── ExecutiveError .......... a robot's engine cannot run its mission
     │   ├── UnknownOperation .... a diagram names a service task nobody registered
-    │   └── CheckpointError ..... a checkpoint cannot be written, or none on disk is good
+    │   ├── CheckpointError ..... a checkpoint cannot be written, or none on disk is good
+    │   ├── NotHeld ............. a robot was asked for information it does not hold (executive.store)
+    │   └── WorldRefused ........ the robot's body refused a move or a sensing (sim.world_client)
     └── TransportError .......... a message could not be sent or understood
-        └── DecodeError ......... bytes on the wire are not a valid message
+        ├── DecodeError ......... bytes on the wire are not a valid message
+        └── Rejected ............ a message that fails authentication (executive.auth)
+
+Control-flow signals stay outside the tree, because they are not failures and
+never reach a user: :class:`executive.registry.BpmnError` (a handler leaves its
+task through an error boundary) and :class:`planner.clustering.PatchError` (a
+clustered plan is replaced by an unclustered one).
 """
 
 from __future__ import annotations

@@ -102,8 +102,12 @@ _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.:-]{0,127}$")
 _PLAIN_TYPES: dict[str, type] = {"int": int, "float": float, "str": str, "bool": bool, "list": list, "dict": dict}
 
 
-class BpmnError(ExecutiveError):
+class BpmnError(Exception):
     """Raised by a handler to leave its task through an error boundary event.
+
+    A control-flow signal, not a failure: it is not a :class:`~cavex.errors.CavexError`
+    (the engine routes it to the boundary; one that no boundary catches becomes an
+    :class:`~cavex.errors.ExecutiveError` naming the task).
 
     Parameters
     ----------

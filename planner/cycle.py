@@ -299,7 +299,7 @@ def plan_cycle(
         For a ``clusters`` value other than ``"auto"``, ``"off"`` or a whole number >= 1.
     """
     # networkx and the clustering load only where cycles are planned (robots read plans, they do not make them)
-    from planner.clustering import choose_clustering, plan_post, plan_pre
+    from planner.clustering import PatchError, choose_clustering, plan_post, plan_pre
 
 
     began = time.perf_counter()
@@ -321,7 +321,7 @@ def plan_cycle(
             patch = plan_pre(state, layout, local(pre_tally))
             pre, pre_plan, pre_marks = patch.problem, patch.plan, patch.marks
             notes += patch.notes
-        except CavexError as exc:
+        except (CavexError, PatchError) as exc:
             notes.append(f"clustered pre-exploration failed, planned unclustered: {exc}")
     if pre is None:
         pre, pre_plan = _whole_pre(state, solver, time_limit, pre_tally)
@@ -333,7 +333,7 @@ def plan_cycle(
             try:
                 patch = plan_post(state, layout, post, [a.robot for a in explorers], local(post_tally))
                 post, post_plan, post_marks = patch.problem, patch.plan, patch.marks
-            except CavexError as exc:
+            except (CavexError, PatchError) as exc:
                 notes.append(f"clustered post-exploration failed, planned unclustered: {exc}")
         if post_plan is None:
             post_plan = _solve(post, solver, time_limit, home=state.base.at, tally=post_tally)

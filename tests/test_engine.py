@@ -12,7 +12,7 @@ from typing import Any, Callable
 import pytest
 from lxml import etree
 
-from cavex.errors import ExecutiveError, InvalidInput, UnknownOperation
+from cavex.errors import CavexError, ExecutiveError, InvalidInput, UnknownOperation
 from executive.engine import (
     MISSION_ERRORS,
     MISSION_OPERATIONS,
@@ -540,7 +540,7 @@ def test_registry_decorator_forms_duplicates_and_bad_handlers() -> None:
         ops.register("no_ctx", lambda: None)
     with pytest.raises(ExecutiveError, match="invalid operation name"):
         ops.register("has space", lambda ctx: None)
-    assert isinstance(BpmnError("X"), ExecutiveError)
+    assert not isinstance(BpmnError("X"), CavexError)  # a control-flow signal, not a failure
     assert BpmnError("X", "why", n=1).payload() == {"code": "X", "message": "why", "n": 1}
 
 
