@@ -124,8 +124,6 @@ def test_every_benchmark_case_builds_a_valid_problem() -> None:
 
 
 def test_benchmark_row_from_a_real_solve() -> None:
-    pytest.importorskip("planner.milp")
-    pytest.importorskip("planner.extract")
     from bench.planner import COLUMNS, Case, run_case
 
     world = generate_cave(8, seed=1)  # two branch tips, both 6 moves from the base

@@ -42,11 +42,15 @@ def _close(a: float, b: float) -> bool:
 
 
 def _checker():
-    return pytest.importorskip("planner.check", reason="planner/check.py (the independent checker) is not there yet")
+    import planner.check
+
+    return planner.check
 
 
 def _milp():
-    return pytest.importorskip("planner.milp", reason="planner/milp.py (the MILP planner) is not there yet")
+    import planner.milp
+
+    return planner.milp
 
 
 def _problem(**parts: Any) -> Problem:
@@ -212,12 +216,10 @@ def test_reference_hand_worked(name: str) -> None:
     assert _close(plan.reward - plan.cost.total, plan.objective)
 
 
-@pytest.mark.parametrize("name", sorted(HAND_WORKED))
+@pytest.mark.parametrize("name", sorted(n for n, (_, e) in HAND_WORKED.items() if e is not None))
 def test_reference_hand_worked_plans_pass_checker(name: str) -> None:
     check = _checker()
     problem, expected = HAND_WORKED[name]
-    if expected is None:
-        pytest.skip("no plan to check")
     plan = best_plan(problem)
     report = check.check_plan(problem, plan)
     assert report.valid, f"{name}: {report.violations}\n{_show(plan)}"
