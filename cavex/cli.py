@@ -378,11 +378,14 @@ def robot(
     connect: list[str] = typer.Option(..., "--connect", help="Zenoh endpoint of the hub (repeatable)."),
     log_dir: Optional[Path] = typer.Option(None, help="Write the event log and summary here."),
     zenoh_file: Optional[Path] = typer.Option(None, "--zenoh-config", help="JSON5 Zenoh config to start from."),
-    diagram_file: Optional[Path] = typer.Option(None, "--diagram", help="A BPMN diagram to run instead of bpmn/robot.bpmn."),
+    diagram_file: Optional[Path] = typer.Option(
+        None, "--diagram", help="A BPMN diagram to run instead of the scenario's (default bpmn/robot.bpmn)."
+    ),
     key_file: Optional[Path] = typer.Option(None, help="The mission key (else $CAVEX_MISSION_KEY); messages are signed with it."),
     checkpoint_dir: Optional[Path] = typer.Option(
         None, help="Keep the checkpoint here (default: LOG_DIR/checkpoints); the same command resumes from it after a crash."
     ),
+    body: str = typer.Option("world", "--body", help="The robot's body: a cavex.bodies entry point or module:factory."),
 ) -> None:
     """Run one robot (or the base station) of a mission in this process."""
     from executive.process import run_robot_process
@@ -390,29 +393,34 @@ def robot(
     raise typer.Exit(
         run_robot_process(robot_id, str(scenario), mission, connect, str(log_dir) if log_dir else None,
                           str(zenoh_file) if zenoh_file else None, str(diagram_file) if diagram_file else None,
-                          str(key_file) if key_file else None, str(checkpoint_dir) if checkpoint_dir else None)
+                          str(key_file) if key_file else None, str(checkpoint_dir) if checkpoint_dir else None,
+                          body=body)
     )
 
 
 @app.command()
 @user_errors
 def diagram(
-    path: Optional[Path] = typer.Argument(None, help="A BPMN diagram (default: bpmn/robot.bpmn)."),
+    path: Optional[Path] = typer.Argument(None, help="A BPMN diagram (default: the scenario's, else bpmn/robot.bpmn)."),
+    scenario: Optional[Path] = typer.Option(None, "--scenario", help="Check the diagrams this scenario names."),
     plugins: bool = typer.Option(True, help="Also load operations from installed cavex.operations entry points."),
 ) -> None:
     """Check a robot diagram against the mission's operations and list its service tasks."""
-    from executive.engine import MISSION_OPERATIONS, RobotEngine
-    from executive.registry import Registry
-    from executive.operations import OPERATIONS
+    from executive.operations import check_diagram, mission_registry
+    from executive.scenario import load_mission
 
-    registry = Registry()
-    registry.update(OPERATIONS)
-    if plugins:
-        registry.load_entry_points()
-    engine = RobotEngine(registry, None, diagram=path, required=MISSION_OPERATIONS)
-    for spec in engine.service_tasks():
-        console.print(f"{spec.bpmn_id:28} {spec.bpmn_name or '':26} -> {spec.operation_name}", highlight=False)
-    console.print(f"ok: {engine.diagram}", highlight=False)
+    registry = mission_registry(plugins)
+    chosen: list[Path | None] = [path]
+    if path is None and scenario is not None:
+        scn, base_dir = load_mission(scenario)
+        chosen = sorted(set(scn.diagrams(base_dir).values())) or [None]
+        if len(scn.diagrams(base_dir)) < len(scn.team()):
+            chosen.append(None)  # robots the scenario does not name run the shipped diagram
+    for one in dict.fromkeys(chosen):
+        engine = check_diagram(one, registry)
+        for spec in engine.service_tasks():
+            console.print(f"{spec.bpmn_id:28} {spec.bpmn_name or '':26} -> {spec.operation_name}", highlight=False)
+        console.print(f"ok: {engine.diagram}", highlight=False)
 
 
 def _run_and_report(scn: Any, scenario_file: Path, base_dir: Optional[Path], log_dir: Path, json_out: Optional[Path]) -> Any:

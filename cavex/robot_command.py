@@ -44,6 +44,7 @@ OPTIONS: tuple[Option, ...] = (
     Option(("--diagram",), "diagram", path=True),
     Option(("--key-file",), "key_file", path=True),
     Option(("--checkpoint-dir",), "checkpoint_dir", path=True),
+    Option(("--body",), "body"),
 )
 """Every option of the typer command ``cavex robot``, in its order."""
 

@@ -30,15 +30,18 @@ executive.host
     ``RobotHost``: the loop that drives the engine, completes pending tasks and keeps the checkpoint.
 executive.exploration
     Algorithm 1: communication-free exploration beyond a frontier.
-executive.motion
-    the ``Motion`` interface (move, sense), simulated and over the world service.
+executive.body
+    the ``Body`` interface (position, move, sense) and the ``cavex.bodies`` plugins that
+    implement it: the seam to a simulator or a real robot.
+executive.scenario
+    the mission's part of a scenario: team, planner, limits, diagram.
 executive.zenoh_transport, executive.zenoh_config
     the Zenoh transport and the one config builder of every process.
 executive.keys, executive.presence
     the mission's key expressions, and a robot's inbox and liveliness token
     (Zenoh only, so a robot process announces itself before loading the rest).
-executive.team, executive.trace, executive.process
-    a team in one process (tests), executed traces as plans, one robot as an OS process.
+executive.trace, executive.process
+    executed traces as plans, one robot as an OS process.
 
 The communication layer's public names are re-exported below, one block per
 module, and imported on first use (PEP 562): ``import executive.messages``

@@ -207,7 +207,7 @@ class RobotHost:
         if job.error is not None:
             raise ExecutiveError(f"robot {rt.robot!r} failed exploring: {job.error}")
         assert rt.schedule is not None and job.result is not None
-        here = rt.motion.position()
+        here = rt.body.position()
         if here != job.frontier:  # only if the walk was cut short
             edges = [*job.result.fragment.mobility_edges, *rt.schedule.cycle.pre.problem.network.mobility_edges]
             hop = first_move([arc for e in edges for arc in e.arcs()], here, job.frontier)

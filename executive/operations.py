@@ -23,13 +23,17 @@ your own (see the README); these are the ones the mission needs.
 
 from __future__ import annotations
 
-from typing import Any
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from executive.registry import BpmnError, Pending, Registry
 from executive.runtime import ExplorationJob, RobotRuntime
 from planner.problem import MASTER
 
-__all__ = ["OPERATIONS"]
+if TYPE_CHECKING:
+    from executive.engine import RobotEngine
+
+__all__ = ["OPERATIONS", "check_diagram", "mission_registry"]
 
 OPERATIONS = Registry()
 
@@ -123,7 +127,7 @@ def transition(ctx: RobotRuntime, step: int) -> dict[str, Any] | Pending:
         hop = None if ctx.is_base else ctx.next_hop_home()
         if hop is None:
             return {}
-        ctx.start_move(hop, ctx.motion.position())
+        ctx.start_move(hop, ctx.body.position())
         return Pending(kind="move", to=hop)
     to = sch.move(ctx.robot, ctx.k)
     if to is None:
@@ -159,3 +163,27 @@ def plan_finished(ctx: RobotRuntime, step: int) -> dict[str, Any]:
         return {"step": ctx.k, "mission_over": ctx.mission_over}
     ctx.k += 1
     raise BpmnError("PLAN_NOT_FINISHED", f"step {ctx.k} of {sch.last}", step=ctx.k)
+
+
+def mission_registry(plugins: bool = True) -> Registry:
+    """The mission's operations and, with ``plugins``, users' own (entry point group ``cavex.operations``)."""
+    registry = Registry()
+    registry.update(OPERATIONS)
+    if plugins:
+        registry.load_entry_points()
+    return registry
+
+
+def check_diagram(path: str | Path | None, registry: Registry | None = None) -> RobotEngine:
+    """Load a robot diagram the way a robot runs it, without running it (None: the shipped one).
+
+    Raises
+    ------
+    cavex.errors.InvalidInput
+        Naming the file and the element: not BPMN, a task the mission needs is
+        missing, an operation nobody registered.
+    """
+    from executive.diagram import MISSION_OPERATIONS
+    from executive.engine import RobotEngine
+
+    return RobotEngine(registry or mission_registry(), None, diagram=path, required=MISSION_OPERATIONS)

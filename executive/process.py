@@ -1,4 +1,4 @@
-"""One robot as its own OS process: Zenoh session, world client, BPMN host, summary file.
+"""One robot as its own OS process: Zenoh session, body, BPMN host, summary file.
 
 ``cavex robot --id r2 --scenario S.json --mission M --connect tcp/127.0.0.1:PORT``
 runs :func:`run_robot_process`.  It writes ``<log-dir>/<id>.jsonl`` (its event
@@ -15,9 +15,7 @@ import os
 import threading
 import time
 from pathlib import Path
-from typing import Any
-
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from cavex.errors import ExecutiveError
 from executive.checkpoint import CheckpointFile
@@ -36,7 +34,7 @@ def summary_of(runtime: RobotRuntime, completed: bool, error: str | None = None)
         "completed": completed,
         "error": error,
         "moves": runtime.moves,
-        "at": getattr(runtime.motion, "last_known", None) or runtime.motion.position(),
+        "at": getattr(runtime.body, "last_known", None) or runtime.body.position(),
         "trace": runtime.trace,
         "sent": runtime.sent,
         "resent": runtime.resends(),
@@ -69,17 +67,23 @@ def run_robot_process(
     diagram: str | None = None,
     key_file: str | None = None,
     checkpoint_dir: str | None = None,
+    body: str = "world",
 ) -> int:
     """Run one robot until the mission ends; returns the process exit status.
+
+    ``body`` names the robot's body (:mod:`executive.body`): a ``cavex.bodies``
+    entry point or ``module:factory``. ``diagram`` overrides the scenario's.
 
     Its checkpoint lives in ``checkpoint_dir`` (default ``<log_dir>/checkpoints``);
     started again with the same command after a crash, it resumes from there.
     """
     from cavex.textfile import read_text
+    from executive.body import BodyContext, body_factory
     from executive.presence import Presence
     from executive.zenoh_config import open_session, zenoh_config
 
     read_text(scenario_path)  # a missing file is reported before anything touches the network
+    make_body = body_factory(body)
     session = open_session(zenoh_config("client", connect=connect, config_file=zenoh_file), f"robot {robot}")
     log_file = None
     parent = os.getppid()
@@ -90,11 +94,10 @@ def run_robot_process(
         # waits in the inbox. A robot whose scenario turns out bad withdraws its token as it exits.
         presence = Presence(session, mission, robot)
         from executive.auth import with_mission_key
+        from executive.scenario import load_mission
         from executive.zenoh_transport import ZenohTransport, install_signal_handlers
-        from sim.scenario import load_scenario
-        from sim.world_client import WorldClient, wait_for_world
 
-        scenario, _base_dir = load_scenario(scenario_path)
+        scenario, base_dir = load_mission(scenario_path)
         team = scenario.team()
         if robot not in team:
             raise ExecutiveError(
@@ -109,19 +112,16 @@ def run_robot_process(
         if logs is not None:
             log_file = open(logs / f"{robot}.jsonl", "a" if resuming else "w", encoding="utf-8")
         transport = with_mission_key(ZenohTransport(robot, mission, session, presence=presence), team, key_file)
-        world_info = wait_for_world(session, mission, timeout=30.0)
-        from executive.motion import WorldMotion
-        from executive.registry import Registry
+        robot_body = make_body(BodyContext(robot, mission, session, timeout=30.0))
         from executive.host import RobotHost
-        from executive.operations import OPERATIONS
+        from executive.operations import mission_registry
         from executive.runtime import RobotConfig, RobotRuntime
 
-        motion = WorldMotion(WorldClient(session, mission, robot, timeout=30.0))
         cfg = RobotConfig(
             robot=robot,
             base_robot="base",
             mission=mission,
-            step_seconds=scenario.step_seconds(float(world_info["step_seconds"])),
+            step_seconds=robot_body.step_seconds,
             resend_interval=scenario.resend_interval,
             exploration_steps=scenario.exploration_steps,
             solver=scenario.planner.solver,
@@ -131,17 +131,16 @@ def run_robot_process(
             team=tuple(team),
             lost_after=scenario.limits.lost_after,
         )
-        runtime = RobotRuntime(cfg, transport, motion, log_file=log_file)
+        runtime = RobotRuntime(cfg, transport, robot_body, log_file=log_file)
         if runtime.is_base:
             runtime.initial_knowledge(team)
-        registry = Registry()
-        registry.update(OPERATIONS)
-        registry.load_entry_points()  # users' own operations (entry point group cavex.operations)
-        host = RobotHost(runtime, diagram=diagram, registry=registry, checkpoint=checkpoint)
+        registry = mission_registry()  # and users' own operations (entry point group cavex.operations)
+        chosen = diagram if diagram is not None else scenario.diagram_for(robot, base_dir)
+        host = RobotHost(runtime, diagram=chosen, registry=registry, checkpoint=checkpoint)
 
         def shut_down() -> None:
             host.stop.set()
-            motion.closing = True  # a request the world does not answer is not asked again
+            robot_body.close()
 
         restore = install_signal_handlers(shut_down)
 

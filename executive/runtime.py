@@ -1,6 +1,6 @@
 """One robot's mission state: :class:`RobotRuntime`, the context every operation receives.
 
-It holds who the robot is, its transport and motion, what it holds, where it
+It holds who the robot is, its transport and body, what it holds, where it
 is in the current cycle plan (a :class:`~planner.schedule.CycleSchedule`),
 its moves and exploration walks under way, and what it knows of its
 teammates.  The operations that read and change it are in
@@ -34,7 +34,7 @@ from executive.messages import (
     PlanMessage,
     PositionMessage,
 )
-from executive.motion import Motion
+from executive.body import Body
 from executive.protocol import Courier, leaders
 from executive.store import InformationStore, MapFragment, union_fragments
 from executive.transport import Transport
@@ -126,13 +126,13 @@ class MoveJob:
 
 
 class RobotRuntime:
-    """The context of one robot's handlers: identity, transport, motion, knowledge, plan position."""
+    """The context of one robot's handlers: identity, transport, body, knowledge, plan position."""
 
     def __init__(
         self,
         config: RobotConfig,
         transport: Transport,
-        motion: Motion,
+        body: Body,
         clock: Callable[[], float] = time.monotonic,
         log_file: TextIO | None = None,
     ) -> None:
@@ -140,7 +140,7 @@ class RobotRuntime:
         self.robot = config.robot
         self.is_base = config.robot == config.base_robot
         self.transport = transport
-        self.motion = motion
+        self.body = body
         self.clock = clock
         self.log_file = log_file
         self.lock = threading.RLock()
@@ -308,7 +308,7 @@ class RobotRuntime:
         else:
             step = self.global_step()
         self.event("move_started", to=to, step=self.global_step())
-        self.drive(MoveJob(to=to, origin=origin, step=step), lambda: self.motion.move(to, step))
+        self.drive(MoveJob(to=to, origin=origin, step=step), lambda: self.body.move(to, step))
 
     def drive(self, job: MoveJob, move: Callable[[], None]) -> None:
         """Run ``move`` (one move) on a worker thread; it counts once made, and the host loop sees it done."""
@@ -344,17 +344,17 @@ class RobotRuntime:
         """After a restart: finish a move the checkpoint says had begun (the caller counts it).
 
         The world may have completed it while this process was down, or be still
-        driving it (``motion.move`` waits for the arrival then).
+        driving it (``body.move`` waits for the arrival then).
         """
-        here = self.motion.position()
+        here = self.body.position()
         if here not in (to, origin):
-            settle = getattr(self.motion, "settle", None)
+            settle = getattr(self.body, "settle", None)
             if settle is not None:
                 settle()
-                here = self.motion.position()
+                here = self.body.position()
         if here not in (to, origin):
             raise ExecutiveError(f"robot {self.robot!r} was driving {origin!r} -> {to!r} at step {step}, but is at {here!r}")
-        self.motion.move(to, step)
+        self.body.move(to, step)
 
     def global_step(self) -> int:
         return self.schedule.global_step(self.k) if self.schedule else self.next_start
@@ -369,7 +369,7 @@ class RobotRuntime:
 
     def record_position(self) -> None:
         if self.schedule is not None:
-            self.trace.append({"cycle": self.cycle, "k": self.k, "at": self.motion.position()})
+            self.trace.append({"cycle": self.cycle, "k": self.k, "at": self.body.position()})
 
     # ----------------------------------------------------------------- lost robots
     def watch(self) -> None:
@@ -388,7 +388,7 @@ class RobotRuntime:
             self._next_heartbeat = now + (max(cfg.heartbeat_interval, quiet) if self.quiet() else cfg.heartbeat_interval)
             try:
                 idle = self.schedule is None and not (self.home_walk is not None and self.home_walk.is_alive())
-                here = getattr(self.motion, "last_known", None) or self.motion.position()
+                here = getattr(self.body, "last_known", None) or self.body.position()
                 self.transport.send(self.factory.position(here, self.global_step(), idle=idle))
             except CavexError as exc:  # no radio for a moment; the next report will do
                 log.debug("%s: position report not sent: %s", self.robot, exc)
@@ -441,17 +441,25 @@ class RobotRuntime:
         """The base location, where every robot started (the base station's, from the last plan held)."""
         if self.station is not None:
             return self.station.home
-        return self.home_location if self.home_location is not None else self.motion.position()
+        return self.home_location if self.home_location is not None else self.body.position()
+
+    def way_home(self) -> list[str] | None:
+        """A shortest way from here to the base location over the map this robot knows (both ends), or None."""
+        way = [self.body.position()]
+        home = self.home()
+        arcs = [arc for net in [self.last_network, *self.collected] if net is not None
+                for e in net.mobility_edges for arc in e.arcs()]
+        while way[-1] != home:
+            hop = first_move(arcs, way[-1], home)
+            if hop is None:
+                return None
+            way.append(hop)
+        return way
 
     def next_hop_home(self) -> str | None:
         """The next location on a shortest known way home, or None at home (or with no known way)."""
-        here = self.motion.position()
-        home = self.home()
-        if here == home:
-            return None
-        arcs = [arc for net in [self.last_network, *self.collected] if net is not None
-                for e in net.mobility_edges for arc in e.arcs()]
-        return first_move(arcs, here, home)
+        way = self.way_home()
+        return way[1] if way is not None and len(way) > 1 else None
 
     def walk_home(self) -> None:
         """Drive home while waiting for a plan (the safe behaviour of a robot that lost its team mate)."""
@@ -465,7 +473,7 @@ class RobotRuntime:
                     hop = self.next_hop_home()
                     if hop is None:
                         return
-                    self.motion.move(hop, self.walk_step)
+                    self.body.move(hop, self.walk_step)
                     with self.lock:
                         self.moves += 1
                         self.walk_step += 1
@@ -516,7 +524,7 @@ class RobotRuntime:
                         seen = sightings.pop(0)
                         walker.see(_sighting(MapFragment.model_validate(seen["seen"]), seen["at"]))
                     else:
-                        fragment = self.motion.sense()
+                        fragment = self.body.sense()
                         with self.lock:
                             job.sightings.append({"at": walker.position, "seen": fragment.model_dump(mode="json")})
                         self.save()
@@ -538,7 +546,7 @@ class RobotRuntime:
                         with self.lock:
                             job.moves.append([nxt, self.explore_step, False])
                         self.save()
-                        self.motion.move(nxt, self.explore_step)
+                        self.body.move(nxt, self.explore_step)
                         self._moved(job, len(job.moves) - 1)
                     self.event("explored", at=nxt)
                 self.explore_step += 1
@@ -652,7 +660,7 @@ class RobotRuntime:
         self.station = BaseStation(
             self.robot,
             [r for r in team if r != self.robot],
-            self.motion.position(),
+            self.body.position(),
             name=cfg.mission,
             exploration_steps=cfg.exploration_steps,
             solver=cfg.solver,
@@ -660,7 +668,7 @@ class RobotRuntime:
             max_cycles=cfg.max_cycles,
             clusters=cfg.clusters,
         )
-        self.station.sense(self.motion.sense())
+        self.station.sense(self.body.sense())
 
     def plan(self) -> dict[str, Any]:
         """COPS: the next cycle's plan, or the homing plan once the base station stops exploring."""

@@ -31,7 +31,7 @@ from planner.files import write_json
 from sim.mission import LostData, MissionResult, plan_summaries
 from sim.scenario import Scenario, resolve_world
 
-__all__ = ["run_scenario", "mission_result"]
+__all__ = ["keep_diagrams", "mission_result", "run_scenario"]
 
 
 def _cavex(*args: str) -> list[str]:
@@ -287,6 +287,34 @@ class _Status:
         return " · ".join(parts)
 
 
+def keep_diagrams(scenario: Scenario, base_dir: Path | None, log_dir: Path) -> str | dict[str, str] | None:
+    """Check the scenario's diagrams as the robots will load them, and keep a copy of each in the log folder.
+
+    Returns the scenario's ``diagram`` field pointing at the copies (None: every
+    robot runs the shipped diagram). A bad diagram fails here, before any
+    process starts, naming its file and element.
+    """
+    from executive.operations import check_diagram, mission_registry
+
+    chosen = scenario.diagrams(base_dir)
+    if not chosen:
+        return None
+    registry = mission_registry()
+    folder = log_dir / "diagrams"
+    shutil.rmtree(folder, ignore_errors=True)
+    folder.mkdir(parents=True)
+    copies: dict[Path, str] = {}
+    for rid, path in chosen.items():
+        if path not in copies:
+            check_diagram(path, registry)
+            name = path.name if not (folder / path.name).exists() else f"{rid}-{path.name}"
+            shutil.copyfile(path, folder / name)
+            copies[path] = str((folder / name).resolve())
+    if isinstance(scenario.diagram, str):
+        return copies[chosen["base"]]
+    return {rid: copies[path] for rid, path in chosen.items()}
+
+
 def run_scenario(
     scenario: Scenario,
     scenario_file: Path,
@@ -308,6 +336,9 @@ def run_scenario(
     scenario_copy = log_dir / "scenario.json"
     data = scenario.model_dump(mode="json", exclude_none=True)
     data["world"] = str(world_file.resolve())
+    diagrams = keep_diagrams(scenario, base_dir, log_dir)
+    if diagrams:
+        data["diagram"] = diagrams
     scenario_copy.write_text(json.dumps(data, indent=1))
     faults_args: list[str] = []
     if scenario.faults is not None:

@@ -1,5 +1,9 @@
 """A mission scenario (``cavex-scenario/1``): which cave, how many robots, how fast, which faults.
 
+The mission's part (team, planner, limits, diagram) is
+:class:`executive.scenario.MissionSettings`, which every robot reads; this
+module adds the simulator's part: the world, its pace, faults and crashes.
+
 JSON (or YAML when PyYAML is installed)::
 
     {"format": "cavex-scenario/1", "name": "demo", "world": "cave100", "seed": 1,
@@ -16,40 +20,21 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any, Literal
+from typing import TYPE_CHECKING, Literal
 
 from pydantic import Field, model_validator
 
 from cavex.errors import FieldError, InvalidInput
-from planner.validation import ID_PATTERN, Strict, parse_json, parse_model, raise_if, read_text
+from executive.scenario import MissionSettings, read_scenario_data
+from planner.validation import ID_PATTERN, Strict, parse_model, raise_if
 from sim.radio import RadioFaults
 
 if TYPE_CHECKING:  # robots read scenarios without loading caves
     from sim.world import World
 
-__all__ = ["PlannerSettings", "Limits", "Crash", "Scenario", "load_scenario", "resolve_world", "BUILTIN"]
+__all__ = ["Crash", "Scenario", "load_scenario", "resolve_world", "BUILTIN"]
 
 BUILTIN = re.compile(r"^cave(\d{1,4})$")
-
-
-class PlannerSettings(Strict):
-    """How the base station plans each cycle."""
-
-    solver: Literal["highs", "cbc"] = "highs"
-    time_limit: float = Field(default=5.0, gt=0)
-    clusters: Literal["auto", "off"] | Annotated[int, Field(ge=1)] = "auto"
-    """How large maps are split (:func:`planner.cycle.plan_cycle`): ``auto``, ``off`` or a number of clusters."""
-
-
-class Limits(Strict):
-    """When a mission gives up."""
-
-    max_cycles: int = Field(default=60, ge=1)
-    max_wall_seconds: float = Field(default=900.0, gt=0)
-    max_restarts: int = Field(default=3, ge=0)
-    """How often ``cavex run`` starts a robot process again that died of a signal (``kill -9``, a crash)."""
-    lost_after: float = Field(default=15.0, gt=0)
-    """Seconds without a sign of life after which the team gives a robot up for lost."""
 
 
 class Crash(Strict):
@@ -72,25 +57,18 @@ class Crash(Strict):
     restart: bool = True
 
 
-class Scenario(Strict):
-    """Everything ``cavex run`` needs to start a mission."""
+class Scenario(MissionSettings):
+    """Everything ``cavex run`` needs to start a mission: the mission's part and the simulated world's."""
 
-    format: Literal["cavex-scenario/1"] = "cavex-scenario/1"
-    name: str = "mission"
     world: str = "cave100"
     seed: int = 1
-    robots: int = Field(default=4, ge=1, le=64)
     time_scale: float = Field(default=0.01, ge=0)
     """Wall seconds per simulated second: a move takes ``step_seconds * time_scale``."""
-    exploration_steps: int = Field(default=6, ge=0)
-    planner: PlannerSettings = PlannerSettings()
     faults: RadioFaults | None = None
-    limits: Limits = Limits()
-    resend_interval: float = Field(default=0.2, gt=0)
     crashes: list[Crash] = Field(default_factory=list)
 
     @model_validator(mode="after")
-    def _known_robots(self) -> "Scenario":
+    def _known_robots(self) -> Scenario:
         team = self.team()
         errors = [
             FieldError(f"crashes[{i}].robot", f"unknown robot {c.robot!r}; the robots are {', '.join(team)} (and 'world')")
@@ -104,33 +82,11 @@ class Scenario(Strict):
         raise_if(errors)
         return self
 
-    def step_seconds(self, world_step_seconds: float) -> float:
-        """Wall-clock length of one plan step (one move), for a world whose moves take ``world_step_seconds``."""
-        return max(0.005, world_step_seconds * self.time_scale)
-
-    def team(self) -> list[str]:
-        """``base`` and ``r1`` .. ``rN``."""
-        return ["base"] + [f"r{i}" for i in range(1, self.robots + 1)]
-
 
 def load_scenario(path: str | Path) -> tuple[Scenario, Path]:
     """Read a scenario file (JSON, or YAML with PyYAML); errors name the file and field."""
     path = Path(path)
-    text = read_text(path)
-    data: Any
-    if path.suffix in (".yaml", ".yml"):
-        try:
-            import yaml  # type: ignore[import-untyped]
-        except ImportError:
-            raise InvalidInput(str(path), "YAML scenarios need PyYAML (pip install pyyaml); use JSON otherwise") from None
-        try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            raise InvalidInput(str(path), f"not YAML: {exc}") from None
-        except (RecursionError, ValueError) as exc:  # nesting too deep, an unreadable number or date
-            raise InvalidInput(str(path), f"not YAML this program can read: {type(exc).__name__}: {str(exc)[:200]}") from None
-    else:
-        data = parse_json(text, str(path))
+    data = read_scenario_data(path)
     return parse_model(Scenario, data, str(path)), path.parent
 
 

@@ -113,7 +113,7 @@ def test_a_mutated_checkpoint_is_caught_by_its_checksum(tmp_path: Path, data: st
 
 
 def test_a_checkpoint_with_a_good_checksum_but_foreign_content_is_refused_by_name(tmp_path: Path) -> None:
-    from executive.motion import SimulatedMotion
+    from sim.body import SimulatedBody
     from executive.host import RobotHost
     from executive.runtime import RobotConfig, RobotRuntime
     from executive.transport import InMemoryNetwork
@@ -124,7 +124,7 @@ def test_a_checkpoint_with_a_good_checksum_but_foreign_content_is_refused_by_nam
     cp.write({"engine": "{}", "runtime": {"cycle": "x"}})
     net = InMemoryNetwork()
     rt = RobotRuntime(RobotConfig(robot="r1", mission="m1"), net.attach("r1", "m1"),
-                      SimulatedMotion(world.network, "r1", world.base))
+                      SimulatedBody(world.network, "r1", world.base))
     with pytest.raises(CheckpointError, match="r1.ckpt: cannot resume from it"):
         RobotHost(rt, checkpoint=cp)
     net.close()

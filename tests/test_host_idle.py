@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from executive.messages import MessageFactory
-from executive.motion import SimulatedMotion
+from sim.body import SimulatedBody
 from executive.host import RobotHost
 from executive.runtime import RobotConfig, RobotRuntime
 from executive.transport import InMemoryNetwork
@@ -19,7 +19,7 @@ def waiting():
     net = InMemoryNetwork()
     team = ("base", "r1", "r2")
     rt = RobotRuntime(RobotConfig(robot="r1", mission="m1", team=team), net.attach("r1", "m1"),
-                      SimulatedMotion(world.network, "r1", world.base))
+                      SimulatedBody(world.network, "r1", world.base))
     host = RobotHost(rt)
     host.start()
     for _ in range(50):

@@ -57,7 +57,7 @@ def test_the_world_service_does_not_load_the_cave_generator() -> None:
 
 
 def test_a_robot_loads_neither_the_radio_nor_the_world_service() -> None:
-    loaded = _modules_after("import executive.process, executive.runtime, executive.motion, sim.world_client")
+    loaded = _modules_after("import executive.process, executive.runtime, executive.body, sim.body")
     assert not {"sim.radio", "sim.world_service", "sim.cave"} & loaded, sorted({"sim.radio", "sim.world_service"} & loaded)
 
 

@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from executive.team import run_team
+from sim.team import run_team
 from executive.trace import executed_phases
 from executive.transport import Faults
 from planner.check import check_plan

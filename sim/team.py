@@ -1,7 +1,7 @@
 """A whole team in one process: the base station and robots, each on its own thread.
 
 For unit tests and quick demos only: robots talk over the in-memory transport
-and move in a :class:`~executive.motion.SimulatedMotion` world.  Real missions
+and move in a :class:`~sim.body.SimulatedBody` world (the ground truth).  Real missions
 run one OS process per robot (``cavex run``).
 """
 
@@ -12,7 +12,7 @@ import threading
 from dataclasses import dataclass, field
 
 from cavex.errors import ExecutiveError
-from executive.motion import SimulatedMotion
+from sim.body import SimulatedBody
 from executive.host import RobotHost
 from executive.runtime import RobotConfig, RobotRuntime
 from executive.transport import Faults, InMemoryNetwork
@@ -56,10 +56,10 @@ def run_team(
     hosts: dict[str, RobotHost] = {}
     logs: dict[str, io.StringIO] = {}
     for rid in ids:
-        motion = SimulatedMotion(world, rid, base_location, step_seconds=step_seconds, positions=positions, lock=lock)
+        body = SimulatedBody(world, rid, base_location, step_seconds=step_seconds, positions=positions, lock=lock)
         cfg = RobotConfig(robot=rid, base_robot="base", mission=mission, step_seconds=step_seconds, **config)  # type: ignore[arg-type]
         logs[rid] = io.StringIO()
-        rt = RobotRuntime(cfg, net.attach(rid, mission), motion, log_file=logs[rid])
+        rt = RobotRuntime(cfg, net.attach(rid, mission), body, log_file=logs[rid])
         if rid == "base":
             rt.initial_knowledge(ids)
         hosts[rid] = RobotHost(rt)

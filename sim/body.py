@@ -1,10 +1,9 @@
-"""How a robot moves and senses: the interface the executive drives, and a simulated one.
+"""The bodies of simulated robots: in process over the ground truth, or over the world service.
 
-The executive never moves a robot itself: the Transition Action, the
-Exploration Action and Transit to Return Node call a :class:`Motion`.  In
-tests and in the in-process demo that is :class:`SimulatedMotion`, over the
-ground-truth world; in a multi-process mission it is the world service's client;
-on a real robot it would wrap the robot's driver.
+Both implement :class:`executive.body.Body`. :class:`WorldBody` is what a
+robot process of ``cavex run`` drives; :func:`world_body` makes it and is
+registered as the ``world`` entry point of ``cavex.bodies``.
+:class:`SimulatedBody` moves a robot of the in-process team.
 """
 
 from __future__ import annotations
@@ -13,29 +12,18 @@ import logging
 import threading
 import time
 from collections.abc import Callable
-from typing import Any, Protocol, TypeVar
+from typing import Any, TypeVar
 
 from cavex.errors import ExecutiveError, TransportError
+from executive.body import BodyContext
 from executive.store import MapFragment
 from planner.network import CommunicationEdge, Location, MobilityEdge, Network
+from sim.world_client import WorldClient, wait_for_world
 
-__all__ = ["Motion", "SimulatedMotion", "WorldMotion", "sighting"]
+__all__ = ["SimulatedBody", "WorldBody", "sighting", "world_body"]
 
-log = logging.getLogger("cavex.motion")
+log = logging.getLogger("cavex.body")
 _T = TypeVar("_T")
-
-
-class Motion(Protocol):
-    """Moves one robot and tells what it sees."""
-
-    def position(self) -> str:
-        """The location the robot stands at."""
-
-    def move(self, to: str, step: int | None = None) -> None:
-        """Drive along one mobility edge to ``to``, starting at plan step ``step``; blocks until there."""
-
-    def sense(self) -> MapFragment:
-        """What the robot sees where it stands: the location, its neighbours and the edges at it."""
 
 
 def sighting(network: Network, at: str, robot: str | None = None) -> MapFragment:
@@ -54,8 +42,11 @@ def sighting(network: Network, at: str, robot: str | None = None) -> MapFragment
     )
 
 
-class SimulatedMotion:
-    """A robot in a simulated world: moves take ``step_seconds`` of wall time along real edges.
+class SimulatedBody:
+    """A robot in an in-process simulated world: moves take ``step_seconds`` of wall time along real edges.
+
+    For tests and the in-process team (:mod:`sim.team`): it reads the ground
+    truth directly, which only the simulator may.
 
     Robots of one world share a :class:`threading.Lock`-protected position table
     (``positions``), which tests read to see where everyone is.
@@ -98,8 +89,11 @@ class SimulatedMotion:
     def sense(self) -> MapFragment:
         return sighting(self.network, self.position(), self.robot)
 
+    def close(self) -> None:
+        """Nothing to give back."""
 
-class WorldMotion:
+
+class WorldBody:
     """A robot of a multi-process mission: moves and senses through the world service over Zenoh.
 
     A request the world does not answer (its link or ours is down for a
@@ -108,14 +102,19 @@ class WorldMotion:
     twice. A refusal (no such edge, a stale step) is not retried.
     """
 
-    def __init__(self, client: "object", patience: float = 60.0) -> None:
-        self.client = client  # sim.world_client.WorldClient
+    def __init__(self, client: WorldClient, step_seconds: float, patience: float = 60.0) -> None:
+        self.client = client
+        self.step_seconds = step_seconds
         self.moves = 0
         self.patience = patience
         self.last_known: str | None = None
         """Where the world last said the robot is (for position reports, without asking again)."""
         self.closing = False
         """Set when the process shuts down: unanswered requests are not asked again."""
+
+    def close(self) -> None:
+        """A request the world does not answer is not asked again."""
+        self.closing = True
 
     def _ask(self, what: Callable[[], _T]) -> _T:
         deadline = time.monotonic() + self.patience
@@ -129,7 +128,7 @@ class WorldMotion:
                 time.sleep(0.5)
 
     def _report(self) -> Any:
-        report = self._ask(self.client.position)  # type: ignore[attr-defined]
+        report = self._ask(self.client.position)
         self.last_known = report.moving_to or report.location
         return report
 
@@ -147,7 +146,7 @@ class WorldMotion:
             if to == report.location:
                 return
             try:
-                self.client.move(to, step or 0)  # type: ignore[attr-defined]
+                self.client.move(to, step or 0)
             except TransportError as exc:
                 if self.closing or time.monotonic() > deadline:
                     raise
@@ -163,15 +162,23 @@ class WorldMotion:
         deadline = time.monotonic() + timeout
         while self._report().moving_to is not None:
             if time.monotonic() > deadline:
-                raise ExecutiveError(f"robot {getattr(self.client, 'robot', '?')!r} is still moving after {timeout:g} s")
+                raise ExecutiveError(f"robot {self.client.robot!r} is still moving after {timeout:g} s")
             time.sleep(0.02)
 
     def sense(self) -> MapFragment:
-        seen = self._ask(self.client.sense)  # type: ignore[attr-defined]
+        seen = self._ask(self.client.sense)
         here = seen["location"]
         network = Network(
             locations=seen["locations"],
             mobility_edges=seen["mobility_edges"],
             communication_edges=seen["communication_edges"],
         )
-        return sighting(network, here, getattr(self.client, "robot", None))
+        return sighting(network, here, self.client.robot)
+
+
+def world_body(context: BodyContext) -> WorldBody:
+    """The ``world`` body: waits for the mission's world service, whose pace sets the plan step."""
+    info = wait_for_world(context.session, context.mission, timeout=context.timeout)
+    step = max(0.005, float(info["step_seconds"]) * float(info["time_scale"]))
+    client = WorldClient(context.session, context.mission, context.robot, timeout=context.timeout)
+    return WorldBody(client, step_seconds=step)
