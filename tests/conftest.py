@@ -1,4 +1,4 @@
-"""Shared fixtures: where the spec's examples live (``../shared`` beside the repository)."""
+"""Shared fixtures: the spec's example problems and plans, kept in ``tests/data/spec``."""
 
 from __future__ import annotations
 
@@ -6,14 +6,10 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-SHARED = ROOT.parent / "shared"
-EXAMPLES = SHARED / "spec" / "examples"
+from tests.datafiles import SPEC_EXAMPLES
 
 
 @pytest.fixture
 def examples() -> Path:
     """The folder of the spec's example problems and plans."""
-    if not EXAMPLES.is_dir():
-        pytest.skip(f"spec examples not found at {EXAMPLES}")
-    return EXAMPLES
+    return SPEC_EXAMPLES

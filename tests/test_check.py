@@ -1,4 +1,4 @@
-"""The independent checker of spec section 3 on the shared examples, hand-made plans and the command line."""
+"""The independent checker of spec section 3 on the spec examples (tests/data/spec), hand-made plans and the command line."""
 
 from __future__ import annotations
 
@@ -16,18 +16,12 @@ from cavex.cli import app
 from cavex.errors import InvalidPlan
 from planner import MASTER, Plan, Problem, load_plan, load_problem
 from planner.check import assert_valid, check_plan, holdings
-
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
-EXAMPLES = SHARED / "spec" / "examples"
-INVALID = sorted((EXAMPLES / "invalid").glob("rule*.plan.json")) if EXAMPLES.is_dir() else []
-
-needs_examples = pytest.mark.skipif(
-    not EXAMPLES.is_dir(), reason=f"shared spec examples not found at {EXAMPLES} (expected shared/ beside the repo)"
-)
+from tests.datafiles import INVALID_PLANS, SPEC_EXAMPLES, spec_example
 
 
 def example(name: str) -> tuple[Problem, Plan]:
-    return load_problem(EXAMPLES / f"{name}.problem.json"), load_plan(EXAMPLES / f"{name}.plan.json")
+    problem_file, plan_file = spec_example(name)
+    return load_problem(problem_file), load_plan(plan_file)
 
 
 def edited(plan: Plan, **changes: Any) -> Plan:
@@ -48,7 +42,6 @@ def rules(problem: Problem, plan: Plan) -> set[int]:
 
 
 # ------------------------------------------------------------------ examples
-@needs_examples
 @pytest.mark.parametrize(
     ("name", "objective", "mobility", "communication", "reward"),
     [("fork-pre", 194.0, 6.0, 0.0, 200.0), ("fork-post", -2.03, 2.0, 0.03, 0.0)],
@@ -68,7 +61,6 @@ def test_example_plans_are_valid_with_recomputed_numbers(
     assert assert_valid(problem, plan).objective == pytest.approx(objective, abs=1e-9)
 
 
-@needs_examples
 def test_numbers_are_recomputed_not_copied() -> None:
     problem, plan = example("fork-pre")
     wrong = edited(plan, cost={"mobility": 1.0, "communication": 1.0, "total": 2.0}, reward=5.0, objective=3.0)
@@ -80,12 +72,10 @@ def test_numbers_are_recomputed_not_copied() -> None:
     assert report.rules == {8}
 
 
-@needs_examples
-@pytest.mark.skipif(not INVALID, reason="no invalid example plans found")
-@pytest.mark.parametrize("path", INVALID, ids=lambda p: p.name)
+@pytest.mark.parametrize("path", INVALID_PLANS, ids=lambda p: p.name)
 def test_invalid_examples_are_rejected_for_their_rule(path: Path) -> None:
     rule = int(re.match(r"rule(\d+)-", path.name).group(1))  # type: ignore[union-attr]
-    problem = load_problem(EXAMPLES / "fork-pre.problem.json")
+    problem = load_problem(SPEC_EXAMPLES / "fork-pre.problem.json")
     report = check_plan(problem, load_plan(path))
     assert not report.valid
     assert rule in {v.rule for v in report.violations}, [str(v) for v in report.violations]
@@ -94,7 +84,6 @@ def test_invalid_examples_are_rejected_for_their_rule(path: Path) -> None:
     assert err.value.violations == report.violations
 
 
-@needs_examples
 @pytest.mark.parametrize(
     ("name", "violation"),
     [
@@ -108,13 +97,12 @@ def test_invalid_examples_are_rejected_for_their_rule(path: Path) -> None:
 )
 def test_invalid_examples_get_exactly_one_violation_naming_the_cause(name: str, violation: tuple) -> None:
     """One cause, one line: no follow-on rule 8 noise about the costs of a forbidden move or message."""
-    problem = load_problem(EXAMPLES / "fork-pre.problem.json")
-    report = check_plan(problem, load_plan(EXAMPLES / "invalid" / f"{name}.plan.json"))
+    problem = load_problem(SPEC_EXAMPLES / "fork-pre.problem.json")
+    report = check_plan(problem, load_plan(SPEC_EXAMPLES / "invalid" / f"{name}.plan.json"))
     assert [(v.rule, v.t, v.robots, v.locations) for v in report.violations] == [violation]
 
 
 # ----------------------------------------------------------------- holdings
-@needs_examples
 def test_holdings_follow_relay_chains_and_masters() -> None:
     problem, plan = example("fork-post")
     h = holdings(problem, plan)
@@ -329,10 +317,9 @@ def test_tolerance_of_rule_8() -> None:
 
 
 # ------------------------------------------------------------ command line
-@needs_examples
 def test_cli_check_accepts_a_valid_plan() -> None:
     result = CliRunner().invoke(
-        app, ["check", str(EXAMPLES / "fork-post.problem.json"), str(EXAMPLES / "fork-post.plan.json")]
+        app, ["check", str(SPEC_EXAMPLES / "fork-post.problem.json"), str(SPEC_EXAMPLES / "fork-post.plan.json")]
     )
     assert result.exit_code == 0, result.output
     lines = result.output.strip().splitlines()
@@ -340,16 +327,14 @@ def test_cli_check_accepts_a_valid_plan() -> None:
     assert lines[0].startswith("valid:") and "objective -2.03" in lines[0]
 
 
-@needs_examples
 def test_cli_check_prints_the_violation_and_exits_1() -> None:
     result = CliRunner().invoke(
-        app, ["check", str(EXAMPLES / "fork-pre.problem.json"), str(EXAMPLES / "invalid" / "rule8-declared-cost-wrong.plan.json")]
+        app, ["check", str(SPEC_EXAMPLES / "fork-pre.problem.json"), str(SPEC_EXAMPLES / "invalid" / "rule8-declared-cost-wrong.plan.json")]
     )
     assert result.exit_code == 1
     assert result.stdout.strip().splitlines() == ["rule 8: declared cost.total 5 differs from the recomputed 6"]
 
 
-@needs_examples
 def test_cli_check_several_violations_one_line_each(tmp_path: Path) -> None:
     problem, plan = example("fork-pre")
     data = plan.dump()
@@ -357,7 +342,7 @@ def test_cli_check_several_violations_one_line_each(tmp_path: Path) -> None:
     data["communications"].append({"t": 3, "from": "r1", "to": "r2", "info": "base"})
     bad = tmp_path / "bad.plan.json"
     bad.write_text(json.dumps(data))
-    result = CliRunner().invoke(app, ["check", str(EXAMPLES / "fork-pre.problem.json"), str(bad)])
+    result = CliRunner().invoke(app, ["check", str(SPEC_EXAMPLES / "fork-pre.problem.json"), str(bad)])
     assert result.exit_code == 1
     lines = result.stdout.strip().splitlines()
     expected = [str(v) for v in check_plan(problem, Plan.model_validate(data)).violations]
@@ -365,13 +350,12 @@ def test_cli_check_several_violations_one_line_each(tmp_path: Path) -> None:
     assert [line.split()[1] for line in lines] == ["1", "2", "3"]
 
 
-@needs_examples
 def test_cavex_check_as_a_real_process() -> None:
     exe = Path(sys.executable).with_name("cavex")
     if not exe.exists():
         pytest.skip(f"no cavex console script beside {sys.executable}")
     ok = subprocess.run(
-        [str(exe), "check", str(EXAMPLES / "fork-pre.problem.json"), str(EXAMPLES / "fork-pre.plan.json")],
+        [str(exe), "check", str(SPEC_EXAMPLES / "fork-pre.problem.json"), str(SPEC_EXAMPLES / "fork-pre.plan.json")],
         capture_output=True,
         text=True,
         timeout=60,
@@ -379,7 +363,7 @@ def test_cavex_check_as_a_real_process() -> None:
     assert ok.returncode == 0, ok.stderr
     assert ok.stdout.strip() == "valid: cost 6 (mobility 6, communication 0), reward 200, objective 194"
     bad = subprocess.run(
-        [str(exe), "check", str(EXAMPLES / "fork-pre.problem.json"), str(EXAMPLES / "invalid" / "rule4-moves-before-holding-m.plan.json")],
+        [str(exe), "check", str(SPEC_EXAMPLES / "fork-pre.problem.json"), str(SPEC_EXAMPLES / "invalid" / "rule4-moves-before-holding-m.plan.json")],
         capture_output=True,
         text=True,
         timeout=60,
@@ -389,15 +373,14 @@ def test_cavex_check_as_a_real_process() -> None:
     assert "Traceback" not in bad.stdout + bad.stderr
 
 
-@needs_examples
 def test_cli_check_summary_stays_on_one_line_with_long_numbers(tmp_path: Path) -> None:
-    data = json.loads((EXAMPLES / "fork-pre.problem.json").read_text())
+    data = json.loads((SPEC_EXAMPLES / "fork-pre.problem.json").read_text())
     for f in data["frontiers"]:
         f["reward"] = 123456.789
     data["network"]["mobility_edges"][0]["cost"] = 1.23456789
     problem_file = tmp_path / "p.json"
     problem_file.write_text(json.dumps(data))
-    plan = renumbered(Problem.model_validate(data), load_plan(EXAMPLES / "fork-pre.plan.json"))
+    plan = renumbered(Problem.model_validate(data), load_plan(SPEC_EXAMPLES / "fork-pre.plan.json"))
     plan_file = tmp_path / "q.json"
     plan_file.write_text(json.dumps(plan.dump()))
     result = CliRunner().invoke(app, ["check", str(problem_file), str(plan_file)])

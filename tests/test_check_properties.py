@@ -1,6 +1,6 @@
 """Property tests of the checker: valid plans are accepted, and each kind of damage is rejected for its rule.
 
-Valid plans come from the shared examples and from a generator that builds
+Valid plans come from the spec examples (tests/data/spec) and from a generator that builds
 plans step by step so that they obey spec section 3 by construction (it tracks
 possession, reach, information consistency and collisions itself, without the
 checker). Each mutation then breaks exactly one thing; the declared numbers are
@@ -11,7 +11,6 @@ from __future__ import annotations
 
 from collections import defaultdict
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import pytest
@@ -20,8 +19,7 @@ from hypothesis import strategies as st
 
 from planner import MASTER, Plan, Problem, frontier_reward, load_plan, load_problem
 from planner.check import check_plan, holdings
-
-EXAMPLES = Path(__file__).resolve().parents[1].parent / "shared" / "spec" / "examples"
+from tests.datafiles import spec_example
 
 FAST = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
@@ -198,19 +196,14 @@ def cases(draw: st.DrawFn, min_T: int = 0, masters: list[list[str]] | None = Non
 
 
 def example_case(name: str) -> Case:
-    if not EXAMPLES.is_dir():
-        pytest.skip(f"shared spec examples not found at {EXAMPLES}")
-    problem = load_problem(EXAMPLES / f"{name}.problem.json")
-    plan = load_plan(EXAMPLES / f"{name}.plan.json")
+    problem_file, plan_file = spec_example(name)
+    problem, plan = load_problem(problem_file), load_plan(plan_file)
     return Case(problem, plan, holdings(problem, plan))
 
 
 def examples_or_generated(**kw: Any) -> st.SearchStrategy[Case]:
-    """The two shared examples (when present) and generated plans."""
-    generated = cases(**kw)
-    if not EXAMPLES.is_dir():
-        return generated
-    return st.one_of(st.sampled_from(["fork-pre", "fork-post"]).map(example_case), generated)
+    """The two spec examples and generated plans."""
+    return st.one_of(st.sampled_from(["fork-pre", "fork-post"]).map(example_case), cases(**kw))
 
 
 # ------------------------------------------------------------------ helpers

@@ -12,21 +12,20 @@ from __future__ import annotations
 
 import json
 from functools import lru_cache
-from pathlib import Path
 from typing import Any
 
 import pytest
 
 from bruteforce import SearchTooLarge, best_plan
 from cavex.errors import InfeasibleProblem
+from planner import check, milp
 from planner.files import dump_model, load_problem
 from planner.plan import Plan
 from planner.problem import Problem
 from planner.validation import parse_model
 from random_problems import random_problem
+from tests.datafiles import spec_example
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
-EXAMPLES = SHARED / "spec" / "examples"
 
 SEEDS = range(300)
 """Seeds of the HiGHS comparison."""
@@ -39,14 +38,6 @@ MAX_REDRAW_FRACTION = 0.1
 
 def _close(a: float, b: float) -> bool:
     return abs(a - b) <= 1e-6 * max(1.0, abs(b))
-
-
-def _checker():
-    return pytest.importorskip("planner.check", reason="planner/check.py (the independent checker) is not there yet")
-
-
-def _milp():
-    return pytest.importorskip("planner.milp", reason="planner/milp.py (the MILP planner) is not there yet")
 
 
 def _problem(**parts: Any) -> Problem:
@@ -212,12 +203,9 @@ def test_reference_hand_worked(name: str) -> None:
     assert _close(plan.reward - plan.cost.total, plan.objective)
 
 
-@pytest.mark.parametrize("name", sorted(HAND_WORKED))
+@pytest.mark.parametrize("name", sorted(n for n, (_, objective) in HAND_WORKED.items() if objective is not None))
 def test_reference_hand_worked_plans_pass_checker(name: str) -> None:
-    check = _checker()
     problem, expected = HAND_WORKED[name]
-    if expected is None:
-        pytest.skip("no plan to check")
     plan = best_plan(problem)
     report = check.check_plan(problem, plan)
     assert report.valid, f"{name}: {report.violations}\n{_show(plan)}"
@@ -226,7 +214,6 @@ def test_reference_hand_worked_plans_pass_checker(name: str) -> None:
 
 @pytest.mark.parametrize("name", sorted(HAND_WORKED))
 def test_milp_hand_worked(name: str) -> None:
-    milp, check = _milp(), _checker()
     problem, expected = HAND_WORKED[name]
     if expected is None:
         with pytest.raises(InfeasibleProblem):
@@ -247,14 +234,11 @@ def test_reference_gives_up_beyond_its_bound() -> None:
 # ---------------------------------------------------------------- the spec examples
 @pytest.mark.parametrize("name, horizon, objective", [("fork-pre", 3, 194.0), ("fork-post", 2, -2.03)])
 def test_reference_on_spec_examples(name: str, horizon: int, objective: float) -> None:
-    path = EXAMPLES / f"{name}.problem.json"
-    if not path.exists():
-        pytest.skip(f"spec examples not found at {EXAMPLES} (shared/ lives next to the repository)")
-    problem = load_problem(path).with_horizon(horizon)
+    problem = load_problem(spec_example(name)[0]).with_horizon(horizon)
     plan = best_plan(problem)
     assert plan is not None
     assert _close(plan.objective, objective), _show(plan)
-    report = _checker().check_plan(problem, plan)
+    report = check.check_plan(problem, plan)
     assert report.valid, f"{report.violations}\n{_show(plan)}"
     assert _close(report.objective, objective)
 
@@ -273,7 +257,6 @@ def _reference(seed: int) -> tuple[Problem, Plan | None, int]:
 
 
 def _compare(seed: int, solver: str) -> None:
-    check, milp = _checker(), _milp()
     problem, ref, _ = _reference(seed)
     where = f"seed {seed} ({solver})\nproblem: {json.dumps(dump_model(problem))}"
     try:

@@ -11,7 +11,6 @@ from __future__ import annotations
 import threading
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import pytest
 
@@ -23,16 +22,14 @@ from executive.transport import Faults, InMemoryNetwork, VirtualClock
 from planner.files import load_plan, load_problem
 from planner.plan import Communication, Plan
 from planner.problem import MASTER, Problem
+from tests.datafiles import spec_example
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
-EXAMPLES = SHARED / "spec" / "examples"
 MISSION = "test-mission"
 
 
 def example(name: str) -> tuple[Problem, Plan]:
-    if not EXAMPLES.is_dir():
-        pytest.skip(f"spec examples not found at {EXAMPLES}")
-    return load_problem(EXAMPLES / f"{name}.problem.json"), load_plan(EXAMPLES / f"{name}.plan.json")
+    problem_file, plan_file = spec_example(name)
+    return load_problem(problem_file), load_plan(plan_file)
 
 
 def comm(t: int, sender: str, receiver: str, info: str) -> Communication:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import pytest
 
@@ -11,8 +10,8 @@ from cavex.errors import ExecutiveError, InvalidInput
 from executive.store import InformationStore, MapFragment, NotHeld, merge_fragments
 from planner.files import load_problem
 from planner.network import Network
+from tests.datafiles import spec_example
 
-EXAMPLES = Path(__file__).resolve().parents[1].parent / "shared" / "spec" / "examples"
 
 
 def test_a_label_is_applied_once() -> None:
@@ -150,10 +149,7 @@ def test_uneven_costs_become_one_way_edges() -> None:
 
 
 def test_fragments_of_a_spec_network_merge_back_into_it() -> None:
-    path = EXAMPLES / "fork-post.problem.json"
-    if not path.exists():
-        pytest.skip(f"spec examples not found at {EXAMPLES}")
-    net = load_problem(path).network
+    net = load_problem(spec_example("fork-post")[0]).network
     first = MapFragment(
         robot="r1",
         locations=net.locations[:3],
