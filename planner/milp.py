@@ -171,7 +171,7 @@ class PlanningModel:
     Examples
     --------
     >>> from planner.files import load_problem
-    >>> p = load_problem("../shared/spec/examples/fork-pre.problem.json")  # doctest: +SKIP
+    >>> p = load_problem("tests/data/spec/fork-pre.problem.json")  # doctest: +SKIP
     >>> model = build_model(p)                                             # doctest: +SKIP
     >>> model.solve().objective                                            # doctest: +SKIP
     194.0
