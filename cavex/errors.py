@@ -11,7 +11,8 @@ message and an exit status instead of a traceback::
     ├── InfeasibleProblem ....... no valid plan exists for the horizon tried (exit 3)
     ├── SolverError ............. the MILP solver failed or found no plan in time (exit 4)
     ├── ExecutiveError .......... a robot's engine cannot run its mission
-    │   ├── UnknownOperation .... a diagram names a service task nobody registered
+    │   ├── UnknownOperation .... a diagram names an operation nobody registered (exit 2)
+    │   ├── MissingTask ......... a diagram lacks a task the mission needs (exit 2)
     │   └── CheckpointError ..... a checkpoint cannot be written, or none on disk is good
     └── TransportError .......... a message could not be sent or understood
         └── DecodeError ......... bytes on the wire are not a valid message
@@ -19,7 +20,7 @@ message and an exit status instead of a traceback::
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 __all__ = [
@@ -33,6 +34,7 @@ __all__ = [
     "SolverError",
     "ExecutiveError",
     "UnknownOperation",
+    "MissingTask",
     "CheckpointError",
     "TransportError",
     "DecodeError",
@@ -135,13 +137,36 @@ class ExecutiveError(CavexError):
 class UnknownOperation(ExecutiveError):
     """A BPMN service task names an operation that no handler is registered for."""
 
-    def __init__(self, operation: str, element: str, known: Iterable[str]) -> None:
+    exit_code = 2
+
+    def __init__(self, operation: str, element: str, known: Iterable[str], source: str | None = None) -> None:
         self.operation = operation
         self.element = element
         self.known = sorted(known)
+        self.source = source
+        where = f"{source}: " if source else ""
         super().__init__(
-            f"service task {element!r} names unknown operation {operation!r}; "
+            f"{where}service task {element!r} names unknown operation {operation!r}; "
             f"known operations: {', '.join(self.known)}"
+        )
+
+
+class MissingTask(ExecutiveError):
+    """A diagram has no service task for operations the mission needs; names each and where the shipped diagram has it."""
+
+    exit_code = 2
+
+    def __init__(self, source: str, missing: Mapping[str, str], needed: Iterable[str]) -> None:
+        self.source = source
+        self.missing = dict(missing)
+        self.needed = sorted(needed)
+        lines = "\n".join(
+            f"  operation {op!r}" + (f" (the shipped robot diagram calls it from {element})" if element else "")
+            for op, element in sorted(self.missing.items())
+        )
+        super().__init__(
+            f"{source}: no service task calls an operation the mission needs\n{lines}\n"
+            f"  a mission's diagram calls every one of: {', '.join(self.needed)}"
         )
 
 

@@ -19,6 +19,9 @@ executive.registry
 executive.engine
     ``RobotEngine``: any BPMN diagram on SpiffWorkflow 3.2, with error boundaries, signals,
     timers, asynchronous tasks and a task tree kept small for missions of any length.
+executive.diagram
+    the shipped robot diagram (``default_diagram``, package data of ``bpmn``) and the checks that
+    reject a file that is not BPMN or lacks a task the mission needs.
 executive.runtime
     the mission's operations for ``bpmn/robot.bpmn`` and ``RobotHost``, the loop that drives them.
 executive.exploration

@@ -17,10 +17,11 @@ The host owns time and input; the engine never sleeps and never starts threads::
 
 Loading checks the diagram against the registry: every service task must name a
 registered operation (else :class:`cavex.errors.UnknownOperation`, which lists
-the known ones), the operations in ``required`` must be registered, and each
-task's parameters must fit its handler's signature (see
-:mod:`executive.registry`). A file that is not a valid BPMN diagram (XSD
-included) raises :class:`cavex.errors.InvalidInput`.
+the known ones), the operations in ``required`` must be registered and called
+by a service task (else :class:`cavex.errors.MissingTask`), and each task's
+parameters must fit its handler's signature (see :mod:`executive.registry`).
+A file that is not a valid BPMN diagram (XSD included) raises
+:class:`cavex.errors.InvalidInput`; see :mod:`executive.diagram`.
 
 Events
 ------
@@ -98,7 +99,6 @@ from pathlib import Path
 from typing import Any
 from uuid import UUID
 
-from lxml import etree
 from SpiffWorkflow.bpmn import BpmnEvent, BpmnWorkflow
 from SpiffWorkflow.bpmn.parser.BpmnParser import full_tag
 from SpiffWorkflow.bpmn.parser.task_parsers import GatewayParser
@@ -123,6 +123,7 @@ from SpiffWorkflow.spiff.specs.event_definitions import SignalEventDefinition
 from SpiffWorkflow.util.task import TaskState
 
 from cavex.errors import CavexError, ExecutiveError, InvalidInput, UnknownOperation
+from executive.diagram import check_mission_tasks, default_diagram, parse_bpmn
 from executive.registry import BpmnError, Pending, Registry
 
 __all__ = [
@@ -184,15 +185,6 @@ _COMPACT_GROWTH = 1.5
 _KEEP_ANCESTORS = 2
 _MAX_DEPTH = 900  # below SpiffWorkflow's iterator limit of 1000
 _STARTED_STATES = TaskState.WAITING | TaskState.STARTED
-
-
-def default_diagram() -> Path:
-    """Path of the robot diagram ``bpmn/robot.bpmn`` shipped with cavex."""
-    here = Path(__file__).resolve().parent
-    for candidate in (here.parent / "bpmn" / "robot.bpmn", here / "bpmn" / "robot.bpmn"):
-        if candidate.is_file():
-            return candidate
-    raise ExecutiveError(f"the robot diagram bpmn/robot.bpmn was not found next to {here}")
 
 
 class RobotServiceTask(SpiffServiceTask):
@@ -313,25 +305,6 @@ def _serializer() -> BpmnWorkflowSerializer:
 
 _SERIALIZER = _serializer()
 
-_SPIFF_NS = "http://spiffworkflow.org/bpmn/schema/1.0/core"
-_BPMN_NS = "http://www.omg.org/spec/BPMN/20100524/MODEL"
-
-
-def _check_ids(path: Path, xml: bytes) -> None:
-    """Reject extension ids equal to element ids: SpiffWorkflow 3.2 then misreads sequence flows."""
-    try:
-        root = etree.fromstring(xml)
-    except etree.XMLSyntaxError as exc:
-        raise InvalidInput(str(path), f"not well-formed XML: {exc}") from exc
-    element_ids = {e.get("id") for e in root.iter(f"{{{_BPMN_NS}}}*") if e.get("id")}
-    clashes = sorted({e.get("id") for e in root.iter(f"{{{_SPIFF_NS}}}*") if e.get("id")} & element_ids)
-    if clashes:
-        raise InvalidInput(
-            str(path),
-            f"spiffworkflow operator/parameter ids equal BPMN element ids: {', '.join(clashes)}; rename one of each pair",
-        )
-
-
 def load_diagram(path: str | Path, process_id: str | None = None) -> tuple[Any, dict[str, Any]]:
     """Parse and XSD-validate a diagram; return its process spec and subprocess specs.
 
@@ -348,7 +321,7 @@ def load_diagram(path: str | Path, process_id: str | None = None) -> tuple[Any, 
         xml = path.read_bytes()
     except OSError as exc:
         raise InvalidInput(str(path), f"cannot read the diagram: {exc.strerror or exc}") from exc
-    _check_ids(path, xml)
+    parse_bpmn(str(path), xml)
     parser = _RobotParser(validator=VALIDATOR)
     try:
         parser.add_bpmn_str(xml, filename=str(path))
@@ -419,7 +392,7 @@ class RobotEngine:
     process_id
         Which executable process of the file (see :func:`load_diagram`).
     required
-        Operations that must be registered (e.g. :data:`MISSION_OPERATIONS`).
+        Operations that must be registered and called by the diagram (e.g. :data:`MISSION_OPERATIONS`).
     on_event
         Called with each event dict as it happens (see the module docstring).
     defaults
@@ -480,13 +453,14 @@ class RobotEngine:
         for ts in services:
             if ts.operation_name not in self.registry:
                 element = f"{ts.bpmn_id} ({ts.bpmn_name})" if ts.bpmn_name else ts.bpmn_id
-                raise UnknownOperation(ts.operation_name, element, self.registry.names())
+                raise UnknownOperation(ts.operation_name, element, self.registry.names(), source=str(where))
         missing = sorted(set(required or ()) - set(self.registry.names()))
         if missing:
             raise ExecutiveError(
                 f"required operation(s) not registered: {', '.join(missing)}; "
                 f"registered: {', '.join(self.registry.names()) or 'none'}"
             )
+        check_mission_tasks(str(where), (ts.operation_name for ts in services), required or ())
         problems = []
         for ts in services:
             op = self.registry[ts.operation_name]

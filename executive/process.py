@@ -108,11 +108,17 @@ def run_robot_process(
         resuming = checkpoint is not None and (checkpoint.path.exists() or checkpoint.previous.exists())
         if logs is not None:
             log_file = open(logs / f"{robot}.jsonl", "a" if resuming else "w", encoding="utf-8")
+        from executive.engine import MISSION_OPERATIONS, RobotEngine
+        from executive.registry import Registry
+        from executive.runtime import OPERATIONS, RobotConfig, RobotHost, RobotRuntime
+
+        registry = Registry()
+        registry.update(OPERATIONS)
+        registry.load_entry_points()  # users' own operations (entry point group cavex.operations)
+        RobotEngine(registry, None, diagram=diagram, required=MISSION_OPERATIONS)  # a bad diagram fails before the wait
         transport = with_mission_key(ZenohTransport(robot, mission, session, presence=presence), team, key_file)
         world_info = wait_for_world(session, mission, timeout=30.0)
         from executive.motion import WorldMotion
-        from executive.registry import Registry
-        from executive.runtime import OPERATIONS, RobotConfig, RobotHost, RobotRuntime
 
         motion = WorldMotion(WorldClient(session, mission, robot, timeout=30.0))
         cfg = RobotConfig(
@@ -132,9 +138,6 @@ def run_robot_process(
         runtime = RobotRuntime(cfg, transport, motion, log_file=log_file)
         if runtime.is_base:
             runtime.initial_knowledge(team)
-        registry = Registry()
-        registry.update(OPERATIONS)
-        registry.load_entry_points()  # users' own operations (entry point group cavex.operations)
         host = RobotHost(runtime, diagram=diagram, registry=registry, checkpoint=checkpoint)
 
         def shut_down() -> None:

@@ -125,7 +125,7 @@ def test_run_names_a_malformed_world_file_of_the_scenario(good: Path) -> None:
 
 def test_diagram_on_a_malformed_bpmn_file(good: Path) -> None:
     for content, says in ((b"<definitions", "not well-formed XML"), (b"\x00\x01", "not well-formed XML"),
-                          (b"<x/>", "invalid BPMN")):
+                          (b"<x/>", "not a BPMN diagram")):
         bad = write(good, "bad.bpmn", content)
         code, output = invoke(["diagram", str(bad), "--no-plugins"])
         assert_clean_exit_2(code, output, bad, says)

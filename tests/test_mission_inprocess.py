@@ -98,7 +98,9 @@ def test_cli_diagram_lists_operations(tmp_path) -> None:
     assert r.returncode == 0, r.stderr
     assert "Task_communicate" in r.stdout and "-> communicate" in r.stdout
     bad = tmp_path / "bad.bpmn"
-    text = (Path(__file__).resolve().parents[1] / "bpmn" / "robot.bpmn").read_text()
+    from executive.diagram import default_diagram
+
+    text = default_diagram().read_text()
     bad.write_text(text.replace('serviceTaskOperator id="communicate"', 'serviceTaskOperator id="talk"'))
     r = subprocess.run([str(cavex), "diagram", str(bad)], capture_output=True, text=True)
     assert r.returncode != 0
