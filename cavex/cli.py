@@ -59,6 +59,7 @@ class SchemaName(str, Enum):
     cycle = "cycle"
     scenario = "scenario"
     mission = "mission"
+    faults = "faults"
 
 
 class SolverName(str, Enum):

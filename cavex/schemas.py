@@ -17,6 +17,7 @@ MODELS: dict[str, str] = {
     "cycle": "planner.cycle:CyclePlan",
     "scenario": "sim.scenario:Scenario",
     "mission": "sim.mission:MissionResult",
+    "faults": "sim.radio:RadioFaults",
 }
 """Format name -> ``module:Model`` (imported on demand)."""
 

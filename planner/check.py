@@ -22,7 +22,19 @@ from cavex.errors import InvalidPlan, Violation
 from planner.plan import Communication, Cost, Plan
 from planner.problem import MASTER, Problem, frontier_reward
 
-__all__ = ["REL_TOL", "ABS_TOL", "CheckReport", "check_plan", "holdings", "assert_valid"]
+__all__ = ["RULES", "REL_TOL", "ABS_TOL", "CheckReport", "check_plan", "holdings", "assert_valid"]
+
+RULES: dict[int, str] = {
+    1: "trajectories",
+    2: "reach",
+    3: "possession",
+    4: "information consistency",
+    5: "connectivity",
+    6: "frontier reward",
+    7: "collision",
+    8: "numbers",
+}
+"""The rules of plan validity by the number a :class:`~cavex.errors.Violation` carries (``docs/formats.md``)."""
 
 REL_TOL = 1e-6
 """Relative tolerance of rule 8."""
