@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -22,6 +23,9 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+
+UNSHIPPED = (".git", ".venv", ".tools", "build", "dist", "*.egg-info", "__pycache__", ".pytest_cache", ".hypothesis",
+             ".ruff_cache", ".mypy_cache", "out", "results")
 
 pytestmark = pytest.mark.slow
 
@@ -38,8 +42,11 @@ def run(cmd: list[str | Path], cwd: Path, timeout: float = 300) -> subprocess.Co
 def installed(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A fresh venv with the cavex wheel in it; returns its python."""
     work = tmp_path_factory.mktemp("wheel")
+    source = work / "source"  # a copy: the build writes build/ and *.egg-info beside its sources
+    shutil.copytree(ROOT, source, ignore=shutil.ignore_patterns(*UNSHIPPED))
     dist = work / "dist"
-    run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--disable-pip-version-check", "-w", dist, ROOT], cwd=work)
+    run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--disable-pip-version-check", "-w", dist, source],
+        cwd=work)
     wheels = sorted(dist.glob("cavex-*.whl"))
     assert len(wheels) == 1, wheels
     with zipfile.ZipFile(wheels[0]) as z:
