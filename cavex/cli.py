@@ -192,7 +192,8 @@ def plan_cycle_cmd(
 ) -> None:
     """Plan one mission cycle: pre-exploration, exploration assignment, post-exploration."""
     from planner import write_json
-    from planner.cycle import check_cycle, load_state, plan_cycle
+    from planner.cycle import check_cycle, plan_cycle
+    from planner.files import load_state
 
     if clusters not in ("auto", "off") and not clusters.isdigit():
         from cavex.errors import InvalidInput
@@ -403,7 +404,7 @@ def diagram(
     """Check a robot diagram against the mission's operations and list its service tasks."""
     from executive.engine import MISSION_OPERATIONS, RobotEngine
     from executive.registry import Registry
-    from executive.runtime import OPERATIONS
+    from executive.operations import OPERATIONS
 
     registry = Registry()
     registry.update(OPERATIONS)

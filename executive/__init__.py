@@ -18,12 +18,17 @@ executive.registry
     ``Registry``, ``Pending``, ``BpmnError``: how service tasks are bound to Python handlers.
 executive.engine
     ``RobotEngine``: any BPMN diagram on SpiffWorkflow 3.2, with error boundaries, signals,
-    timers, asynchronous tasks and a task tree kept small for missions of any length.
-executive.diagram
-    the shipped robot diagram (``default_diagram``, package data of ``bpmn``) and the checks that
-    reject a file that is not BPMN or lacks a task the mission needs.
+    timers and asynchronous tasks.
+executive.diagram, executive.spiff, executive.task_events, executive.compaction
+    the robot diagram (the shipped one is package data of ``bpmn``), its data contract and the
+    checks that reject a bad one; SpiffWorkflow's specs as the engine runs them;
+    the events a running engine reports; the task tree kept small for missions of any length.
 executive.runtime
-    the mission's operations for ``bpmn/robot.bpmn`` and ``RobotHost``, the loop that drives them.
+    ``RobotRuntime``: one robot's mission state, the context every operation receives.
+executive.operations
+    ``OPERATIONS``: the mission's operations, one per service task of ``bpmn/robot.bpmn``.
+executive.host
+    ``RobotHost``: the loop that drives the engine, completes pending tasks and keeps the checkpoint.
 executive.exploration
     Algorithm 1: communication-free exploration beyond a frontier.
 executive.motion

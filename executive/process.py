@@ -15,9 +15,7 @@ import os
 import threading
 import time
 from pathlib import Path
-from typing import Any
-
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from cavex.errors import ExecutiveError
 from executive.checkpoint import CheckpointFile
@@ -108,9 +106,12 @@ def run_robot_process(
         resuming = checkpoint is not None and (checkpoint.path.exists() or checkpoint.previous.exists())
         if logs is not None:
             log_file = open(logs / f"{robot}.jsonl", "a" if resuming else "w", encoding="utf-8")
-        from executive.engine import MISSION_OPERATIONS, RobotEngine
+        from executive.diagram import MISSION_OPERATIONS
+        from executive.engine import RobotEngine
+        from executive.host import RobotHost
+        from executive.operations import OPERATIONS
         from executive.registry import Registry
-        from executive.runtime import OPERATIONS, RobotConfig, RobotHost, RobotRuntime
+        from executive.runtime import RobotConfig, RobotRuntime
 
         registry = Registry()
         registry.update(OPERATIONS)

@@ -16,15 +16,15 @@ from pathlib import Path
 
 import pytest
 from lxml import etree
+from seed_documents import SCENARIO
 from typer.testing import CliRunner
 
 from cavex.cli import app
 from cavex.errors import CavexError, InvalidInput, MissingTask, UnknownOperation
-from executive.diagram import BPMN_NS, SPIFF_NS, default_diagram
-from executive.engine import MISSION_OPERATIONS, RobotEngine
+from executive.diagram import BPMN_NS, MISSION_OPERATIONS, SPIFF_NS, default_diagram
+from executive.engine import RobotEngine
+from executive.operations import OPERATIONS
 from executive.registry import Registry
-from executive.runtime import OPERATIONS
-from seed_documents import SCENARIO
 from tests.zenoh_helpers import hub, new_mission  # noqa: F401
 
 CAVEX = Path(sys.executable).with_name("cavex")
