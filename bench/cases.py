@@ -98,7 +98,8 @@ def source_tips(world: World, sources: int, horizon: int) -> list[str]:
     tips = tunnel_frontiers(world)
     if sources > len(tips):
         raise InvalidInput(
-            "bench case", [FieldError("sources", f"the cave {world.name!r} has only {len(tips)} branch tips, {sources} requested")]
+            "bench case",
+            [FieldError("sources", f"the cave {world.name!r} has only {len(tips)} branch tips, {sources} requested")],
         )
     net = world.network
     contact = {world.base} | set(net.communication.predecessors(world.base))

@@ -305,12 +305,14 @@ def main(argv: list[str] | None = None) -> int:
             if case.locations not in worlds:
                 worlds[case.locations] = generate_cave(case.locations, seed=CAVE_SEED)
             progress.update(task, description=case.name)
-            rows.append(run_case(case, worlds[case.locations], clusters, args.time_limit, args.reference_limit, args.reference_max_size))
+            rows.append(
+                run_case(case, worlds[case.locations], clusters, args.time_limit, args.reference_limit, args.reference_max_size)
+            )
             progress.advance(task)
     console.print(table(rows))
     result = {
         "format": "cavex-bench-cycle/1",
-        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "machine": {"python": platform.python_version(), "platform": platform.platform(), "processor": platform.processor()},
         "cave_seed": CAVE_SEED,
         "clusters": clusters,

@@ -22,6 +22,7 @@ import json
 import statistics
 import sys
 import time
+from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
@@ -74,7 +75,7 @@ def window_ms(stamps: list[float], at: int, width: int = 10) -> float | None:
     """Mean milliseconds per step over steps ``at .. at + width`` (None if not reached)."""
     if at + width >= len(stamps):
         return None
-    gaps = [b - a for a, b in zip(stamps[at : at + width], stamps[at + 1 : at + width + 1])]
+    gaps = [b - a for a, b in pairwise(stamps[at : at + width + 1])]
     return 1000.0 * statistics.mean(gaps)
 
 

@@ -153,7 +153,11 @@ def first_difference(phases: list[dict[str, Any]], reference: list[dict[str, Any
         if mine["problem"] != ref["problem"]:
             return f"{mine['where']}: input"
         if mine["plan"] != ref["plan"]:
-            same = mine["objective"] is not None and ref["objective"] is not None and abs(mine["objective"] - ref["objective"]) < 1e-6
+            same = (
+                mine["objective"] is not None
+                and ref["objective"] is not None
+                and abs(mine["objective"] - ref["objective"]) < 1e-6
+            )
             return f"{mine['where']}: {'tie' if same else 'other objective'}"
     if len(phases) != len(reference):
         return f"{len(phases)} phases, not {len(reference)}"
@@ -325,7 +329,7 @@ def main(argv: list[str] | None = None) -> int:
                   "another plan of equal objective")
     out = {
         "benchmark": "faults",
-        "when": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "when": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "machine": {"python": platform.python_version(), "cpus": os.cpu_count(), "platform": platform.platform()},
         "quick": args.quick,
         "base_scenario": base,

@@ -217,7 +217,7 @@ def main(argv: list[str] | None = None) -> int:
     console.print(table(rows))
     result = {
         "format": "cavex-bench-planner/1",
-        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "machine": {"python": platform.python_version(), "platform": platform.platform(), "processor": platform.processor()},
         "cave_seed": CAVE_SEED,
         "quick": args.quick,

@@ -591,7 +591,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json is not None:
         out = {
             "benchmark": "transport",
-            "when": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            "when": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
             "machine": {"python": platform.python_version(), "cpus": os.cpu_count(), "platform": platform.platform()},
             "zenoh": version("eclipse-zenoh"),
             "quick": args.quick,

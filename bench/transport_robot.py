@@ -30,9 +30,7 @@ import argparse  # noqa: E402
 import json  # noqa: E402
 import queue  # noqa: E402
 import threading  # noqa: E402
-from typing import Any  # noqa: E402
-
-from typing import TYPE_CHECKING  # noqa: E402
+from typing import TYPE_CHECKING, Any  # noqa: E402
 
 import zenoh  # noqa: E402
 

@@ -56,6 +56,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from itertools import pairwise
 from typing import Protocol, runtime_checkable
 
 from cavex.errors import ExecutiveError, FieldError, InvalidInput
@@ -156,7 +157,7 @@ class Exploration:
     @property
     def moves(self) -> int:
         """Mobility moves made (waiting is not a move)."""
-        return sum(1 for a, b in zip(self.path, self.path[1:]) if a != b)
+        return sum(1 for a, b in pairwise(self.path) if a != b)
 
 
 class _Map:

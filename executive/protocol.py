@@ -172,7 +172,7 @@ class ExchangeStats:
     ignored: int = 0
     send_errors: int = 0
 
-    def __add__(self, other: "ExchangeStats") -> "ExchangeStats":
+    def __add__(self, other: ExchangeStats) -> ExchangeStats:
         return ExchangeStats(**{f.name: getattr(self, f.name) + getattr(other, f.name) for f in fields(self)})
 
 
@@ -216,7 +216,7 @@ class Ledger:
             }
 
     @classmethod
-    def from_snapshot(cls, data: Mapping[str, Iterable[Iterable[object]]]) -> "Ledger":
+    def from_snapshot(cls, data: Mapping[str, Iterable[Iterable[object]]]) -> Ledger:
         """A ledger from :meth:`snapshot` output."""
         ledger = cls()
         ledger.seen = {(str(a), int(b)) for a, b in data.get("seen", [])}  # type: ignore[call-overload, misc]
@@ -272,14 +272,21 @@ def _accept(
                     with ledger._lock:
                         ledger.seen.discard((msg.sender, msg.seq))
                         ledger.arrivals.discard((msg.step, msg.sender, msg.label))
-                    log.error("%s could not save %s from %s (#%d), not acknowledged: %s", store.owner, msg.label, msg.sender, msg.seq, exc)
+                    log.error(
+                        "%s could not save %s from %s (#%d), not acknowledged: %s",
+                        store.owner,
+                        msg.label,
+                        msg.sender,
+                        msg.seq,
+                        exc,
+                    )
                     return False
     if _transmit(transport, factory.ack(msg), stats):
         stats.acks_sent += 1
     return new
 
 
-_ENDPOINTS: "weakref.WeakKeyDictionary[Transport, dict[str, tuple[MessageFactory, Ledger]]]" = (
+_ENDPOINTS: weakref.WeakKeyDictionary[Transport, dict[str, tuple[MessageFactory, Ledger]]] = (
     weakref.WeakKeyDictionary()
 )
 _ENDPOINTS_LOCK = threading.Lock()
@@ -441,7 +448,7 @@ class StepExchange:
     @classmethod
     def for_plan(
         cls, robot: str, plan: Plan, t: int, store: InformationStore, transport: Transport, **kwargs: object
-    ) -> "StepExchange":
+    ) -> StepExchange:
         """The exchange of ``robot`` at step ``t`` of ``plan``, with the plan's positions and leaders."""
         return cls(
             robot,

@@ -22,9 +22,9 @@ from typing import Annotated, Any, Literal
 from pydantic import Field, JsonValue, model_validator
 
 from cavex.errors import ExecutiveError, FieldError, InvalidInput, TransportError
+from executive.messages import json_value
 from planner.network import CommunicationEdge, Location, MobilityEdge, Network
 from planner.validation import ID_PATTERN, Strict, parse_model, raise_if
-from executive.messages import json_value
 
 __all__ = [
     "FRAGMENT_FORMAT",
@@ -66,7 +66,7 @@ class MapFragment(Strict):
     explored: list[LocationId] = Field(default_factory=list)
 
     @model_validator(mode="after")
-    def _check(self) -> "MapFragment":
+    def _check(self) -> MapFragment:
         errors: list[FieldError] = []
         seen: set[str] = set()
         for i, loc in enumerate(self.locations):
@@ -207,7 +207,7 @@ class StoreSnapshot(Strict):
     holdings: list[Holding] = Field(default_factory=list)
 
     @model_validator(mode="after")
-    def _unique(self) -> "StoreSnapshot":
+    def _unique(self) -> StoreSnapshot:
         errors: list[FieldError] = []
         seen: set[str] = set()
         for i, h in enumerate(self.holdings):
@@ -356,7 +356,7 @@ class InformationStore:
         return json.dumps(self.snapshot().model_dump(mode="json"), separators=(",", ":"), allow_nan=False)
 
     @classmethod
-    def from_json(cls, data: str | bytes | dict[str, Any], source: str = "information store") -> "InformationStore":
+    def from_json(cls, data: str | bytes | dict[str, Any], source: str = "information store") -> InformationStore:
         """A store from :meth:`to_json` output (text, bytes or the parsed object).
 
         Raises

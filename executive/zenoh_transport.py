@@ -279,7 +279,7 @@ class ZenohTransport(Transport):
         if thread is not None and thread is not threading.current_thread():
             thread.join(timeout=2.0)
 
-    def __enter__(self) -> "ZenohTransport":
+    def __enter__(self) -> ZenohTransport:
         return self
 
 

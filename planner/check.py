@@ -17,7 +17,6 @@ from __future__ import annotations
 from collections import defaultdict
 from dataclasses import dataclass
 
-
 from cavex.errors import InvalidPlan, Violation
 from planner.plan import Communication, Cost, Plan
 from planner.problem import MASTER, Problem, frontier_reward
@@ -151,7 +150,9 @@ class _Checker:
         self.traj: dict[str, list[str]] = {}
         self.held, self.delivered = _flow(problem, plan)
 
-    def add(self, rule: int, message: str, t: int | None = None, robots: tuple[str, ...] = (), locations: tuple[str, ...] = ()) -> None:
+    def add(
+        self, rule: int, message: str, t: int | None = None, robots: tuple[str, ...] = (), locations: tuple[str, ...] = ()
+    ) -> None:
         self.violations.append(Violation(rule, message, t, tuple(robots), tuple(locations)))
 
     def at(self, rid: str, t: int) -> str | None:
@@ -168,7 +169,9 @@ class _Checker:
             self.add(1, f"plan horizon {T} differs from the problem's horizon {p.horizon}")
         for rid in self.plan.trajectories:
             if rid not in p.by_id:
-                self.add(1, f"trajectory for unknown robot {rid!r}; the problem's robots are {', '.join(p.robot_ids)}", robots=(rid,))
+                self.add(
+                    1, f"trajectory for unknown robot {rid!r}; the problem's robots are {', '.join(p.robot_ids)}", robots=(rid,)
+                )
         for r in p.robots:
             traj = self.plan.trajectories.get(r.id)
             if traj is None:
@@ -192,7 +195,13 @@ class _Checker:
                     locations=tuple(names),
                 )
             if traj[0] != r.start:
-                self.add(1, f"{r.id!r} is at {traj[0]!r} at t=0 but starts at {r.start!r}", t=0, robots=(r.id,), locations=(traj[0], r.start))
+                self.add(
+                    1,
+                    f"{r.id!r} is at {traj[0]!r} at t=0 but starts at {r.start!r}",
+                    t=0,
+                    robots=(r.id,),
+                    locations=(traj[0], r.start),
+                )
             moved: list[int] = []
             for t in range(T):
                 a, b = traj[t], traj[t + 1]
@@ -215,10 +224,22 @@ class _Checker:
             if r.static and moved:
                 self.mobility_known = False  # the declared cost cannot be expected to price a forbidden move
                 steps = ", ".join(f"{traj[t]!r}->{traj[t + 1]!r} at t={t}" for t in moved)
-                self.add(1, f"static robot {r.id!r} moves ({steps})", t=moved[0], robots=(r.id,), locations=(traj[moved[0]], traj[moved[0] + 1]))
+                self.add(
+                    1,
+                    f"static robot {r.id!r} moves ({steps})",
+                    t=moved[0],
+                    robots=(r.id,),
+                    locations=(traj[moved[0]], traj[moved[0] + 1]),
+                )
             goal = p.final_positions.get(r.id)
             if goal is not None and traj[T] != goal:
-                self.add(1, f"{r.id!r} is at {traj[T]!r} at T={T} but final_positions requires {goal!r}", t=T, robots=(r.id,), locations=(traj[T], goal))
+                self.add(
+                    1,
+                    f"{r.id!r} is at {traj[T]!r} at T={T} but final_positions requires {goal!r}",
+                    t=T,
+                    robots=(r.id,),
+                    locations=(traj[T], goal),
+                )
 
     # rules 2 and 3 (message by message) ----------------------------------
     def messages(self) -> None:

@@ -13,6 +13,7 @@ communication arcs (ExtCom), leaders hand on to the robots that need it
 from __future__ import annotations
 
 from collections import defaultdict
+from itertools import pairwise
 from typing import TYPE_CHECKING
 
 from cavex.errors import SolverError
@@ -35,7 +36,7 @@ def plan_numbers(problem: Problem, trajectories: dict[str, list[str]], comms: li
     mob, comm = net.mobility, net.communication
     mobility = 0.0
     for path in trajectories.values():
-        for a, b in zip(path, path[1:]):
+        for a, b in pairwise(path):
             if a != b:
                 mobility += mob.get_edge_data(a, b, {}).get("cost", 0.0)
     communication = 0.0
@@ -83,7 +84,7 @@ def build_plan(
 class _Messenger:
     """Builds the messages of the plan, tracking what every robot holds."""
 
-    def __init__(self, problem: Problem, node: "NodeSolution") -> None:
+    def __init__(self, problem: Problem, node: NodeSolution) -> None:
         self.p = problem
         self.node = node
         self.traj = node.trajectories
@@ -123,7 +124,7 @@ class _Messenger:
             for b in labels:
                 if (k, b) not in direct_pairs:
                     need[T][k].add(b)
-        for (k, b, u, t) in self.node.direct:
+        for (_k, b, u, t) in self.node.direct:
             sender = self.leader(u, t)
             need[t][sender].add(b)
             if consistent:
@@ -266,7 +267,7 @@ class _Messenger:
         return out
 
 
-def to_plan(problem: Problem, node: "NodeSolution", info: SolverInfo) -> Plan:
+def to_plan(problem: Problem, node: NodeSolution, info: SolverInfo) -> Plan:
     """Turn the MILP's answer into a verified ``cavex-plan/1``."""
     m = _Messenger(problem, node)
     comms = m.messages()

@@ -16,7 +16,16 @@ from planner.validation import ID_PATTERN, Strict, raise_if
 if TYPE_CHECKING:  # networkx costs a process about 20 MiB: it loads where graphs are built
     import networkx as nx
 
-__all__ = ["Location", "MobilityEdge", "CommunicationEdge", "Network", "location_order", "distances_to", "shortest_way", "first_move"]
+__all__ = [
+    "Location",
+    "MobilityEdge",
+    "CommunicationEdge",
+    "Network",
+    "location_order",
+    "distances_to",
+    "shortest_way",
+    "first_move",
+]
 
 _NUMBER = re.compile(r"(\d+)")
 
@@ -136,7 +145,7 @@ class Network(Strict):
     communication_edges: list[CommunicationEdge] = Field(default_factory=list)
 
     @model_validator(mode="after")
-    def _check(self) -> "Network":
+    def _check(self) -> Network:
         errors: list[FieldError] = []
         known: set[str] = set()
         for i, loc in enumerate(self.locations):

@@ -55,12 +55,14 @@ class Plan(Strict):
     leaders: dict[str, dict[str, str]] | None = None
 
     @model_validator(mode="after")
-    def _check(self) -> "Plan":
+    def _check(self) -> Plan:
         errors: list[FieldError] = []
         for rid, traj in self.trajectories.items():
             if len(traj) != self.horizon + 1:
                 errors.append(
-                    FieldError(f"trajectories.{rid}", f"has {len(traj)} positions, horizon {self.horizon} needs {self.horizon + 1}")
+                    FieldError(
+                        f"trajectories.{rid}", f"has {len(traj)} positions, horizon {self.horizon} needs {self.horizon + 1}"
+                    )
                 )
         for i, c in enumerate(self.communications):
             if c.t > self.horizon:

@@ -106,7 +106,7 @@ class Problem(Strict):
         return v
 
     @model_validator(mode="after")
-    def _check(self) -> "Problem":
+    def _check(self) -> Problem:
         locs = set(self.network.ids)
         errors, ids = team_errors(self.robots, locs, "start")
 
@@ -183,6 +183,6 @@ class Problem(Strict):
         srcs = sorted({j for labels in self.required_labels.values() for j in labels})
         return out + srcs
 
-    def with_horizon(self, horizon: int) -> "Problem":
+    def with_horizon(self, horizon: int) -> Problem:
         """A copy of this problem with a fixed horizon."""
         return self.model_copy(update={"horizon": horizon})

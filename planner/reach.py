@@ -163,7 +163,7 @@ def _chain_closure(
     layer = [(s, bit[s[0]]) for s in sorted(seeds)]
     while layer:
         nxt: list[tuple[State, int]] = []
-        for (r, v), mask in layer:
+        for (_r, v), mask in layer:
             for w in (v, *next_locs(v)):
                 for r2 in at.get(w, ()):
                     b2 = bit[r2]

@@ -238,7 +238,7 @@ class _Search:
         for entries in groups.values():
             entries.sort(key=lambda e: (e[0], -bin(e[1]).count("1")))
             best: list[int] = []
-            for cost, mask, key in entries:
+            for _cost, mask, key in entries:
                 if any(mask & ~b == 0 for b in best):
                     continue
                 best.append(mask)

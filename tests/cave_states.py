@@ -7,7 +7,7 @@ from sim.cave import generate_cave, tunnel_frontiers
 
 
 def cave_state(locations: int, robots: int, *, seed: int, steps: int, max_horizon: int) -> MissionState:
-    """A ``locations``-location generated cave, the base station and ``robots`` robots at its base, every branch tip a frontier."""
+    """A generated cave of ``locations`` locations, the base station and ``robots`` robots at its base, every tip a frontier."""
     world = generate_cave(locations=locations, seed=seed)
     team = [StateRobot(id="base", at=world.base, static=True, explorer=False)]
     team += [StateRobot(id=f"r{i}", at=world.base) for i in range(1, robots + 1)]

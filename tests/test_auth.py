@@ -77,7 +77,13 @@ def test_key_text_in_hex_or_base64_with_or_without_prefix() -> None:
 
 @pytest.mark.parametrize(
     "text, reason",
-    [("", "empty"), ("   ", "empty"), ("00" * 15, "at least 16"), ("hex:zz" + "00" * 20, "not valid hex"), ("!!" * 20, "not valid base64")],
+    [
+        ("", "empty"),
+        ("   ", "empty"),
+        ("00" * 15, "at least 16"),
+        ("hex:zz" + "00" * 20, "not valid hex"),
+        ("!!" * 20, "not valid base64"),
+    ],
 )
 def test_bad_key_text_is_invalid_input_without_the_key(text: str, reason: str) -> None:
     with pytest.raises(InvalidInput) as info:
@@ -379,7 +385,7 @@ def test_protocol_completes_under_loss_and_duplication_while_a_rogue_injects(see
 
 
 # ------------------------------------------------------------------- over real Zenoh
-def test_over_zenoh_signed_messages_pass_and_a_rogue_publisher_is_dropped(hub: str) -> None:
+def test_over_zenoh_signed_messages_pass_and_a_rogue_publisher_is_dropped(hub: str) -> None:  # noqa: F811
     """Two wrapped ZenohTransports talk over a real router; a rogue session publishes straight to their rx keys."""
     from executive.zenoh_transport import MissionKeys, ZenohTransport
 

@@ -179,7 +179,9 @@ def run_attacked_mission(tmp: Path) -> None:
     assert totals["unsigned"] > 0 and totals["bad_signature"] > 0 and totals["replayed"] > 0, totals
     assert totals["unknown_sender"] == 0
     # what went straight to the robots is at least what they rejected for being forged
-    forged = sum(published.get(k, 0) for k in ("unsigned_direct", "unsigned_radio", "bad_signature_direct", "bad_signature_radio"))
+    forged = sum(
+        published.get(k, 0) for k in ("unsigned_direct", "unsigned_radio", "bad_signature_direct", "bad_signature_radio")
+    )
     assert totals["unsigned"] + totals["bad_signature"] <= forged
 
 

@@ -16,7 +16,6 @@ from pathlib import Path
 
 import pytest
 from lxml import etree
-from seed_documents import SCENARIO
 from typer.testing import CliRunner
 
 from cavex.cli import app
@@ -25,6 +24,7 @@ from executive.diagram import BPMN_NS, MISSION_OPERATIONS, SPIFF_NS, default_dia
 from executive.engine import RobotEngine
 from executive.operations import OPERATIONS
 from executive.registry import Registry
+from seed_documents import SCENARIO
 from tests.zenoh_helpers import hub, new_mission  # noqa: F401
 
 CAVEX = Path(sys.executable).with_name("cavex")
@@ -42,7 +42,11 @@ def without_service(*operations: str) -> bytes:
 
 
 def renamed_operation(old: str, new: str) -> bytes:
-    return default_diagram().read_bytes().replace(f'serviceTaskOperator id="{old}"'.encode(), f'serviceTaskOperator id="{new}"'.encode())
+    return (
+        default_diagram()
+        .read_bytes()
+        .replace(f'serviceTaskOperator id="{old}"'.encode(), f'serviceTaskOperator id="{new}"'.encode())
+    )
 
 
 # name -> (file content, the error class, what the message must say besides the file name)

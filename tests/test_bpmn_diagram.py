@@ -6,6 +6,7 @@ import itertools
 import json
 import shutil
 import subprocess
+from itertools import pairwise
 from pathlib import Path
 
 import pytest
@@ -172,7 +173,7 @@ def test_edges_start_and_end_on_their_shapes_and_the_flow_runs_left_to_right(doc
         assert len(points) >= 2
         assert on_border(points[0], boxes[flow.get("sourceRef")]), flow.get("id")
         assert on_border(points[-1], boxes[flow.get("targetRef")]), flow.get("id")
-        assert all(a[0] == b[0] or a[1] == b[1] for a, b in zip(points, points[1:])), "edges are orthogonal"
+        assert all(a[0] == b[0] or a[1] == b[1] for a, b in pairwise(points)), "edges are orthogonal"
     start = one(doc, "//bpmn:startEvent").get("id")
     end = one(doc, "//bpmn:endEvent[bpmn:terminateEventDefinition]").get("id")
     assert boxes[start][0] == min(b[0] for b in boxes.values())

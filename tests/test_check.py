@@ -329,7 +329,12 @@ def test_cli_check_accepts_a_valid_plan() -> None:
 
 def test_cli_check_prints_the_violation_and_exits_1() -> None:
     result = CliRunner().invoke(
-        app, ["check", str(SPEC_EXAMPLES / "fork-pre.problem.json"), str(SPEC_EXAMPLES / "invalid" / "rule8-declared-cost-wrong.plan.json")]
+        app,
+        [
+            "check",
+            str(SPEC_EXAMPLES / "fork-pre.problem.json"),
+            str(SPEC_EXAMPLES / "invalid" / "rule8-declared-cost-wrong.plan.json"),
+        ],
     )
     assert result.exit_code == 1
     assert result.stdout.strip().splitlines() == ["rule 8: declared cost.total 5 differs from the recomputed 6"]
@@ -363,7 +368,12 @@ def test_cavex_check_as_a_real_process() -> None:
     assert ok.returncode == 0, ok.stderr
     assert ok.stdout.strip() == "valid: cost 6 (mobility 6, communication 0), reward 200, objective 194"
     bad = subprocess.run(
-        [str(exe), "check", str(SPEC_EXAMPLES / "fork-pre.problem.json"), str(SPEC_EXAMPLES / "invalid" / "rule4-moves-before-holding-m.plan.json")],
+        [
+            str(exe),
+            "check",
+            str(SPEC_EXAMPLES / "fork-pre.problem.json"),
+            str(SPEC_EXAMPLES / "invalid" / "rule4-moves-before-holding-m.plan.json"),
+        ],
         capture_output=True,
         text=True,
         timeout=60,

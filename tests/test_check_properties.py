@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections import defaultdict
 from dataclasses import dataclass, field
+from itertools import pairwise
 from typing import Any
 
 import pytest
@@ -85,7 +86,7 @@ def plan_data(problem: Problem, traj: dict[str, list[str]], comms: list[dict[str
     """A plan file whose numbers are computed here, from the generator's own bookkeeping."""
     net = problem.network
     mobility = sum(
-        net.mobility[a][b]["cost"] for path in traj.values() for a, b in zip(path, path[1:]) if a != b
+        net.mobility[a][b]["cost"] for path in traj.values() for a, b in pairwise(path) if a != b
     )
     communication = 0.0
     for c in comms:
@@ -269,7 +270,9 @@ def test_teleport_is_rule_1(case: Case, data: st.DataObject) -> None:
     path = list(case.plan.trajectories[rid])
     path[t] = far
     report = check_plan(case.problem, moved(case, rid, path))
-    assert any(v.rule == 1 and v.robots == (rid,) and v.t == t - 1 and v.locations == (came_from, far) for v in report.violations), texts(report)
+    assert any(
+        v.rule == 1 and v.robots == (rid,) and v.t == t - 1 and v.locations == (came_from, far) for v in report.violations
+    ), texts(report)
 
 
 @FAST
@@ -282,7 +285,9 @@ def test_moving_a_static_robot_is_rule_1(case: Case, data: st.DataObject) -> Non
     path = list(case.plan.trajectories[rid])
     path[t + 1 :] = [there] * (case.T - t)
     report = check_plan(case.problem, renumbered(case.problem, moved(case, rid, path)))
-    assert any(v.rule == 1 and v.robots == (rid,) and "static" in v.message and v.t == t for v in report.violations), texts(report)
+    assert any(v.rule == 1 and v.robots == (rid,) and "static" in v.message and v.t == t for v in report.violations), texts(
+        report
+    )
 
 
 @FAST
@@ -372,7 +377,9 @@ def test_dropping_a_message_needed_for_connectivity_is_rule_5(case: Case, data: 
     options = [i for i, c in enumerate(msgs) if c.info not in (MASTER, c.receiver) and deliveries[(c.receiver, c.info)] == 1]
     i = pick(data, options)
     c = msgs[i]
-    problem = with_problem(case, connectivity=[*case.problem.model_dump()["connectivity"], {"src": [c.info], "snk": [c.receiver]}])
+    problem = with_problem(
+        case, connectivity=[*case.problem.model_dump()["connectivity"], {"src": [c.info], "snk": [c.receiver]}]
+    )
     assert check_plan(problem, case.plan).valid
     kept = [d.model_dump(by_alias=True) for j, d in enumerate(msgs) if j != i]
     report = check_plan(problem, with_plan(case, communications=kept))

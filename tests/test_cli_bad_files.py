@@ -50,7 +50,16 @@ COMMANDS: dict[str, Callable[[Path, Path], list[str]]] = {
     "plan-cycle": lambda bad, d: ["plan-cycle", str(bad), "-o", str(d / "out.json")],
     "run": lambda bad, d: ["run", str(bad), "--log-dir", str(d / "logs")],
     "world": lambda bad, d: ["world", str(bad), "--mission", "m", "--connect", ENDPOINT],
-    "world --faults": lambda bad, d: ["world", str(d / "world.json"), "--mission", "m", "--connect", ENDPOINT, "--faults", str(bad)],
+    "world --faults": lambda bad, d: [
+        "world",
+        str(d / "world.json"),
+        "--mission",
+        "m",
+        "--connect",
+        ENDPOINT,
+        "--faults",
+        str(bad),
+    ],
 }
 GOOD = {"check problem": PROBLEM, "check plan": PLAN, "plan": PROBLEM, "plan-cycle": STATE, "run": SCENARIO, "world": WORLD,
         "world --faults": FAULTS}

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from itertools import pairwise
 from pathlib import Path
 
 import networkx as nx
@@ -28,7 +29,7 @@ def _cave_state(locations: int, robots: int, seed: int = 0) -> MissionState:
 def _line(n: int) -> Network:
     """Locations 0..n-1 in a row, mobility and communication between neighbours."""
     ids = [str(i) for i in range(n)]
-    pairs = list(zip(ids, ids[1:]))
+    pairs = list(pairwise(ids))
     return Network(
         locations=[Location(id=v) for v in ids],
         mobility_edges=[MobilityEdge(u=a, v=b) for a, b in pairs],
@@ -147,7 +148,18 @@ def test_idle_locations_hand_worked_example() -> None:
     the base station.  x is unreachable, empty: idle.
     Without the robot at 8, 8 and then 5 become idle too.
     """
-    edges = [("0", "1"), ("1", "2"), ("2", "3"), ("3", "4"), ("1", "5"), ("5", "8"), ("8", "9"), ("2", "6"), ("6", "7"), ("3", "7")]
+    edges = [
+        ("0", "1"),
+        ("1", "2"),
+        ("2", "3"),
+        ("3", "4"),
+        ("1", "5"),
+        ("5", "8"),
+        ("8", "9"),
+        ("2", "6"),
+        ("6", "7"),
+        ("3", "7"),
+    ]
     net = Network(
         locations=[Location(id=v) for v in [*"0123456789", "x"]],
         mobility_edges=[MobilityEdge(u=a, v=b) for a, b in edges],
@@ -234,7 +246,9 @@ def test_a_robot_in_an_idle_cluster_is_evacuated() -> None:
 
 def test_an_invalid_patch_falls_back_to_the_whole_network() -> None:
     # with a collision set the transits of r1 and r2 would share location 1: the planner notices and re-plans
-    state = _line_state({"r1": "0", "r2": "0"}, _line(6), "5", collision=Collision(robots=["r1", "r2"], locations=["1", "2", "3", "4", "5"]))
+    state = _line_state(
+        {"r1": "0", "r2": "0"}, _line(6), "5", collision=Collision(robots=["r1", "r2"], locations=["1", "2", "3", "4", "5"])
+    )
     cyc = plan_cycle(state, time_limit=10, clusters=3)
     assert check_cycle(cyc) == []
     assert any("unclustered" in n for n in cyc.notes)

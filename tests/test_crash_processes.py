@@ -14,12 +14,11 @@ from pathlib import Path
 import pytest
 
 from executive.trace import executed_phases
+from mission_logs import comparable, events
 from planner.check import check_plan
 from planner.cycle import CyclePlan
 from sim.mission import Mission, MissionResult
 from sim.scenario import load_scenario, resolve_world
-
-from mission_logs import comparable, events
 
 pytestmark = pytest.mark.slow
 
@@ -34,7 +33,9 @@ def _kill_by_hand(log_dir: Path, robot: str, after: str, killed: list[int]) -> N
         if log.exists() and f'"kind": "{after}"' in log.read_text():
             break
         time.sleep(0.05)
-    pids = subprocess.run(["pgrep", "-f", "--", f"--id {robot} .*--log-dir {log_dir}"], capture_output=True, text=True).stdout.split()
+    pids = subprocess.run(
+        ["pgrep", "-f", "--", f"--id {robot} .*--log-dir {log_dir}"], capture_output=True, text=True
+    ).stdout.split()
     for pid in pids:
         os.kill(int(pid), signal.SIGKILL)
         killed.append(int(pid))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from itertools import pairwise
+
 import pytest
 
 from cavex.errors import ExecutiveError, InvalidInput
@@ -11,7 +13,9 @@ from sim.cave import generate_cave
 from sim.world import World
 
 
-def _world(edges: list[tuple[str, str]], comm: list[tuple[str, str]] | None = None, oneway: set[tuple[str, str]] = frozenset()) -> World:
+def _world(
+    edges: list[tuple[str, str]], comm: list[tuple[str, str]] | None = None, oneway: set[tuple[str, str]] = frozenset()
+) -> World:
     ids = sorted({v for e in edges for v in e}, key=location_order)
     locs = [Location(id=v, xy=(float(i), 0.0)) for i, v in enumerate(ids)]
     mob = [MobilityEdge(u=a, v=b, oneway=(a, b) in oneway) for a, b in edges]
@@ -63,7 +67,7 @@ def test_back_at_the_frontier_when_the_budget_ends(steps: int) -> None:
         walk = _run(world, index, steps)
         assert len(walk.path) == steps + 1
         assert walk.path[0] == walk.path[-1] == "1"
-        for a, b in zip(walk.path, walk.path[1:]):
+        for a, b in pairwise(walk.path):
             assert a == b or mob.has_edge(a, b), (a, b)
 
 
@@ -99,7 +103,7 @@ def test_loop_transit_gets_home_in_time() -> None:
         for index in range(3):
             walk = _run(world, index, steps)
             assert walk.path[-1] == "1" and len(walk.path) == steps + 1
-            assert all(a == b or mob.has_edge(a, b) for a, b in zip(walk.path, walk.path[1:]))
+            assert all(a == b or mob.has_edge(a, b) for a, b in pairwise(walk.path))
     # 6 steps: 5 - 6 is unknown until someone stands at 5 or 6, so 5 is out of reach from 4
     assert _run(world, 0, 6).path == ["1", "2", "3", "4", "3", "2", "1"]
     # 8 steps: at 5 the robot sees the ring close, goes on to 6, and takes the short way home
@@ -150,7 +154,7 @@ def test_generated_caves_every_index_and_budget_returns() -> None:
         for steps in (1, 4, 9, 16):
             walk = explore(sensing, "r1", world.base, index, steps)
             assert walk.path[-1] == world.base
-            assert all(a == b or mob.has_edge(a, b) for a, b in zip(walk.path, walk.path[1:]))
+            assert all(a == b or mob.has_edge(a, b) for a, b in pairwise(walk.path))
 
 
 def test_bad_arguments_name_the_field() -> None:

@@ -10,10 +10,9 @@ from pathlib import Path
 
 import pytest
 
+from mission_logs import events
 from planner.cycle import CyclePlan
 from sim.mission import MissionResult
-
-from mission_logs import events
 
 pytestmark = pytest.mark.slow
 

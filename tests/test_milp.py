@@ -270,7 +270,9 @@ def test_cli_plan_writes_checked_plan(tmp_path: Path, examples: Path) -> None:
     assert r.returncode == 0, r.stderr
     assert json.loads(out.read_text())["objective"] == pytest.approx(-2.03)
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    chk = subprocess.run([str(cavex), "check", str(examples / "fork-post.problem.json"), str(out)], capture_output=True, text=True)
+    chk = subprocess.run(
+        [str(cavex), "check", str(examples / "fork-post.problem.json"), str(out)], capture_output=True, text=True
+    )
     assert chk.returncode == 0, chk.stdout + chk.stderr
 
 

@@ -11,7 +11,7 @@ relative to the size of the objective) with both plans valid.
 from __future__ import annotations
 
 import json
-from functools import lru_cache
+from functools import cache
 from typing import Any
 
 import pytest
@@ -25,7 +25,6 @@ from planner.problem import Problem
 from planner.validation import parse_model
 from random_problems import random_problem
 from tests.datafiles import spec_example
-
 
 SEEDS = range(300)
 """Seeds of the HiGHS comparison."""
@@ -244,7 +243,7 @@ def test_reference_on_spec_examples(name: str, horizon: int, objective: float) -
 
 
 # ---------------------------------------------------------------- MILP against the reference
-@lru_cache(maxsize=None)
+@cache
 def _reference(seed: int) -> tuple[Problem, Plan | None, int]:
     """The problem of ``seed``, its reference optimum and how often it was redrawn as too large."""
     for k in range(10):

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import json
 import random
-from functools import lru_cache
+from functools import cache
 from typing import Any
 
 import pytest
@@ -71,7 +71,7 @@ def muling_problem_data(seed: int) -> dict[str, Any]:
     return data
 
 
-@lru_cache(maxsize=None)
+@cache
 def _reference(seed: int) -> tuple[Problem, Plan | None]:
     """The problem of ``seed`` (redrawn while too large for the reference) and its optimum."""
     for k in range(10):

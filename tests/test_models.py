@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import copy
 import json
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import pytest
+from pydantic import ValidationError
 from typer.testing import CliRunner
 
 from cavex.cli import app
@@ -21,7 +23,12 @@ PROBLEM: dict[str, Any] = {
     "name": "tunnel",
     "network": {
         "locations": [{"id": "0", "xy": [0.0, 0.0]}, {"id": "1"}, {"id": "2"}, {"id": "3"}],
-        "mobility_edges": [{"u": "0", "v": "1"}, {"u": "1", "v": "2"}, {"u": "2", "v": "3"}, {"u": "1", "v": "3", "oneway": True}],
+        "mobility_edges": [
+            {"u": "0", "v": "1"},
+            {"u": "1", "v": "2"},
+            {"u": "2", "v": "3"},
+            {"u": "1", "v": "3", "oneway": True},
+        ],
         "communication_edges": [{"u": "0", "v": "2", "cost": 0.5}],
     },
     "robots": [{"id": "base", "start": "0", "static": True, "explorer": False}, {"id": "r1", "start": "0"}],
@@ -86,9 +93,21 @@ def test_good_files_load_and_round_trip(tmp_path: Path) -> None:
         (lambda d: d["network"]["mobility_edges"][3].update(v="9"), "network.mobility_edges[3].v", "unknown location '9'"),
         (lambda d: d["robots"].append({"id": "r1", "start": "1"}), "robots[2].id", "duplicate robot id 'r1'"),
         (lambda d: d["robots"].append({"id": "m", "start": "1"}), "robots[2].id", "'m' is reserved"),
-        (lambda d: d["network"]["mobility_edges"].append({"u": "2", "v": "2"}), "network.mobility_edges[4]", "self-loop at location '2'"),
-        (lambda d: d["network"]["communication_edges"][0].update(cost=-0.5), "network.communication_edges[0].cost", "greater than or equal to 0"),
-        (lambda d: d["network"]["mobility_edges"].append({"u": "1", "v": "0"}), "network.mobility_edges[4]", "duplicate edge '1'->'0'"),
+        (
+            lambda d: d["network"]["mobility_edges"].append({"u": "2", "v": "2"}),
+            "network.mobility_edges[4]",
+            "self-loop at location '2'",
+        ),
+        (
+            lambda d: d["network"]["communication_edges"][0].update(cost=-0.5),
+            "network.communication_edges[0].cost",
+            "greater than or equal to 0",
+        ),
+        (
+            lambda d: d["network"]["mobility_edges"].append({"u": "1", "v": "0"}),
+            "network.mobility_edges[4]",
+            "duplicate edge '1'->'0'",
+        ),
         (lambda d: d.update(colour="red"), "colour", "unknown key"),
         (lambda d: d["robots"][1].update(id="r 1"), "robots[1].id", "should match pattern"),
         (lambda d: d["network"]["locations"][1].update(id="x" * 65), "network.locations[1].id", "should match pattern"),
@@ -153,7 +172,7 @@ def test_plan_errors_name_the_field(tmp_path: Path, change: Callable[[dict], Any
 
 def test_models_are_immutable() -> None:
     problem = Problem.model_validate(PROBLEM)
-    with pytest.raises(Exception):
+    with pytest.raises(ValidationError, match="frozen_instance"):
         problem.horizon = 3  # type: ignore[misc]
     assert problem.with_horizon(5).horizon == 5 and problem.horizon == 2
     assert Plan.model_validate(PLAN).at("r1", 2) == "2"

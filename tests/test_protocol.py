@@ -86,7 +86,7 @@ class Team:
         that moment every message it sent in the step must be held by its receiver.
         """
         at = {r: 0 for r in self.robots}
-        for r, c in self.couriers.items():
+        for c in self.couriers.values():
             c.begin(0, **steps[0])
         finished: set[str] = set()
         while len(finished) < len(self.robots):
@@ -102,7 +102,7 @@ class Team:
                 for receiver, label, _ in ex.outgoing:  # acked, hence held by the receiver
                     assert self.couriers[receiver].ledger.arrived(ex.step, r, label), (r, receiver, label)
                     assert self.stores[receiver].holds(label)
-                for sender, label, _ in ex.incoming:
+                for _sender, label, _ in ex.incoming:
                     assert self.stores[r].holds(label)
                 if at[r] + 1 < len(steps):
                     at[r] += 1

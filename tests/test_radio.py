@@ -292,7 +292,9 @@ def test_fault_rules_apply_in_order_and_files_are_checked(tmp_path: Path) -> Non
     assert faults.for_link("b", "a") == LinkFaults(delay=0.1, loss=0.9)  # rule 1 matches both ways
     assert faults.for_link("c", "d") == LinkFaults(delay=0.1, loss=0.2)
     good = tmp_path / "faults.json"
-    good.write_text(json.dumps({"seed": 7, "default": {"loss": 0.1}, "outages": [{"robot": "r1", "start": 2, "end": 5, "unit": "steps"}]}))
+    good.write_text(
+        json.dumps({"seed": 7, "default": {"loss": 0.1}, "outages": [{"robot": "r1", "start": 2, "end": 5, "unit": "steps"}]})
+    )
     assert load_faults(good).outages[0].robot == "r1"
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"default": {"loss": 1.5}, "outages": [{"robot": "r1", "link": ["a", "b"], "start": 3, "end": 1}]}))

@@ -9,11 +9,10 @@ from pathlib import Path
 
 import pytest
 
+from mission_logs import comparable
 from planner.cycle import CyclePlan
 from sim.mission import Mission, MissionResult
 from sim.scenario import load_scenario, resolve_world
-
-from mission_logs import comparable
 
 pytestmark = pytest.mark.slow
 
@@ -77,7 +76,9 @@ def test_sigterm_to_the_launcher_leaves_no_process(tmp_path: Path) -> None:
     f = tmp_path / "stopped.json"
     f.write_text(json.dumps(scenario))
     logs = tmp_path / "stopped"
-    p = subprocess.Popen([str(CAVEX), "run", str(f), "--log-dir", str(logs)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    p = subprocess.Popen(
+        [str(CAVEX), "run", str(f), "--log-dir", str(logs)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     deadline = time.monotonic() + 60
     while not (logs / "base.jsonl").exists() and time.monotonic() < deadline:
         time.sleep(0.2)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+from itertools import pairwise
 from pathlib import Path
 
 import pytest
@@ -14,13 +15,13 @@ from typer.testing import CliRunner
 from cavex.cli import app
 from cavex.errors import InvalidInput
 from cavex.schemas import schema_for
+from executive.base_station import planning_map
 from planner.check import check_plan, holdings
 from planner.cycle import plan_cycle
+from planner.homing import homecoming
 from planner.network import Location, MobilityEdge, Network
 from planner.problem import MASTER
 from sim.cave import generate_cave
-from planner.homing import homecoming
-from executive.base_station import planning_map
 from sim.mission import BASE_ROBOT, Mission, MissionResult
 from sim.sweep import parse_counts, world_for
 
@@ -53,7 +54,7 @@ def test_transitions_are_the_moves_of_the_executed_trace(mission: Mission) -> No
     r: MissionResult = mission.result  # type: ignore[attr-defined]
     mob = mission.world.network.mobility
     for rid, path in mission.trace.positions.items():
-        moves = [(a, b) for a, b in zip(path, path[1:]) if a != b]
+        moves = [(a, b) for a, b in pairwise(path) if a != b]
         assert all(mob.has_edge(a, b) for a, b in moves), rid  # only along tunnels
         if rid != BASE_ROBOT:
             assert r.transitions[rid] == len(moves)

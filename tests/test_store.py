@@ -13,7 +13,6 @@ from planner.network import Network
 from tests.datafiles import spec_example
 
 
-
 def test_a_label_is_applied_once() -> None:
     s = InformationStore("base")
     assert s.add("r1", {"v": 1}, source="r1", step=2) is True

@@ -73,7 +73,7 @@ def test_faults_are_reproducible_from_the_seed() -> None:
 
 def test_loss_rate_follows_the_probability() -> None:
     clock, net, tr, fac = make(Faults(loss=0.3), seed=1)
-    for i in range(2000):
+    for _ in range(2000):
         tr["a"].send(fac["a"].heartbeat("b"))
     net.flush()
     got = len(tr["b"].drain())
