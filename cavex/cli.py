@@ -16,9 +16,10 @@ if __name__ == "cavex.cli" and (_status := run_fast()) is not None:
 
 import functools  # noqa: E402
 import json  # noqa: E402
+from collections.abc import Callable  # noqa: E402
 from enum import Enum  # noqa: E402
 from pathlib import Path  # noqa: E402
-from typing import Any, Callable, Optional  # noqa: E402
+from typing import Any, Optional  # noqa: E402
 
 import typer  # noqa: E402
 from rich.console import Console  # noqa: E402
@@ -403,8 +404,8 @@ def diagram(
 ) -> None:
     """Check a robot diagram against the mission's operations and list its service tasks."""
     from executive.engine import MISSION_OPERATIONS, RobotEngine
-    from executive.registry import Registry
     from executive.operations import OPERATIONS
+    from executive.registry import Registry
 
     registry = Registry()
     registry.update(OPERATIONS)
@@ -475,17 +476,25 @@ def demo(
 @app.command("sim")
 @user_errors
 def sim_cmd(
-    world: Optional[str] = typer.Option(None, "--world", help="A cavex-world/1 file, or a built-in cave name like cave100 (N locations)."),
-    robots: Optional[int] = typer.Option(None, "--robots", min=1, help="Number of mobile robots (the base station comes on top)."),
+    world: Optional[str] = typer.Option(
+        None, "--world", help="A cavex-world/1 file, or a built-in cave name like cave100 (N locations)."
+    ),
+    robots: Optional[int] = typer.Option(
+        None, "--robots", min=1, help="Number of mobile robots (the base station comes on top)."
+    ),
     scenario: Optional[Path] = typer.Option(
-        None, "--scenario", help="Simulate this cavex-scenario/1 as `cavex run` would run it (instead of --world/--robots and the options below)."
+        None,
+        "--scenario",
+        help="Simulate this cavex-scenario/1 as `cavex run` would run it (instead of --world/--robots and the options below).",
     ),
     seed: int = typer.Option(1, "--seed", help="Seed of a built-in cave (reported in the result)."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Write the cavex-mission/1 result here."),
     gif: Optional[Path] = typer.Option(None, "--gif", help="Animate the mission into this GIF."),
     time_limit: float = typer.Option(10.0, "--time-limit", help="Seconds per solver call (the best plan found is kept)."),
     solver: SolverName = typer.Option(SolverName.highs, help="MILP solver."),
-    exploration_steps: int = typer.Option(10, "--exploration-steps", min=0, help="Each explorer's budget per cycle, out and back."),
+    exploration_steps: int = typer.Option(
+        10, "--exploration-steps", min=0, help="Each explorer's budget per cycle, out and back."
+    ),
     max_cycles: int = typer.Option(200, "--max-cycles", min=1, help="Give up after this many cycles."),
     events: Optional[Path] = typer.Option(None, "--events", help="Write the JSON-lines event log here."),
 ) -> None:

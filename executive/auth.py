@@ -177,7 +177,7 @@ class MissionKey:
         self._secret = bytes(secret)
 
     @classmethod
-    def parse(cls, text: str, source: str = "mission key") -> "MissionKey":
+    def parse(cls, text: str, source: str = "mission key") -> MissionKey:
         """A key from its text: hex or base64, optionally prefixed ``hex:`` or ``base64:``.
 
         Text of hex digits only (even length) is read as hex, anything else as
@@ -210,7 +210,7 @@ class MissionKey:
         return cls(secret, source)
 
     @classmethod
-    def from_file(cls, path: str | Path) -> "MissionKey":
+    def from_file(cls, path: str | Path) -> MissionKey:
         """Read a key file (its text is the key in hex or base64).
 
         A file that other users may read is used, with a warning.
@@ -238,7 +238,7 @@ class MissionKey:
         return cls.parse(text, source)
 
     @classmethod
-    def from_env(cls, environ: Mapping[str, str] | None = None, name: str = KEY_ENV) -> "MissionKey | None":
+    def from_env(cls, environ: Mapping[str, str] | None = None, name: str = KEY_ENV) -> MissionKey | None:
         """The key in environment variable ``name`` (default ``CAVEX_MISSION_KEY``); ``None`` if unset or empty."""
         env = os.environ if environ is None else environ
         text = env.get(name, "")
@@ -247,14 +247,14 @@ class MissionKey:
         return cls.parse(text, f"environment variable {name}")
 
     @classmethod
-    def load(cls, key_file: str | Path | None = None, environ: Mapping[str, str] | None = None) -> "MissionKey | None":
+    def load(cls, key_file: str | Path | None = None, environ: Mapping[str, str] | None = None) -> MissionKey | None:
         """The mission key from ``key_file`` if given, else from ``CAVEX_MISSION_KEY``; ``None`` if neither."""
         if key_file is not None:
             return cls.from_file(key_file)
         return cls.from_env(environ)
 
     @classmethod
-    def generate(cls, size: int = 32) -> "MissionKey":
+    def generate(cls, size: int = 32) -> MissionKey:
         """A fresh random key of ``size`` bytes."""
         return cls(secrets.token_bytes(size))
 
@@ -314,7 +314,7 @@ def sign(msg: Message, key: MissionKey) -> Message:
     return msg.model_copy(update={"sig": key.mac(signing_bytes(msg))})
 
 
-def verify(msg: Message, key: MissionKey, team: Iterable[str], guard: "ReplayGuard | None" = None) -> None:
+def verify(msg: Message, key: MissionKey, team: Iterable[str], guard: ReplayGuard | None = None) -> None:
     """Check that ``msg`` was signed with ``key`` by a member of ``team``; raise :class:`Rejected` if not.
 
     Checks, in order: ``unsigned``, ``bad_signature``, ``unknown_sender``, and,
@@ -571,7 +571,7 @@ class AuthenticatedTransport(Transport):
             shown = ", ".join(f"{r} {n}" for r, n in self.stats.rejections().items() if n)
             log.warning("auth: %s rejected %d message(s) in all: %s", self.robot, self.stats.rejected, shown)
 
-    def __enter__(self) -> "AuthenticatedTransport":
+    def __enter__(self) -> AuthenticatedTransport:
         return self
 
     def __exit__(

@@ -320,7 +320,8 @@ class RobotEngine:
                 if b.task_spec.cancel_activity and b.state in (TaskState.READY, TaskState.COMPLETED):
                     return True
             w = holder.workflow
-            holder = task_or_none(self._workflow(), w.parent_task_id) if w is not self._wf and w.parent_task_id is not None else None
+            nested = w is not self._wf and w.parent_task_id is not None
+            holder = task_or_none(self._workflow(), w.parent_task_id) if nested else None
         return False
 
     def _update_parents(self, task: Any) -> None:
@@ -652,7 +653,7 @@ class RobotEngine:
         *,
         required: Iterable[str] | None = None,
         on_event: Callable[[dict[str, Any]], None] | None = None,
-    ) -> "RobotEngine":
+    ) -> RobotEngine:
         """Rebuild an engine saved by :meth:`serialize`; timers keep their due times.
 
         The diagram is embedded in the saved text; the registry and ``ctx`` are

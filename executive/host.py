@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import threading
 import time
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -123,7 +123,7 @@ class RobotHost:
         due = self.engine.next_due()
         if due is None:
             return cap
-        left = (due - datetime.now(timezone.utc)).total_seconds()
+        left = (due - datetime.now(UTC)).total_seconds()
         return min(cap, max(rt.config.poll_seconds, left))
 
     def linger(self, deadline: float | None = None) -> None:
@@ -168,7 +168,8 @@ class RobotHost:
                     if rt.schedule is not None:
                         rt.k = rt.received_plan_at or 0
                         rt.event("plan_received", cycle=rt.cycle, k=rt.k)
-                        changed |= self.engine.complete(task.task_id, {"cycle": rt.cycle, "step": rt.k, "mission_over": rt.mission_over})
+                        progress = {"cycle": rt.cycle, "step": rt.k, "mission_over": rt.mission_over}
+                        changed |= self.engine.complete(task.task_id, progress)
                 elif kind == "comm":
                     if rt.regroup:
                         changed |= self.engine.complete(task.task_id, {"step": rt.k})

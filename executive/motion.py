@@ -108,7 +108,7 @@ class WorldMotion:
     twice. A refusal (no such edge, a stale step) is not retried.
     """
 
-    def __init__(self, client: "object", patience: float = 60.0) -> None:
+    def __init__(self, client: object, patience: float = 60.0) -> None:
         self.client = client  # sim.world_client.WorldClient
         self.moves = 0
         self.patience = patience

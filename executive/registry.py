@@ -173,7 +173,7 @@ class Operation:
     types: Mapping[str, type] = field(default_factory=dict)
 
     @classmethod
-    def of(cls, name: str, fn: Handler) -> "Operation":
+    def of(cls, name: str, fn: Handler) -> Operation:
         """Inspect ``fn`` and build its operation; reject signatures the engine cannot call."""
         if not callable(fn):
             raise ExecutiveError(f"operation {name!r}: handler {fn!r} is not callable")
@@ -308,7 +308,7 @@ class Registry:
 
         return decorate
 
-    def update(self, other: "Registry", *, replace: bool = False) -> None:
+    def update(self, other: Registry, *, replace: bool = False) -> None:
         """Add every operation of ``other``; clashes are errors unless ``replace``."""
         if not replace:
             clash = sorted(set(self._ops) & set(other._ops))

@@ -22,7 +22,7 @@ ISO 8601); task events add ``task`` (task id), ``element`` (BPMN id), ``name``
 from __future__ import annotations
 
 from collections.abc import Callable
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from typing import Any
 from uuid import UUID
 
@@ -30,7 +30,17 @@ from SpiffWorkflow.bpmn.specs.mixins.events.intermediate_event import BoundaryEv
 from SpiffWorkflow.bpmn.specs.mixins.unstructured_join import UnstructuredJoin
 from SpiffWorkflow.util.task import TaskState
 
-__all__ = ["TaskObserver", "task_event", "final_event", "element_name", "type_name", "ERROR_MARK", "STARTED_STATES", "utc_now", "iso"]
+__all__ = [
+    "TaskObserver",
+    "task_event",
+    "final_event",
+    "element_name",
+    "type_name",
+    "ERROR_MARK",
+    "STARTED_STATES",
+    "utc_now",
+    "iso",
+]
 
 ERROR_MARK = "cavex_error"
 """Internal-data mark of a task that ended through a BPMN error (its code and message)."""
@@ -40,7 +50,7 @@ STARTED_STATES = TaskState.WAITING | TaskState.STARTED
 
 def utc_now() -> datetime:
     """Now, in UTC (timers and signal expiry are compared in it)."""
-    return datetime.now(timezone.utc)
+    return datetime.now(UTC)
 
 
 def iso(t: datetime) -> str:

@@ -12,8 +12,8 @@ import threading
 from dataclasses import dataclass, field
 
 from cavex.errors import ExecutiveError
-from executive.motion import SimulatedMotion
 from executive.host import RobotHost
+from executive.motion import SimulatedMotion
 from executive.runtime import RobotConfig, RobotRuntime
 from executive.transport import Faults, InMemoryNetwork
 from planner.network import Network

@@ -220,7 +220,7 @@ class Transport(ABC):
         """Stop sending and receiving; idempotent."""
         self._closed = True
 
-    def __enter__(self) -> "Transport":
+    def __enter__(self) -> Transport:
         return self
 
     def __exit__(
@@ -320,7 +320,7 @@ class InMemoryNetwork:
         self._stopping = False
 
     # ------------------------------------------------------------ members
-    def attach(self, robot: str, mission: str | None = None) -> "InMemoryTransport":
+    def attach(self, robot: str, mission: str | None = None) -> InMemoryTransport:
         """A new transport for ``robot`` on this network.
 
         Raises
@@ -420,7 +420,7 @@ class InMemoryNetwork:
             total += self.deliver_due(due)
 
     # ----------------------------------------------------------- threading
-    def start(self) -> "InMemoryNetwork":
+    def start(self) -> InMemoryNetwork:
         """Deliver on a background thread from now on, each copy at its due time on the clock."""
         with self._cond:
             if self._thread is not None:
@@ -455,7 +455,7 @@ class InMemoryNetwork:
         for t in transports:
             t.close()
 
-    def __enter__(self) -> "InMemoryNetwork":
+    def __enter__(self) -> InMemoryNetwork:
         return self
 
     def __exit__(

@@ -193,7 +193,7 @@ def _whole_pre(state: MissionState, solver: str, time_limit: float | None, tally
 
 def _timings(
     state: MissionState,
-    layout: "Clustering | None",
+    layout: Clustering | None,
     pre_plan: Plan,
     pre_marks: dict[int, int] | None,
     post_plan: Plan | None,

@@ -64,7 +64,7 @@ class MissionState(Strict):
     """Longest pre- or post-exploration horizon the planner will pose."""
 
     @model_validator(mode="after")
-    def _check(self) -> "MissionState":
+    def _check(self) -> MissionState:
         locs = set(self.network.ids)
         errors, ids = team_errors(self.robots, locs, "at")
         if self.base_robot not in ids:

@@ -11,11 +11,10 @@ import math
 from collections import defaultdict
 from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING
 from statistics import median
+from typing import TYPE_CHECKING
 
 import numpy as np
-from PIL import Image
 from matplotlib import colormaps
 from matplotlib.animation import PillowWriter
 from matplotlib.axes import Axes
@@ -23,6 +22,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from PIL import Image
 
 from cavex.errors import FieldError, InvalidInput
 from planner.check import holdings
@@ -509,7 +509,7 @@ def _save(fig: Figure, path: str | Path) -> Path:
     return path
 
 
-def cycle_png(cycle: "CyclePlan", path: str | Path) -> Path:
+def cycle_png(cycle: CyclePlan, path: str | Path) -> Path:
     """Both phases of a cycle plan, pre-exploration above post-exploration, in one PNG."""
     import tempfile
 

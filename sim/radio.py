@@ -50,8 +50,8 @@ import zenoh
 from pydantic import Field, model_validator
 
 from cavex.errors import DecodeError, FieldError
-from executive.messages import BROADCAST, decode
 from executive.keys import MissionKeys
+from executive.messages import BROADCAST, decode
 from executive.zenoh_config import zenoh_message
 from planner.network import Network
 from planner.validation import Strict, load_model, raise_if
@@ -140,7 +140,7 @@ class Outage(Strict):
     unit: Literal["seconds", "steps"] = "seconds"
 
     @model_validator(mode="after")
-    def _check(self) -> "Outage":
+    def _check(self) -> Outage:
         errors = []
         if (self.robot is None) == (self.link is None):
             errors.append(FieldError("", "give exactly one of 'robot' and 'link'"))
@@ -557,7 +557,7 @@ class Radio:
                 self._log.close()
                 self._log = None
 
-    def __enter__(self) -> "Radio":
+    def __enter__(self) -> Radio:
         return self
 
     def __exit__(self, *exc: object) -> None:

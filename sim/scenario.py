@@ -90,7 +90,7 @@ class Scenario(Strict):
     crashes: list[Crash] = Field(default_factory=list)
 
     @model_validator(mode="after")
-    def _known_robots(self) -> "Scenario":
+    def _known_robots(self) -> Scenario:
         team = self.team()
         errors = [
             FieldError(f"crashes[{i}].robot", f"unknown robot {c.robot!r}; the robots are {', '.join(team)} (and 'world')")

@@ -32,7 +32,7 @@ class World(Strict):
     step_seconds: float = Field(default=1.0, gt=0)
 
     @model_validator(mode="after")
-    def _check(self) -> "World":
+    def _check(self) -> World:
         errors: list[FieldError] = []
         known = set(self.network.ids)
         if self.base not in known:

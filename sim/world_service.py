@@ -435,7 +435,7 @@ class WorldService:
         if radio is not None:
             radio.close()
 
-    def __enter__(self) -> "WorldService":
+    def __enter__(self) -> WorldService:
         return self
 
     def __exit__(self, *exc: object) -> None:

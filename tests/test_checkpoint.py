@@ -113,8 +113,8 @@ def test_a_mutated_checkpoint_is_caught_by_its_checksum(tmp_path: Path, data: st
 
 
 def test_a_checkpoint_with_a_good_checksum_but_foreign_content_is_refused_by_name(tmp_path: Path) -> None:
-    from executive.motion import SimulatedMotion
     from executive.host import RobotHost
+    from executive.motion import SimulatedMotion
     from executive.runtime import RobotConfig, RobotRuntime
     from executive.transport import InMemoryNetwork
     from sim.cave import generate_cave

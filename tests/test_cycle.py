@@ -12,8 +12,7 @@ import pytest
 from cavex.errors import InvalidInput
 from planner.check import check_plan, holdings
 from planner.cycle import CyclePlan, MissionState, check_cycle, plan_cycle
-from planner.files import load_cycle
-from planner.files import dump_model
+from planner.files import dump_model, load_cycle
 from planner.problem import MASTER
 from tests.cave_states import cave_state
 

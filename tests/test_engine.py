@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import pytest
 from lxml import etree
@@ -155,7 +156,7 @@ def drive(
             break
         assert time.monotonic() < deadline, f"mission did not finish in {timeout}s: {events[-5:]}"
         due = engine.next_due()
-        wait = 0.002 if due is None else (due - datetime.now(timezone.utc)).total_seconds()
+        wait = 0.002 if due is None else (due - datetime.now(UTC)).total_seconds()
         time.sleep(min(max(wait, 0.0), 0.05))
     return events
 
@@ -337,7 +338,7 @@ def test_timers_make_each_step_last_at_least_the_action_time() -> None:
     t0 = time.monotonic()
     engine.pump()
     due = engine.next_due()
-    assert due is not None and 0 < (due - datetime.now(timezone.utc)).total_seconds() <= 0.06
+    assert due is not None and 0 < (due - datetime.now(UTC)).total_seconds() <= 0.06
     drive(engine)
     moves = robot.stamps["transition"]
     assert len(moves) == 3
@@ -383,7 +384,7 @@ def test_restore_keeps_a_waiting_timer_and_its_due_time() -> None:
     assert restored.next_due() == due
     drive(restored)
     assert restored.is_completed()
-    assert datetime.now(timezone.utc) >= due
+    assert datetime.now(UTC) >= due
 
 
 def test_restore_after_many_compactions_continues_the_loop() -> None:

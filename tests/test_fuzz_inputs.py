@@ -30,12 +30,11 @@ from executive.engine import MISSION_OPERATIONS, RobotEngine, default_diagram, l
 from executive.messages import MessageFactory, decode, encode
 from executive.registry import Registry
 from planner.check import check_plan
-from planner.files import load_cycle, load_state
-from planner.files import load_plan, load_problem
+from planner.files import load_cycle, load_plan, load_problem, load_state
+from seed_documents import CYCLE, FAULTS, PLAN, PROBLEM, SCENARIO, STATE, WORLD
 from sim.radio import load_faults
 from sim.scenario import load_scenario
 from sim.world import load_world
-from seed_documents import CYCLE, FAULTS, PLAN, PROBLEM, SCENARIO, STATE, WORLD
 
 FUZZ = settings(
     max_examples=120,
@@ -132,9 +131,12 @@ JSON = st.recursive(
     SCALARS, lambda kids: st.lists(kids, max_size=4) | st.dictionaries(st.text(max_size=8), kids, max_size=4), max_leaves=16
 )
 ODD_NUMBERS = st.sampled_from(
-    [-1, -1.5, 0, 0.5, 1, 2**31, 2**63, 2**64, 10**30, -(10**30), 1e308, -1e308, 1e-320, float("nan"), float("inf"), -float("inf")]
+    [-1, -1.5, 0, 0.5, 1, 2**31, 2**63, 2**64, 10**30, -(10**30), 1e308, -1e308, 1e-320]
+    + [float("nan"), float("inf"), -float("inf")]
 )
-ODD_STRINGS = st.sampled_from(["", "m", "*", "a" * 65, "bad id", "ü", "\x00", "../x", "1e309", "NaN", "0", "r1", "base", "auto", "cave0", "cave99999"])
+ODD_STRINGS = st.sampled_from(
+    ["", "m", "*", "a" * 65, "bad id", "ü", "\x00", "../x", "1e309", "NaN", "0", "r1", "base", "auto", "cave0", "cave99999"]
+)
 BIG = "__big_number__"
 DEEP = "__deep_nesting__"
 
@@ -160,7 +162,9 @@ def get(doc: Any, path: tuple[Any, ...]) -> Any:
 def mutate(data: st.DataObject, doc: Any) -> Any:
     """Damage ``doc`` in one place: delete, retype, push out of range, add an unknown key, and so on."""
     path = data.draw(st.sampled_from(paths_of(doc)))
-    op = data.draw(st.sampled_from(["delete", "replace", "number", "string", "unknown", "empty", "wrap", "duplicate", "big", "deep"]))
+    op = data.draw(
+        st.sampled_from(["delete", "replace", "number", "string", "unknown", "empty", "wrap", "duplicate", "big", "deep"])
+    )
     if op == "delete" and path:
         del get(doc, path[:-1])[path[-1]]
         return doc
@@ -212,7 +216,9 @@ def damaged_text(data: st.DataObject, content: bytes) -> bytes:
         elif op == "flip" and out:
             out[at] = data.draw(st.integers(0, 255))
         else:
-            junk = data.draw(st.sampled_from([b"NaN", b"-Infinity", b"1e999", b"\xff\xfe", b"\x00", b'"', b",", b"}", b"[" * 5000]))
+            junk = data.draw(
+                st.sampled_from([b"NaN", b"-Infinity", b"1e999", b"\xff\xfe", b"\x00", b'"', b",", b"}", b"[" * 5000])
+            )
             out[at:at] = junk
     return bytes(out)
 
@@ -292,7 +298,9 @@ def test_checking_a_plan_that_loads_but_does_not_fit_its_problem(workdir: Path, 
                 "to": data.draw(st.sampled_from(names)), "info": data.draw(st.sampled_from(names)),
             })
         elif where == "leader":
-            plan_doc["leaders"] = {str(data.draw(st.integers(0, 3))): {data.draw(st.sampled_from(["0", "1", "9"])): data.draw(st.sampled_from(["base", "r1", "ghost"]))}}
+            step = str(data.draw(st.integers(0, 3)))
+            location = data.draw(st.sampled_from(["0", "1", "9"]))
+            plan_doc["leaders"] = {step: {location: data.draw(st.sampled_from(["base", "r1", "ghost"]))}}
         else:
             h = data.draw(st.integers(0, 4))
             plan_doc["horizon"] = h
@@ -387,13 +395,16 @@ def mutated_diagram(data: st.DataObject) -> bytes:
         elif op == "drop_attr" and el.attrib:
             del el.attrib[data.draw(st.sampled_from(sorted(el.attrib)))]
         elif op == "set_attr" and el.attrib:
-            el.set(data.draw(st.sampled_from(sorted(el.attrib))), data.draw(ODD_STRINGS.filter(lambda s: "\x00" not in s) | st.sampled_from(["Task_cops", "Flow_1", "PT-1S", "${x}", "1 +"])))
+            name = data.draw(st.sampled_from(sorted(el.attrib)))
+            odd = ODD_STRINGS.filter(lambda s: "\x00" not in s) | st.sampled_from(["Task_cops", "Flow_1", "PT-1S", "${x}", "1 +"])
+            el.set(name, data.draw(odd))
         elif op == "duplicate" and parent is not None:
             parent.append(copy.deepcopy(el))
             elements = list(root.iter())
         elif op == "rename" and isinstance(el.tag, str) and "}" in el.tag:
             ns = el.tag.split("}")[0] + "}"
-            el.tag = ns + data.draw(st.sampled_from(["task", "serviceTask", "startEvent", "endEvent", "sequenceFlow", "bogus", "process"]))
+            tags = ["task", "serviceTask", "startEvent", "endEvent", "sequenceFlow", "bogus", "process"]
+            el.tag = ns + data.draw(st.sampled_from(tags))
         elif op == "text":
             el.text = data.draw(st.sampled_from(["", "x", "PT1S", "not a condition (", "step + 1"]))
     return etree.tostring(root)

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
+from executive.host import RobotHost
 from executive.messages import MessageFactory
 from executive.motion import SimulatedMotion
-from executive.host import RobotHost
 from executive.runtime import RobotConfig, RobotRuntime
 from executive.transport import InMemoryNetwork
 from sim.cave import generate_cave

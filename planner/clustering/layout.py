@@ -16,7 +16,18 @@ import networkx as nx
 from cavex.errors import FieldError, InvalidInput
 from planner.network import Network, location_order
 
-__all__ = ["idle_locations", "problem_size", "Cluster", "Clustering", "allot_slots", "build_clustering", "choose_clustering", "SIZE_LIMIT", "LOCAL_LIMIT", "MIN_CLUSTER_SIZE"]
+__all__ = [
+    "idle_locations",
+    "problem_size",
+    "Cluster",
+    "Clustering",
+    "allot_slots",
+    "build_clustering",
+    "choose_clustering",
+    "SIZE_LIMIT",
+    "LOCAL_LIMIT",
+    "MIN_CLUSTER_SIZE",
+]
 
 
 SIZE_LIMIT = 2500
@@ -370,7 +381,8 @@ def choose_clustering(state: Any, clusters: Literal["auto", "off"] | int) -> Clu
         For a ``clusters`` value other than ``"auto"``, ``"off"`` or a whole number >= 1.
     """
     if clusters not in ("auto", "off") and not (isinstance(clusters, int) and not isinstance(clusters, bool) and clusters >= 1):
-        raise InvalidInput("clusters", [FieldError("clusters", f"expected 'auto', 'off' or a whole number >= 1, got {clusters!r}")])
+        wrong = FieldError("clusters", f"expected 'auto', 'off' or a whole number >= 1, got {clusters!r}")
+        raise InvalidInput("clusters", [wrong])
     if clusters == "off" or clusters == 1 or not state.frontiers:
         return None
     base = state.base.at

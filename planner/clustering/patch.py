@@ -8,9 +8,8 @@ independent checker (:func:`verified_plan`); a patch that fails raises
 from __future__ import annotations
 
 from collections import defaultdict, deque
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import Callable
 
 import networkx as nx
 
@@ -21,7 +20,21 @@ from planner.network import location_order
 from planner.plan import Communication, Plan, SolverInfo
 from planner.problem import MASTER, Collision, Problem, Robot
 
-__all__ = ["PatchError", "PhasePatch", "assemble_plan", "verified_plan", "m_chain", "chain_messages", "shortest_path", "hops", "pad_path", "restrict_collision", "local_plan", "worst_status", "Solve"]
+__all__ = [
+    "PatchError",
+    "PhasePatch",
+    "assemble_plan",
+    "verified_plan",
+    "m_chain",
+    "chain_messages",
+    "shortest_path",
+    "hops",
+    "pad_path",
+    "restrict_collision",
+    "local_plan",
+    "worst_status",
+    "Solve",
+]
 
 
 Solve = Callable[..., Plan]

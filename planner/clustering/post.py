@@ -184,7 +184,8 @@ def plan_post(state: Any, layout: Clustering, post: Problem, sources: list[str],
         segments[chosen].append((t, [c.entry, *legs[c.index]]))
         if c.parent == 0:
             done = t + len(legs[c.index])
-            comms += [Communication(t=done, sender=chosen, receiver=base, info=b) for b in sorted(carried[chosen], key=location_order)]
+            labels = sorted(carried[chosen], key=location_order)
+            comms += [Communication(t=done, sender=chosen, receiver=base, info=b) for b in labels]
     traj: dict[str, list[str]] = {}
     for r in post.robots:
         path = [start[r.id]] * (T + 1)

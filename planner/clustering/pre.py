@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import math
 from collections import defaultdict
-from collections.abc import Iterable, Mapping
-from typing import Any, Callable
+from collections.abc import Callable, Iterable, Mapping
+from typing import Any
 
 import networkx as nx
 
@@ -273,7 +273,7 @@ def _plan_pre(state: Any, layout: Clustering, solve: Solve, detour_staffed: bool
     T = max([a + p.horizon for a, p in locals_.values()] + [len(p) - 1 for p in track.values()] + [0])
     traj = {r.id: pad_path(track.get(r.id, [pos[r.id]]), T) for r in robots}
     comms = list(handed)
-    for k, (a, plan) in locals_.items():
+    for _k, (a, plan) in locals_.items():
         for rid, path in plan.trajectories.items():
             if by_id[rid].static:
                 continue
