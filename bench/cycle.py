@@ -275,7 +275,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.render is not None:
         import json
 
-        rows = json.loads(args.render.read_text())["rows"]
+        rows: list[dict[str, Any]] = json.loads(args.render.read_text())["rows"]
         for row in rows:  # results written before the gap to a non-optimal plan was kept
             ref = row.get("reference") or {}
             if "gap_to_found" not in row and ref.get("objective") and row.get("objective") is not None:
@@ -297,7 +297,7 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"--only: unknown case(s) {', '.join(sorted(unknown))}; cases are {', '.join(c.name for c in FULL)}")
         cases = [c for c in FULL if c.name in wanted]
     worlds: dict[int, World] = {}
-    rows: list[dict[str, Any]] = []
+    rows = []
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*columns, console=console, transient=True) as progress:
         task = progress.add_task("planning", total=len(cases))

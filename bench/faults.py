@@ -219,11 +219,14 @@ def run_case(case: Case, base: dict[str, Any], seed: int, logs: Path, max_wall: 
 
 def compare(row: dict[str, Any], reference: dict[str, Any] | None) -> None:
     """Add the comparison with the fault-free run of the same seed to ``row``."""
-    ok = row.get("status") == "ok" and reference is not None and reference.get("status") == "ok"
-    row["steps_vs_fault_free"] = row["steps"] - reference["steps"] if ok else None
-    row["wall_vs_fault_free"] = round(row["wall_s"] / reference["wall_s"], 2) if ok and reference["wall_s"] else None
-    row["plans_differ_at"] = first_difference(row["phases"], reference["phases"]) if ok else None
-    row["same_plans"] = row["plans_differ_at"] is None and row["transitions"] == reference["transitions"] if ok else None
+    ok = reference is not None and row.get("status") == "ok" and reference.get("status") == "ok"
+    if not ok or reference is None:
+        row.update(steps_vs_fault_free=None, wall_vs_fault_free=None, plans_differ_at=None, same_plans=None)
+        return
+    row["steps_vs_fault_free"] = row["steps"] - reference["steps"]
+    row["wall_vs_fault_free"] = round(row["wall_s"] / reference["wall_s"], 2) if reference["wall_s"] else None
+    row["plans_differ_at"] = first_difference(row["phases"], reference["phases"])
+    row["same_plans"] = row["plans_differ_at"] is None and row["transitions"] == reference["transitions"]
 
 
 COLUMNS = ("seed", "case", "completed", "at base", "resent\nsummaries", "re-sent\nradio log", "lost\ncopies",

@@ -91,6 +91,12 @@ TARGETS = {"p50_us": 1000.0, "p99_us": 5000.0, "idle_cpu_pct": 1.0, "rss_mib": 6
 """The issue's targets, checked for the largest team."""
 
 
+
+def _mean_or_none(values: list[float | None], digits: int) -> float | None:
+    """The rounded mean of ``values``, or None when any is missing (PSS is not readable everywhere)."""
+    known = [v for v in values if v is not None]
+    return round(statistics.mean(known), digits) if len(known) == len(values) else None
+
 class Reports:
     """Collects the robots' reports from ``cavex/<m>/bench/report/*``."""
 
@@ -342,8 +348,7 @@ class Case(_Team):
                     "cpu_pct_max": round(max(cpu.values()), 3),
                     "rss_mib_max": round(max(m[0] for m in mem.values()), 1),
                     "rss_mib_mean": round(statistics.mean(m[0] for m in mem.values()), 1),
-                    "pss_mib_mean": (round(statistics.mean(m[1] for m in mem.values()), 1)
-                                     if all(m[1] is not None for m in mem.values()) else None),
+                    "pss_mib_mean": _mean_or_none([m[1] for m in mem.values()], 1),
                     "threads_max": threads,
                     "world_cpu_pct": round(world_cpu, 3),
                     "world_rss_mib": round(world_mem[0], 1),
@@ -454,8 +459,7 @@ class RealTeam(_Team):
                     "cpu_pct_mean": round(statistics.mean(cpu.values()), 3),
                     "cpu_pct_max": round(max(cpu.values()), 3),
                     "rss_mib_max": round(max(m[0] for m in mem.values()), 1),
-                    "pss_mib_mean": (round(statistics.mean(m[1] for m in mem.values()), 1)
-                                     if all(m[1] is not None for m in mem.values()) else None),
+                    "pss_mib_mean": _mean_or_none([m[1] for m in mem.values()], 1),
                     "threads_max": max(len(os.listdir(f"/proc/{pid}/task")) for pid in pids.values()),
                 },
             }

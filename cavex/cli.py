@@ -536,6 +536,7 @@ def sim_cmd(
         if scn is not None:
             mission = Mission.from_scenario(scn, w, record=events, progress=show)
         else:
+            assert robots is not None  # checked above: without a scenario, --world and --robots are both given
             mission = Mission(
                 w, robots, seed=seed, solver=solver.value, time_limit=time_limit, max_cycles=max_cycles,
                 exploration_steps=exploration_steps, record=events, progress=show,
@@ -621,4 +622,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    main()

@@ -32,7 +32,7 @@ MAX_DEPTH = 900
 """Deepest tree the engine runs: below SpiffWorkflow's iterator limit of 1000."""
 
 
-def compact(wf: Any, forget: Callable[[UUID], None]) -> int:
+def compact(wf: Any, forget: Callable[[UUID], object]) -> int:
     """Drop finished branches and shorten finished ancestor chains; return how many trees shrank.
 
     ``wf`` is the top workflow (its subprocesses are compacted too); ``forget``
@@ -59,7 +59,7 @@ def task_or_none(wf: Any, tid: UUID) -> Any:
     except WorkflowException:
         return None
 
-def _drop_subprocess(wf: Any, sp_id: UUID, forget: Callable[[UUID], None]) -> None:
+def _drop_subprocess(wf: Any, sp_id: UUID, forget: Callable[[UUID], object]) -> None:
     sp = wf.subprocesses.pop(sp_id, None)
     if sp is None:
         return
@@ -70,7 +70,7 @@ def _drop_subprocess(wf: Any, sp_id: UUID, forget: Callable[[UUID], None]) -> No
     for child_id in [cid for cid, c in wf.subprocesses.items() if cid in sp.tasks]:
         _drop_subprocess(wf, child_id, forget)
 
-def _compact_tree(wf: Any, w: Any, forget: Callable[[UUID], None]) -> int:
+def _compact_tree(wf: Any, w: Any, forget: Callable[[UUID], object]) -> int:
     tasks = w.tasks
     root = w.task_tree
     keep = {root.id}

@@ -178,7 +178,7 @@ class RobotEngine:
         self._seen = self._observer.seen  # task id -> 1 announced started, 2 final event reported
         self._mailbox: list[dict[str, Any]] = []
         self._completed_reported = False
-        self._compact_at = _COMPACT_MIN
+        self._compact_at: float = _COMPACT_MIN
         self.compactions = 0
         self._check_operations(required)
 
@@ -326,7 +326,7 @@ class RobotEngine:
 
     def _update_parents(self, task: Any) -> None:
         """Let a subprocess's parent task notice that the subprocess moved (as Spiff's own loop does)."""
-        wf = self._wf
+        wf = self._workflow()
         sub = task.workflow
         while sub is not wf and sub.parent_task_id is not None:
             parent = wf.get_task_from_id(sub.parent_task_id)
@@ -433,7 +433,7 @@ class RobotEngine:
             if parent is not None and parent.state == TaskState.STARTED:
                 holder = parent  # a multi-instance wrapper
             elif holder.workflow is not self._wf and holder.workflow.parent_task_id is not None:
-                holder = self._wf.get_task_from_id(holder.workflow.parent_task_id)
+                holder = self._workflow().get_task_from_id(holder.workflow.parent_task_id)
             else:
                 holder = None
         raise ExecutiveError(

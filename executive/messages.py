@@ -49,7 +49,7 @@ import re
 import threading
 import time
 from collections.abc import Callable
-from typing import Annotated, Any, Literal, TypeAlias, TypeVar
+from typing import Annotated, Any, Final, Literal, TypeAlias, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, JsonValue, TypeAdapter, ValidationError, field_validator
 
@@ -75,7 +75,7 @@ __all__ = [
     "json_value",
 ]
 
-MESSAGE_FORMAT = "cavex-msg/1"
+MESSAGE_FORMAT: Final = "cavex-msg/1"
 """The ``format`` every message carries; a receiver rejects any other version."""
 
 MAX_MESSAGE_BYTES = 16 * 1024 * 1024
@@ -210,7 +210,7 @@ def _canonical_writer() -> Callable[[Any, int], Any] | None:
     rejects a circular payload before), and a shared dict could keep stale
     entries after a failed call.
     """
-    make, c = json.encoder.c_make_encoder, _CANONICAL
+    make, c = getattr(json.encoder, "c_make_encoder", None), _CANONICAL  # typeshed leaves the C encoder out
     if make is None or c.indent is not None:  # then iterencode does not use it either
         return None
     strings = json.encoder.encode_basestring_ascii if c.ensure_ascii else json.encoder.encode_basestring
@@ -244,7 +244,8 @@ def encode(msg: _Envelope) -> bytes:
         else:
             text = _CANONICAL.encode(msg.model_dump(mode="json"))
     except ValueError as exc:
-        raise TransportError(f"cannot encode {msg.kind} message {msg.sender}#{msg.seq}: {exc}") from None
+        kind = getattr(msg, "kind", "a")  # each wire model has a kind; the envelope alone does not
+        raise TransportError(f"cannot encode {kind} message {msg.sender}#{msg.seq}: {exc}") from None
     return text.encode("utf-8")
 
 

@@ -219,8 +219,8 @@ class Ledger:
     def from_snapshot(cls, data: Mapping[str, Iterable[Iterable[object]]]) -> Ledger:
         """A ledger from :meth:`snapshot` output."""
         ledger = cls()
-        ledger.seen = {(str(a), int(b)) for a, b in data.get("seen", [])}  # type: ignore[call-overload, misc]
-        ledger.arrivals = {(None if t is None else int(t), str(s), str(x)) for t, s, x in data.get("arrivals", [])}  # type: ignore[call-overload, misc]
+        ledger.seen = {(str(a), int(b)) for a, b in data.get("seen", [])}  # type: ignore[call-overload]
+        ledger.arrivals = {(None if t is None else int(t), str(s), str(x)) for t, s, x in data.get("arrivals", [])}  # type: ignore[call-overload]
         return ledger
 
 

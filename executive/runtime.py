@@ -637,7 +637,7 @@ class RobotRuntime:
                 self.adopt(self.store.get(MASTER))
                 if data.get("schedule") is None:  # m was stored (and saved) just before it was adopted
                     held = next(h for h in self.store.snapshot().holdings if h.label == MASTER)
-                    self.received_plan_at = self.schedule.cycle_step(held.step) if held.step is not None else 0
+                    self.received_plan_at = self.schedule.cycle_step(held.step) if held.step is not None else 0  # type: ignore[attr-defined]  # adopt() set it
             self.mission_over = bool(data.get("mission_over", self.mission_over))
             return {"move": data.get("move"), "exploring": data.get("exploring")}
 

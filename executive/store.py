@@ -17,7 +17,7 @@ import json
 import threading
 from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Final, Literal
 
 from pydantic import Field, JsonValue, model_validator
 
@@ -41,10 +41,10 @@ __all__ = [
 
 LocationId = Annotated[str, Field(pattern=ID_PATTERN)]
 
-FRAGMENT_FORMAT = "cavex-fragment/1"
+FRAGMENT_FORMAT: Final = "cavex-fragment/1"
 """The ``format`` a payload carries when it is a map fragment."""
 
-STORE_FORMAT = "cavex-store/1"
+STORE_FORMAT: Final = "cavex-store/1"
 """The ``format`` of a serialised store."""
 
 

@@ -59,7 +59,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from cavex.errors import CavexError, FieldError, InvalidInput, SolverError
 from planner.check import check_plan
@@ -158,7 +158,8 @@ def _solve(
             fixed = build_model(problem)
             fixed.fix_trajectories(traj)
             start = fixed.solve(solver=solver, time_limit=time_limit)
-            start = start.model_copy(update={"solver": start.solver.model_copy(update={"status": "heuristic"})})
+            if start.solver is not None:
+                start = start.model_copy(update={"solver": start.solver.model_copy(update={"status": "heuristic"})})
     try:
         model = build_model(problem, homeward=home)
         try:
@@ -191,6 +192,11 @@ def _whole_pre(state: MissionState, solver: str, time_limit: float | None, tally
     return pre, pre_plan
 
 
+def _in_one_cluster(_loc: str) -> int:
+    """The cluster of every location when nothing is clustered."""
+    return 0
+
+
 def _timings(
     state: MissionState,
     layout: Clustering | None,
@@ -212,9 +218,7 @@ def _timings(
     E_min = state.exploration_steps
     if layout is None:
         entries: list[tuple[str, int | None, list[str], bool]] = [(state.base.at, None, list(state.network.ids), False)]
-
-        def owner(_loc: str) -> int:
-            return 0
+        owner: Callable[[str], int] = _in_one_cluster
     else:
         entries = [(c.entry, c.parent, list(c.locations), not c.active) for c in layout.clusters]
         owner = layout.owner
@@ -366,7 +370,7 @@ def check_cycle(cycle: CyclePlan) -> list[str]:
     return out
 
 
-def initial_state(network: Network, base_location: str, robots: int, name: str = "mission", **options) -> MissionState:
+def initial_state(network: Network, base_location: str, robots: int, name: str = "mission", **options: Any) -> MissionState:
     """The state at the start of a mission: everyone at the base, only the base location known."""
     if base_location not in network.ids:
         raise InvalidInput("mission state", [FieldError("base", f"unknown location {base_location!r}")])

@@ -12,7 +12,7 @@ from collections import defaultdict
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from statistics import median
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from matplotlib import colormaps
@@ -28,19 +28,22 @@ from cavex.errors import FieldError, InvalidInput
 from planner.check import holdings
 from planner.network import Network
 from planner.plan import Plan
+from planner.problem import MASTER, Problem
 
 if TYPE_CHECKING:
+    from matplotlib.artist import Artist
+
     from planner.cycle_plan import CyclePlan
-from planner.problem import MASTER, Problem
 
 __all__ = ["cycle_png", "plan_png", "plan_gif", "network_png"]
 
 XY = tuple[float, float]
+RGBA = tuple[float, float, float, float]
 
 _LABEL_LIMIT = 60
 """Networks with fewer locations than this get their location ids written next to the dots."""
-_MOBILITY = dict(color="#9a9a9a", linewidth=3.0, zorder=1)
-_COMMUNICATION = dict(color="#6fb3e6", linewidth=1.1, linestyle=(0, (3, 2)), zorder=2)
+_MOBILITY: dict[str, Any] = dict(color="#9a9a9a", linewidth=3.0, zorder=1)
+_COMMUNICATION: dict[str, Any] = dict(color="#6fb3e6", linewidth=1.1, linestyle=(0, (3, 2)), zorder=2)
 _FRONTIER = "#f5b400"
 
 
@@ -201,7 +204,7 @@ def plan_gif(problem: Problem, plan: Plan, path: str | Path, fps: int = 2, frame
     log = ax.text(0.01, 0.03, "", transform=ax.transAxes, fontsize=7, va="bottom", zorder=10)
     bar = Line2D([0, 0], [0.005, 0.005], transform=ax.transAxes, color="#444444", linewidth=3, zorder=10)
     ax.add_line(bar)
-    arrows: list = []
+    arrows: list[Artist] = []
     total = plan.horizon * frames_per_step + 1
 
     def draw(frame: int) -> None:
@@ -212,8 +215,8 @@ def plan_gif(problem: Problem, plan: Plan, path: str | Path, fps: int = 2, frame
         now = held[t]
         spots = [where(r, t, frac) for r in rids]
         discs.set_offsets(spots)
-        discs.set_edgecolors(colours)
-        discs.set_facecolors(
+        discs.set_edgecolor(colours)
+        discs.set_facecolor(
             [c if (not consistent or MASTER in now[r]) else "white" for r, c in zip(rids, colours)]
         )
         for r, text, (x, y) in zip(rids, names, spots):
@@ -424,7 +427,7 @@ class _GifWriter(PillowWriter):
     which takes most of the time for plain diagrams like these.
     """
 
-    def grab_frame(self, **savefig_kwargs) -> None:
+    def grab_frame(self, **savefig_kwargs: Any) -> None:
         super().grab_frame(**savefig_kwargs)
         frames = getattr(self, "_frames", None)
         if frames and frames[-1].mode == "RGB":
@@ -438,7 +441,8 @@ def _freeze(fig: Figure, ax: Axes) -> None:
     top of one image, instead of every edge, star and label again.
     """
     fig.canvas.draw()
-    background = np.asarray(fig.canvas.buffer_rgba()).copy()
+    canvas = cast(FigureCanvasAgg, fig.canvas)  # every figure here is drawn by Agg
+    background = np.asarray(canvas.buffer_rgba()).copy()  # type: ignore[no-untyped-call]
     for artist in [*ax.get_children(), ax.title]:
         artist.set_visible(False)
     fig.figimage(background, xo=0, yo=0, origin="upper", zorder=-1)
@@ -471,7 +475,7 @@ def _message_log(sent: Mapping[tuple[str, str], list[str]]) -> str:
     return out
 
 
-def _message_arrow(ax: Axes, a: XY, b: XY, text: str, colour) -> list:
+def _message_arrow(ax: Axes, a: XY, b: XY, text: str, colour: RGBA) -> list[Artist]:
     """An arrow from sender to receiver, labelled with what it carries when there is room."""
     arrow = ax.annotate(
         "",
@@ -513,9 +517,9 @@ def cycle_png(cycle: CyclePlan, path: str | Path) -> Path:
     """Both phases of a cycle plan, pre-exploration above post-exploration, in one PNG."""
     import tempfile
 
-    phases = [p for p in (cycle.pre, cycle.post) if p.plan is not None]
+    phases = [(p.problem, p.plan) for p in (cycle.pre, cycle.post) if p.plan is not None]
     with tempfile.TemporaryDirectory() as tmp:
-        parts = [Image.open(plan_png(p.problem, p.plan, Path(tmp) / f"{i}.png")).convert("RGB") for i, p in enumerate(phases)]
+        parts = [Image.open(plan_png(pr, pl, Path(tmp) / f"{i}.png")).convert("RGB") for i, (pr, pl) in enumerate(phases)]
         width = max(im.width for im in parts)
         sheet = Image.new("RGB", (width, sum(im.height for im in parts)), "white")
         y = 0

@@ -53,7 +53,7 @@ class _Roads:
     """Fewest-move distances to targets over the known map, computed once per target."""
 
     def __init__(self, network: Network) -> None:
-        self.succ = {v: sorted(network.mobility.successors(v), key=location_order) for v in network.ids}
+        self.succ: dict[str, list[str]] = {v: sorted(network.mobility.successors(v), key=location_order) for v in network.ids}
         self.pred = {v: list(network.mobility.predecessors(v)) for v in network.ids}
         self._to: dict[str, dict[str, int]] = {}
 

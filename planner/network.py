@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import re
 from collections import deque
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from functools import cached_property
 from typing import TYPE_CHECKING
 
@@ -30,7 +30,7 @@ __all__ = [
 _NUMBER = re.compile(r"(\d+)")
 
 
-def location_order(lid: str) -> tuple:
+def location_order(lid: str) -> tuple[tuple[int, int, str], ...]:
     """Sort key of an id (location or robot): digit runs compare by value (``"9" < "10"``), the rest as text."""
     return tuple((0, int(part), part) if part.isdigit() else (1, 0, part) for part in _NUMBER.split(lid) if part)
 
@@ -116,7 +116,7 @@ class CommunicationEdge(_Edge):
     cost: float = Field(default=0.01, ge=0)
 
 
-def _edge_errors(name: str, edges: list[_Edge], known: set[str]) -> list[FieldError]:
+def _edge_errors(name: str, edges: Sequence[_Edge], known: set[str]) -> list[FieldError]:
     errors: list[FieldError] = []
     seen: dict[tuple[str, str], int] = {}
     for i, e in enumerate(edges):
@@ -197,7 +197,7 @@ class Network(Strict):
         """Drawing coordinates: given ``xy`` where known, a layout otherwise."""
         given = {loc.id: loc.xy for loc in self.locations if loc.xy is not None}
         if len(given) == len(self.locations):
-            return given  # type: ignore[return-value]
+            return given
         import networkx as nx
 
         und = nx.Graph(self.mobility)

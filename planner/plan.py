@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import Field, model_validator
 
@@ -88,6 +88,6 @@ class Plan(Strict):
                 ext += 1
         return ext, internal
 
-    def dump(self) -> dict:
+    def dump(self) -> dict[str, Any]:
         """The plan as the JSON object of spec section 2."""
         return self.model_dump(by_alias=True, exclude_none=True, mode="json")

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from functools import cached_property
-from typing import Literal
+from typing import Literal, Protocol
 
 from pydantic import Field, field_validator, model_validator
 
@@ -69,7 +70,14 @@ class Collision(Strict):
     locations: list[str]
 
 
-def team_errors(robots: list, locations: set[str], where: str) -> tuple[list[FieldError], set[str]]:
+class _TeamMember(Protocol):
+    """What :func:`team_errors` needs of a robot: its id (and the location field ``where`` names)."""
+
+    @property
+    def id(self) -> str: ...
+
+
+def team_errors(robots: Sequence[_TeamMember], locations: set[str], where: str) -> tuple[list[FieldError], set[str]]:
     """Duplicate robot ids and robots standing at unknown locations (``where`` names the field)."""
     errors: list[FieldError] = []
     ids: set[str] = set()

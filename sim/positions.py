@@ -110,7 +110,7 @@ class PositionHistory:
 
     def __contains__(self, robot: object) -> bool:
         with self.lock:
-            track = self._tracks.get(robot)  # type: ignore[arg-type]
+            track = self._tracks.get(robot) if isinstance(robot, str) else None
             return track is not None and bool(track.steps)
 
     def records(self, robot: str) -> list[tuple[int, str]]:

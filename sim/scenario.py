@@ -120,7 +120,7 @@ def load_scenario(path: str | Path) -> tuple[Scenario, Path]:
     data: Any
     if path.suffix in (".yaml", ".yml"):
         try:
-            import yaml  # type: ignore[import-untyped]
+            import yaml
         except ImportError:
             raise InvalidInput(str(path), "YAML scenarios need PyYAML (pip install pyyaml); use JSON otherwise") from None
         try:

@@ -112,13 +112,15 @@ def chain_messages(chain: Mapping[str, str | None], needers: Iterable[str]) -> l
 
 
 def shortest_path(graph: nx.DiGraph, source: str, target: str) -> list[str]:
-    return nx.shortest_path(graph, source, target)
+    path: list[str] = nx.shortest_path(graph, source, target)
+    return path
 
 
 def hops(graph: nx.DiGraph, source: str, target: str) -> int:
     """Fewest moves from ``source`` to ``target`` (a large number when there is no way)."""
     try:
-        return nx.shortest_path_length(graph, source, target)
+        length: int = nx.shortest_path_length(graph, source, target)
+        return length
     except nx.NetworkXNoPath:
         return 10**6
 

@@ -187,12 +187,12 @@ def plan_post(state: Any, layout: Clustering, post: Problem, sources: list[str],
             labels = sorted(carried[chosen], key=location_order)
             comms += [Communication(t=done, sender=chosen, receiver=base, info=b) for b in labels]
     traj: dict[str, list[str]] = {}
-    for r in post.robots:
-        path = [start[r.id]] * (T + 1)
-        for a, seg in sorted(segments.get(r.id, [])):
+    for robot in post.robots:
+        path = [start[robot.id]] * (T + 1)
+        for a, seg in sorted(segments.get(robot.id, [])):
             path[a : a + len(seg)] = seg
             path[a + len(seg) :] = [seg[-1]] * (T + 1 - a - len(seg))
-        traj[r.id] = path
+        traj[robot.id] = path
     statuses = [p.solver.status if p.solver else "heuristic" for p in collected.values()]
     info = SolverInfo(name="clusters", status=worst_status(statuses), seconds=0.0)
     whole = post.with_horizon(T)

@@ -236,39 +236,39 @@ def _plan_pre(state: Any, layout: Clustering, solve: Solve, detour_staffed: bool
     # local problems
     locals_: dict[int, tuple[int, Plan]] = {}
     statuses: list[str] = []
-    for c in layout.clusters:
-        members = sorted((r for r, k in cluster_of_robot.items() if k == c.index), key=location_order)
+    for cluster in layout.clusters:
+        members = sorted((r for r, k in cluster_of_robot.items() if k == cluster.index), key=location_order)
         if not members:
             continue
-        here = set(c.locations)
-        residents = [r for r in stranded if pos[r] in here and by_id[r].explores]
+        inside = set(cluster.locations)
+        residents = [r for r in stranded if pos[r] in inside and by_id[r].explores]
         a = max(arrive[r] for r in members)
-        local_net = layout.network(net, c.index)
-        team = ([by_id[base]] if c.index == 0 else []) + [
+        local_net = layout.network(net, cluster.index)
+        team = ([by_id[base]] if cluster.index == 0 else []) + [
             Robot(id=r, start=route[r][-1], static=False, explorer=by_id[r].explorer) for r in members
         ] + [by_id[r] for r in residents]
         mob = local_net.mobility
         legs = {r: shortest_path(mob, route[r][-1], slots[r]) for r in members}
-        h = max(len(p) - 1 for p in legs.values())
+        horizon = max(len(p) - 1 for p in legs.values())
         for r in residents:  # time for a member to hand it m and for it to reach a frontier
             to_r = min(hops(mob, route[m][-1], pos[r]) for m in members)
-            h = max(h, to_r + min(hops(mob, pos[r], f) for f in c.frontiers))
-        h = min(state.max_horizon, h)
+            horizon = max(horizon, to_r + min(hops(mob, pos[r], f) for f in cluster.frontiers))
+        horizon = min(state.max_horizon, horizon)
         problem = Problem(
             format="cavex-problem/1",
-            name=f"{state.name}-c{state.cycle}-pre-k{c.index}",
+            name=f"{state.name}-c{state.cycle}-pre-k{cluster.index}",
             network=local_net,
             robots=team,
-            masters=([base] if c.index == 0 else []) + members,
-            frontiers=[Frontier(location=f, reward=reward[f][0], decay=reward[f][1]) for f in c.frontiers],
-            collision=restrict_collision(state.collision, {r.id for r in team}, here),
-            horizon=h,
+            masters=([base] if cluster.index == 0 else []) + members,
+            frontiers=[Frontier(location=f, reward=reward[f][0], decay=reward[f][1]) for f in cluster.frontiers],
+            collision=restrict_collision(state.collision, {r.id for r in team}, inside),
+            horizon=horizon,
         )
-        greedy = {r.id: pad_path(legs.get(r.id, [r.start]), h) for r in team}
+        greedy = {r.id: pad_path(legs.get(r.id, [r.start]), horizon) for r in team}
         start, _ = assemble_plan(problem, greedy, [], SolverInfo(name="greedy", status="heuristic", seconds=0.0))
         plan = local_plan(problem, solve, start)
         statuses.append(plan.solver.status if plan.solver else "heuristic")
-        locals_[c.index] = (a, plan)
+        locals_[cluster.index] = (a, plan)
 
     T = max([a + p.horizon for a, p in locals_.values()] + [len(p) - 1 for p in track.values()] + [0])
     traj = {r.id: pad_path(track.get(r.id, [pos[r.id]]), T) for r in robots}

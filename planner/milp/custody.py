@@ -186,7 +186,7 @@ def visit_cuts(model: PlanningModel) -> None:
     visit = entries(model)
     into: dict[tuple[str, str], list[pulp.LpVariable]] = defaultdict(list)
     from_to: dict[tuple[str, str, str], list[pulp.LpVariable]] = defaultdict(list)
-    for (b, u, w, t), yv in model.y.items():
+    for (b, u, w, _t), yv in model.y.items():
         into[(b, w)].append(yv)
         from_to[(b, u, w)].append(yv)
     masters = set(p.masters)
@@ -197,7 +197,7 @@ def visit_cuts(model: PlanningModel) -> None:
         model.add(pulp.lpSum(ys) <= pulp.lpSum(visitors))
         if w in static_sites:
             model.add(pulp.lpSum(ys) <= 1)
-    for (b, u, w), ys in from_to.items():
+    for (_b, u, w), ys in from_to.items():
         if w in static_sites and len(ys) > 1:
             senders = [visit[(r.id, u)] for r in p.robots if (r.id, u) in visit]
             model.add(pulp.lpSum(ys) <= pulp.lpSum(senders))

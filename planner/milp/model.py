@@ -107,7 +107,7 @@ class PlanningModel:
     @property
     def num_constraints(self) -> int:
         """Number of constraints of the integer program."""
-        return self.lp.numConstraints()
+        return int(self.lp.numConstraints())
 
     # ------------------------------------------------------------------ building
     def _build(self) -> None:
@@ -141,7 +141,6 @@ class PlanningModel:
         p, T, R = self.problem, self.T, self.reach
         mob = p.network.mobility
         out_arcs, in_arcs, arc_users = self._out_arcs, self._in_arcs, self.arc_users
-        self.fixed: dict[str, str] = {}  # static (or never-moving) robots: their only location
         for r in p.robots:
             if any(not s for s in R.positions[r.id]):
                 raise InfeasibleProblem(
@@ -150,7 +149,7 @@ class PlanningModel:
             if r.static or all(s == {r.start} for s in R.positions[r.id]):
                 self.fixed[r.id] = r.start
                 for t in range(T):
-                    arc_users[(r.start, r.start, t)].append(None)  # type: ignore[arg-type]
+                    arc_users[(r.start, r.start, t)].append(None)
                 continue
             for t in range(T):
                 here, there = R.positions[r.id][t], R.positions[r.id][t + 1]
@@ -401,7 +400,7 @@ class PlanningModel:
         named = set(p.final_positions) | {j for c in p.connectivity for j in (*c.src, *c.snk)}
         if p.collision is not None:
             named |= set(p.collision.robots)
-        groups: dict[tuple, list[str]] = defaultdict(list)
+        groups: dict[tuple[str, bool, bool], list[str]] = defaultdict(list)
         for r in p.robots:
             if r.id in named or r.id in self.fixed:
                 continue
@@ -598,7 +597,7 @@ class PlanningModel:
     @staticmethod
     def _abs_gap_closed(info: Any) -> bool:
         try:
-            return abs(info.mip_dual_bound - info.objective_function_value) <= 10 * ABS_GAP
+            return bool(abs(info.mip_dual_bound - info.objective_function_value) <= 10 * ABS_GAP)
         except AttributeError:  # pragma: no cover - older highspy
             return False
 

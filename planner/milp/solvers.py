@@ -53,7 +53,7 @@ def cbc(**options: Any) -> Any:
     return engine
 
 
-class HiGHSWithStart(pulp.HiGHS):  # type: ignore[misc, valid-type]
+class HiGHSWithStart(pulp.HiGHS):  # type: ignore[misc]
     """pulp's HiGHS interface, started from a complete solution worked out for given moves.
 
     Each start fixes the move variables to a set of trajectories; a separate
