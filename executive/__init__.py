@@ -20,7 +20,8 @@ executive.engine
     ``RobotEngine``: any BPMN diagram on SpiffWorkflow 3.2, with error boundaries, signals,
     timers and asynchronous tasks.
 executive.diagram, executive.spiff, executive.task_events, executive.compaction
-    the robot diagram and its data contract; SpiffWorkflow's specs as the engine runs them;
+    the robot diagram (the shipped one is package data of ``bpmn``), its data contract and the
+    checks that reject a bad one; SpiffWorkflow's specs as the engine runs them;
     the events a running engine reports; the task tree kept small for missions of any length.
 executive.runtime
     ``RobotRuntime``: one robot's mission state, the context every operation receives.

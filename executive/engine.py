@@ -17,10 +17,11 @@ The host owns time and input; the engine never sleeps and never starts threads::
 
 Loading checks the diagram against the registry: every service task must name a
 registered operation (else :class:`cavex.errors.UnknownOperation`, which lists
-the known ones), the operations in ``required`` must be registered, and each
-task's parameters must fit its handler's signature (see
-:mod:`executive.registry`). A file that is not a valid BPMN diagram (XSD
-included) raises :class:`cavex.errors.InvalidInput`.
+the known ones), the operations in ``required`` must be registered and called
+by a service task (else :class:`cavex.errors.MissingTask`), and each task's
+parameters must fit its handler's signature (see :mod:`executive.registry`).
+A file that is not a valid BPMN diagram (XSD included) raises
+:class:`cavex.errors.InvalidInput`; see :mod:`executive.diagram`.
 
 Events
 ------
@@ -76,7 +77,15 @@ from SpiffWorkflow.util.task import TaskState
 
 from cavex.errors import CavexError, ExecutiveError, InvalidInput, UnknownOperation
 from executive.compaction import compact, task_or_none
-from executive.diagram import MISSION_DEFAULTS, MISSION_ERRORS, MISSION_OPERATIONS, MISSION_PROCESS, default_diagram, load_diagram
+from executive.diagram import (
+    MISSION_DEFAULTS,
+    MISSION_ERRORS,
+    MISSION_OPERATIONS,
+    MISSION_PROCESS,
+    check_mission_tasks,
+    default_diagram,
+    load_diagram,
+)
 from executive.registry import BpmnError, Pending, Registry
 from executive.spiff import SERIALIZER, RobotServiceTask, ScriptEngine
 from executive.task_events import ERROR_MARK, STARTED_STATES, TaskObserver, element_name, final_event, iso, task_event, utc_now
@@ -127,7 +136,7 @@ class RobotEngine:
     process_id
         Which executable process of the file (see :func:`load_diagram`).
     required
-        Operations that must be registered (e.g. :data:`MISSION_OPERATIONS`).
+        Operations that must be registered and called by the diagram (e.g. :data:`MISSION_OPERATIONS`).
     on_event
         Called with each event dict as it happens (see the module docstring).
     defaults
@@ -169,7 +178,7 @@ class RobotEngine:
         self._seen = self._observer.seen  # task id -> 1 announced started, 2 final event reported
         self._mailbox: list[dict[str, Any]] = []
         self._completed_reported = False
-        self._compact_at = _COMPACT_MIN
+        self._compact_at: float = _COMPACT_MIN
         self.compactions = 0
         self._check_operations(required)
 
@@ -187,13 +196,14 @@ class RobotEngine:
         for ts in services:
             if ts.operation_name not in self.registry:
                 element = f"{ts.bpmn_id} ({ts.bpmn_name})" if ts.bpmn_name else ts.bpmn_id
-                raise UnknownOperation(ts.operation_name, element, self.registry.names())
+                raise UnknownOperation(ts.operation_name, element, self.registry.names(), source=str(where))
         missing = sorted(set(required or ()) - set(self.registry.names()))
         if missing:
             raise ExecutiveError(
                 f"required operation(s) not registered: {', '.join(missing)}; "
                 f"registered: {', '.join(self.registry.names()) or 'none'}"
             )
+        check_mission_tasks(str(where), (ts.operation_name for ts in services), required or ())
         problems = []
         for ts in services:
             op = self.registry[ts.operation_name]
@@ -310,12 +320,13 @@ class RobotEngine:
                 if b.task_spec.cancel_activity and b.state in (TaskState.READY, TaskState.COMPLETED):
                     return True
             w = holder.workflow
-            holder = task_or_none(self._workflow(), w.parent_task_id) if w is not self._wf and w.parent_task_id is not None else None
+            nested = w is not self._wf and w.parent_task_id is not None
+            holder = task_or_none(self._workflow(), w.parent_task_id) if nested else None
         return False
 
     def _update_parents(self, task: Any) -> None:
         """Let a subprocess's parent task notice that the subprocess moved (as Spiff's own loop does)."""
-        wf = self._wf
+        wf = self._workflow()
         sub = task.workflow
         while sub is not wf and sub.parent_task_id is not None:
             parent = wf.get_task_from_id(sub.parent_task_id)
@@ -422,7 +433,7 @@ class RobotEngine:
             if parent is not None and parent.state == TaskState.STARTED:
                 holder = parent  # a multi-instance wrapper
             elif holder.workflow is not self._wf and holder.workflow.parent_task_id is not None:
-                holder = self._wf.get_task_from_id(holder.workflow.parent_task_id)
+                holder = self._workflow().get_task_from_id(holder.workflow.parent_task_id)
             else:
                 holder = None
         raise ExecutiveError(
@@ -642,7 +653,7 @@ class RobotEngine:
         *,
         required: Iterable[str] | None = None,
         on_event: Callable[[dict[str, Any]], None] | None = None,
-    ) -> "RobotEngine":
+    ) -> RobotEngine:
         """Rebuild an engine saved by :meth:`serialize`; timers keep their due times.
 
         The diagram is embedded in the saved text; the registry and ``ctx`` are

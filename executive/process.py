@@ -111,11 +111,15 @@ def run_robot_process(
         resuming = checkpoint is not None and (checkpoint.path.exists() or checkpoint.previous.exists())
         if logs is not None:
             log_file = open(logs / f"{robot}.jsonl", "a" if resuming else "w", encoding="utf-8")
+        from executive.host import RobotHost
+        from executive.operations import check_diagram, mission_registry
+        from executive.runtime import RobotConfig, RobotRuntime
+
+        registry = mission_registry()  # and users' own operations (entry point group cavex.operations)
+        chosen = diagram if diagram is not None else scenario.diagram_for(robot, base_dir)
+        check_diagram(chosen, registry)  # a bad diagram fails before the wait for the body
         transport = with_mission_key(ZenohTransport(robot, mission, session, presence=presence), team, key_file)
         robot_body = make_body(BodyContext(robot, mission, session, timeout=30.0))
-        from executive.host import RobotHost
-        from executive.operations import mission_registry
-        from executive.runtime import RobotConfig, RobotRuntime
 
         cfg = RobotConfig(
             robot=robot,
@@ -134,8 +138,6 @@ def run_robot_process(
         runtime = RobotRuntime(cfg, transport, robot_body, log_file=log_file)
         if runtime.is_base:
             runtime.initial_knowledge(team)
-        registry = mission_registry()  # and users' own operations (entry point group cavex.operations)
-        chosen = diagram if diagram is not None else scenario.diagram_for(robot, base_dir)
         host = RobotHost(runtime, diagram=chosen, registry=registry, checkpoint=checkpoint)
 
         def shut_down() -> None:

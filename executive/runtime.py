@@ -25,6 +25,7 @@ from typing import Any, Callable, Literal, TextIO
 
 from cavex.errors import CavexError, ExecutiveError, TransportError
 from executive.base_station import BaseStation
+from executive.body import Body
 from executive.checkpoint import CheckpointFile
 from executive.exploration import Exploration, Explorer, Sighting, location_order
 from executive.messages import (
@@ -34,7 +35,6 @@ from executive.messages import (
     PlanMessage,
     PositionMessage,
 )
-from executive.body import Body
 from executive.protocol import Courier, leaders
 from executive.store import InformationStore, MapFragment, union_fragments
 from executive.transport import Transport
@@ -645,7 +645,7 @@ class RobotRuntime:
                 self.adopt(self.store.get(MASTER))
                 if data.get("schedule") is None:  # m was stored (and saved) just before it was adopted
                     held = next(h for h in self.store.snapshot().holdings if h.label == MASTER)
-                    self.received_plan_at = self.schedule.cycle_step(held.step) if held.step is not None else 0
+                    self.received_plan_at = self.schedule.cycle_step(held.step) if held.step is not None else 0  # type: ignore[attr-defined]  # adopt() set it
             self.mission_over = bool(data.get("mission_over", self.mission_over))
             return {"move": data.get("move"), "exploring": data.get("exploring")}
 

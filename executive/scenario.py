@@ -92,7 +92,7 @@ def read_scenario_data(path: Path) -> Any:
     if path.suffix not in (".yaml", ".yml"):
         return parse_json(text, str(path))
     try:
-        import yaml  # type: ignore[import-untyped]
+        import yaml
     except ImportError:
         raise InvalidInput(str(path), "YAML scenarios need PyYAML (pip install pyyaml); use JSON otherwise") from None
     try:

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from functools import cached_property
-from typing import Literal
+from typing import Literal, Protocol
 
 from pydantic import Field, field_validator, model_validator
 
@@ -69,7 +70,14 @@ class Collision(Strict):
     locations: list[str]
 
 
-def team_errors(robots: list, locations: set[str], where: str) -> tuple[list[FieldError], set[str]]:
+class _TeamMember(Protocol):
+    """What :func:`team_errors` needs of a robot: its id (and the location field ``where`` names)."""
+
+    @property
+    def id(self) -> str: ...
+
+
+def team_errors(robots: Sequence[_TeamMember], locations: set[str], where: str) -> tuple[list[FieldError], set[str]]:
     """Duplicate robot ids and robots standing at unknown locations (``where`` names the field)."""
     errors: list[FieldError] = []
     ids: set[str] = set()
@@ -106,7 +114,7 @@ class Problem(Strict):
         return v
 
     @model_validator(mode="after")
-    def _check(self) -> "Problem":
+    def _check(self) -> Problem:
         locs = set(self.network.ids)
         errors, ids = team_errors(self.robots, locs, "start")
 
@@ -183,6 +191,6 @@ class Problem(Strict):
         srcs = sorted({j for labels in self.required_labels.values() for j in labels})
         return out + srcs
 
-    def with_horizon(self, horizon: int) -> "Problem":
+    def with_horizon(self, horizon: int) -> Problem:
         """A copy of this problem with a fixed horizon."""
         return self.model_copy(update={"horizon": horizon})

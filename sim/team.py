@@ -12,11 +12,11 @@ import threading
 from dataclasses import dataclass, field
 
 from cavex.errors import ExecutiveError
-from sim.body import SimulatedBody
 from executive.host import RobotHost
 from executive.runtime import RobotConfig, RobotRuntime
 from executive.transport import Faults, InMemoryNetwork
 from planner.network import Network
+from sim.body import SimulatedBody
 
 __all__ = ["Team", "run_team"]
 

@@ -113,10 +113,10 @@ def test_a_mutated_checkpoint_is_caught_by_its_checksum(tmp_path: Path, data: st
 
 
 def test_a_checkpoint_with_a_good_checksum_but_foreign_content_is_refused_by_name(tmp_path: Path) -> None:
-    from sim.body import SimulatedBody
     from executive.host import RobotHost
     from executive.runtime import RobotConfig, RobotRuntime
     from executive.transport import InMemoryNetwork
+    from sim.body import SimulatedBody
     from sim.cave import generate_cave
 
     world = generate_cave(12, seed=3)

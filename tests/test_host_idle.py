@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import pytest
 
-from executive.messages import MessageFactory
-from sim.body import SimulatedBody
 from executive.host import RobotHost
+from executive.messages import MessageFactory
 from executive.runtime import RobotConfig, RobotRuntime
 from executive.transport import InMemoryNetwork
+from sim.body import SimulatedBody
 from sim.cave import generate_cave
 
 

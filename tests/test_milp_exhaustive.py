@@ -11,22 +11,20 @@ relative to the size of the objective) with both plans valid.
 from __future__ import annotations
 
 import json
-from functools import lru_cache
-from pathlib import Path
+from functools import cache
 from typing import Any
 
 import pytest
 
 from bruteforce import SearchTooLarge, best_plan
 from cavex.errors import InfeasibleProblem
+from planner import check, milp
 from planner.files import dump_model, load_problem
 from planner.plan import Plan
 from planner.problem import Problem
 from planner.validation import parse_model
 from random_problems import random_problem
-
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
-EXAMPLES = SHARED / "spec" / "examples"
+from tests.datafiles import spec_example
 
 SEEDS = range(300)
 """Seeds of the HiGHS comparison."""
@@ -39,18 +37,6 @@ MAX_REDRAW_FRACTION = 0.1
 
 def _close(a: float, b: float) -> bool:
     return abs(a - b) <= 1e-6 * max(1.0, abs(b))
-
-
-def _checker():
-    import planner.check
-
-    return planner.check
-
-
-def _milp():
-    import planner.milp
-
-    return planner.milp
 
 
 def _problem(**parts: Any) -> Problem:
@@ -216,9 +202,8 @@ def test_reference_hand_worked(name: str) -> None:
     assert _close(plan.reward - plan.cost.total, plan.objective)
 
 
-@pytest.mark.parametrize("name", sorted(n for n, (_, e) in HAND_WORKED.items() if e is not None))
+@pytest.mark.parametrize("name", sorted(n for n, (_, objective) in HAND_WORKED.items() if objective is not None))
 def test_reference_hand_worked_plans_pass_checker(name: str) -> None:
-    check = _checker()
     problem, expected = HAND_WORKED[name]
     plan = best_plan(problem)
     report = check.check_plan(problem, plan)
@@ -228,7 +213,6 @@ def test_reference_hand_worked_plans_pass_checker(name: str) -> None:
 
 @pytest.mark.parametrize("name", sorted(HAND_WORKED))
 def test_milp_hand_worked(name: str) -> None:
-    milp, check = _milp(), _checker()
     problem, expected = HAND_WORKED[name]
     if expected is None:
         with pytest.raises(InfeasibleProblem):
@@ -249,20 +233,17 @@ def test_reference_gives_up_beyond_its_bound() -> None:
 # ---------------------------------------------------------------- the spec examples
 @pytest.mark.parametrize("name, horizon, objective", [("fork-pre", 3, 194.0), ("fork-post", 2, -2.03)])
 def test_reference_on_spec_examples(name: str, horizon: int, objective: float) -> None:
-    path = EXAMPLES / f"{name}.problem.json"
-    if not path.exists():
-        pytest.skip(f"spec examples not found at {EXAMPLES} (shared/ lives next to the repository)")
-    problem = load_problem(path).with_horizon(horizon)
+    problem = load_problem(spec_example(name)[0]).with_horizon(horizon)
     plan = best_plan(problem)
     assert plan is not None
     assert _close(plan.objective, objective), _show(plan)
-    report = _checker().check_plan(problem, plan)
+    report = check.check_plan(problem, plan)
     assert report.valid, f"{report.violations}\n{_show(plan)}"
     assert _close(report.objective, objective)
 
 
 # ---------------------------------------------------------------- MILP against the reference
-@lru_cache(maxsize=None)
+@cache
 def _reference(seed: int) -> tuple[Problem, Plan | None, int]:
     """The problem of ``seed``, its reference optimum and how often it was redrawn as too large."""
     for k in range(10):
@@ -275,7 +256,6 @@ def _reference(seed: int) -> tuple[Problem, Plan | None, int]:
 
 
 def _compare(seed: int, solver: str) -> None:
-    check, milp = _checker(), _milp()
     problem, ref, _ = _reference(seed)
     where = f"seed {seed} ({solver})\nproblem: {json.dumps(dump_model(problem))}"
     try:
