@@ -32,6 +32,9 @@ executive.keys, executive.presence
     (Zenoh only, so a robot process announces itself before loading the rest).
 executive.team, executive.trace, executive.process
     a team in one process (tests), executed traces as plans, one robot as an OS process.
+executive.event_log, executive.reporting
+    a robot process's event log: JSON lines to its file and, live, to ``cavex/<m>/events/<robot>``;
+    what it logs beyond the runtime's events (accepted and rejected messages, the base station's map).
 
 The communication layer's public names are re-exported below, one block per
 module, and imported on first use (PEP 562): ``import executive.messages``

@@ -91,7 +91,7 @@ import re
 import secrets
 import threading
 from collections import Counter
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
@@ -507,6 +507,8 @@ class AuthenticatedTransport(Transport):
         self.guard = ReplayGuard(window, max_age)
         self.stats: AuthStats = AuthStats()
         self._logged: Counter[str] = Counter()
+        self.on_reject: Callable[[Rejected], None] | None = None
+        """Told of every rejected message (a robot process writes it into its event log)."""
         for msg in inner.drain():  # anything that arrived before the wrap is checked like the rest
             self._on_inner(msg)
         inner.on_receive(self._on_inner)
@@ -559,6 +561,9 @@ class AuthenticatedTransport(Transport):
             n = self._logged[exc.reason]
         if n <= _LOGGED_PER_REASON or n % _LOG_EVERY == 0:
             log.warning("auth: %s rejected %s (%d %s so far)", self.robot, exc, n, exc.reason)
+        told = self.on_reject
+        if told is not None:
+            told(exc)
 
     # ------------------------------------------------------------ lifetime
     def close(self) -> None:

@@ -923,7 +923,7 @@ class RobotEngine:
         }
 
     def _emit(self, event: dict[str, Any]) -> None:
-        event["time"] = _iso(_now())
+        event["time"] = round(_now().timestamp(), 4)  # epoch seconds, the one clock of every cavex log
         self._events.append(event)
         if self.on_event is not None:
             self.on_event(event)

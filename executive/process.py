@@ -23,6 +23,7 @@ from cavex.errors import ExecutiveError
 from executive.checkpoint import CheckpointFile
 
 if TYPE_CHECKING:
+    from executive.event_log import EventLog
     from executive.runtime import RobotRuntime
 
 __all__ = ["run_robot_process", "summary_of"]
@@ -81,7 +82,7 @@ def run_robot_process(
 
     read_text(scenario_path)  # a missing file is reported before anything touches the network
     session = open_session(zenoh_config("client", connect=connect, config_file=zenoh_file), f"robot {robot}")
-    log_file = None
+    log_file: EventLog | None = None
     parent = os.getppid()
     try:
         # The inbox and the liveliness token come first, with nothing but Zenoh loaded: teammates and the
@@ -106,13 +107,17 @@ def run_robot_process(
         folder = Path(checkpoint_dir) if checkpoint_dir else (logs / "checkpoints" if logs is not None else None)
         checkpoint = CheckpointFile(folder, robot, mission) if folder is not None else None
         resuming = checkpoint is not None and (checkpoint.path.exists() or checkpoint.previous.exists())
-        if logs is not None:
-            log_file = open(logs / f"{robot}.jsonl", "a" if resuming else "w", encoding="utf-8")
+        from executive.event_log import EventLog
+        from executive.keys import MissionKeys
+
+        file = open(logs / f"{robot}.jsonl", "a" if resuming else "w", encoding="utf-8") if logs is not None else None
+        log_file = EventLog(file, session, MissionKeys(mission).events(robot))  # the file, and live on events/<robot>
         transport = with_mission_key(ZenohTransport(robot, mission, session, presence=presence), team, key_file)
         world_info = wait_for_world(session, mission, timeout=30.0)
         from executive.motion import WorldMotion
         from executive.registry import Registry
-        from executive.runtime import OPERATIONS, RobotConfig, RobotHost, RobotRuntime
+        from executive.reporting import ReportingRuntime
+        from executive.runtime import OPERATIONS, RobotConfig, RobotHost
 
         motion = WorldMotion(WorldClient(session, mission, robot, timeout=30.0))
         cfg = RobotConfig(
@@ -129,7 +134,8 @@ def run_robot_process(
             team=tuple(team),
             lost_after=scenario.limits.lost_after,
         )
-        runtime = RobotRuntime(cfg, transport, motion, log_file=log_file)
+        runtime = ReportingRuntime(cfg, transport, motion, log_file=log_file)  # type: ignore[arg-type]
+        runtime.report_messages()
         if runtime.is_base:
             runtime.initial_knowledge(team)
         registry = Registry()

@@ -118,6 +118,8 @@ class Transport(ABC):
         self.stats = TransportStats()
         self._inbox: queue.Queue[Message] = queue.Queue()
         self._callback: Callback | None = None
+        self.observer: Callback | None = None
+        """Sees every accepted message before it is handed on (a robot process logs what it received with it)."""
         self._closed = False
         self._lock = threading.Lock()
 
@@ -199,6 +201,12 @@ class Transport(ABC):
 
         An exception of the callback is logged and counted in ``stats.callback_errors``.
         """
+        observer = self.observer
+        if observer is not None:
+            try:
+                observer(msg)
+            except Exception:  # an observer only watches: it must not stop the delivery
+                log.exception("%s: receive observer failed on %s #%d from %s", self.robot, msg.kind, msg.seq, msg.sender)
         callback = self._callback
         if callback is None:
             self._inbox.put(msg)

@@ -28,6 +28,7 @@ from cavex.errors import CavexError, ExecutiveError, TransportError
 from planner.cycle import CyclePlan
 from planner.network import location_order
 from planner.files import write_json
+from sim.log_folder import LogManifest, describe
 from sim.mission import LostData, MissionResult, plan_summaries
 from sim.scenario import Scenario, resolve_world
 
@@ -293,8 +294,16 @@ def run_scenario(
     log_dir: Path,
     base_dir: Path | None = None,
     progress: Callable[[int, str], None] | None = None,
+    world_up: Callable[[LogManifest], None] | None = None,
 ) -> MissionResult:
-    """Run ``scenario`` as one process per robot; always stops every process it started."""
+    """Run ``scenario`` as one process per robot; always stops every process it started.
+
+    The log folder describes itself (:mod:`sim.log_folder`). ``world_up`` is
+    called with its manifest once the world (the mission's router) answers and
+    before any robot starts: ``cavex run --monitor`` starts the monitor there,
+    so that it sees the mission from its first event.
+    """
+    from executive.engine import default_diagram
     from executive.zenoh_config import free_port, local_endpoint
     from sim.hub import connect_when_up
     from sim.world_service import wait_for_world
@@ -356,6 +365,9 @@ def run_scenario(
                     raise ExecutiveError(f"the world process exited ({exc}); it said: " + " / ".join(said)) from None
         assert session is not None
         wait_for_world(session, mission, timeout=30.0)
+        manifest = describe(log_dir, mission, scenario.name, team, world.base, default_diagram(), endpoint)
+        if world_up is not None:
+            world_up(manifest)
         for rid in team:
             commands[rid] = _cavex("robot", "--id", rid, "--scenario", str(scenario_copy), "--mission", mission,
                                    "--connect", endpoint, "--log-dir", str(log_dir))

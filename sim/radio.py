@@ -226,6 +226,10 @@ class Decision:
     delay: float = 0.0
     copy: int = 1
     detail: str = ""
+    time: float | None = None
+    """Epoch seconds of the judgement: the clock every cavex log shares (``t`` counts from the radio's start)."""
+    label: str | None = None
+    """The information label the message carries (``m`` for a plan), for whoever replays the log."""
 
     def to_json(self) -> str:
         """The decision as one compact JSON line (without the newline)."""
@@ -362,6 +366,7 @@ class Radio:
         """Judge one message published on ``key`` and forward or drop each copy; returns the decisions."""
         now = self.clock()
         seconds = now - self._t0
+        wall = round(time.time(), 4)
         decisions: list[Decision] = []
         parsed = self.keys.parse_tx(key)
         key_sender, key_receiver = parsed if parsed is not None else (None, None)
@@ -381,15 +386,17 @@ class Radio:
                 ]
                 raise DecodeError("message envelope disagrees with its key: " + "; ".join(problems))
         except DecodeError as exc:
-            decisions.append(Decision(seconds, "drop", "undecodable", key_sender, key_receiver, detail=str(exc)))
+            decisions.append(Decision(seconds, "drop", "undecodable", key_sender, key_receiver, detail=str(exc), time=wall))
             self._finish(decisions, [])
             return decisions
 
         forwards: list[tuple[float, str]] = []
+        label = getattr(msg, "label", None)
 
         def note(verdict: Literal["forward", "drop"], reason: str, receiver: str, **extra: Any) -> None:
             decisions.append(
-                Decision(seconds, verdict, reason, msg.sender, receiver, msg.seq, msg.kind, msg.step, **extra)
+                Decision(seconds, verdict, reason, msg.sender, receiver, msg.seq, msg.kind, msg.step, **extra,
+                         time=wall, label=label)
             )
 
         with self.positions.lock:

@@ -1,0 +1,160 @@
+"""A mission's events in time order, with snapshots of the reduced state for seeking (replay and live).
+
+The pattern of Groot2 and BehaviorTree.CPP: the model is stored once
+(:class:`monitor.logs.MissionModel`), then a stream of state changes. A
+:class:`Timeline` keeps the events sorted by time and, every
+:data:`SNAPSHOT_EVERY` events, a copy of the state folded so far, so the state
+at any time is one copy plus at most that many folds. A live mission appends
+as events arrive (:meth:`Timeline.add`); the head state, every event folded
+in, is kept up to date for following it.
+"""
+
+from __future__ import annotations
+
+import bisect
+import threading
+from collections.abc import Iterable
+from typing import Any
+
+from monitor.logs import MissionModel
+from monitor.reducer import MissionState, apply
+
+__all__ = ["MESSAGE_KINDS", "SNAPSHOT_EVERY", "Timeline"]
+
+SNAPSHOT_EVERY = 1000
+"""Events between two snapshots: a seek folds at most this many."""
+
+MESSAGE_KINDS = frozenset({"radio", "rejected", "forged"})
+"""The events the message log shows."""
+
+
+class Timeline:
+    """Every event of one mission, seekable; thread-safe (a live feed appends while the server reads).
+
+    Parameters
+    ----------
+    model
+        the mission's fixed part (team, world, diagram).
+    events
+        events already known (a finished mission's logs), in any order.
+    every
+        events between two snapshots.
+    """
+
+    def __init__(self, model: MissionModel, events: Iterable[dict[str, Any]] = (), every: int = SNAPSHOT_EVERY) -> None:
+        self.model = model
+        self.every = every
+        self._lock = threading.Lock()
+        self._events: list[dict[str, Any]] = sorted(events, key=lambda e: e["time"])
+        self._times: list[float] = [e["time"] for e in self._events]
+        self._messages: list[int] = [i for i, e in enumerate(self._events) if e["kind"] in MESSAGE_KINDS]
+        self._snaps: list[tuple[int, MissionState]] = [(0, self._empty())]
+        self.head = self._empty()
+        for i, e in enumerate(self._events, 1):
+            apply(self.head, e)
+            if i % every == 0:
+                self._snaps.append((i, self.head.copy()))
+        self.version = len(self._events)
+        """Grows with every event added (the server pushes a new state when it changes)."""
+        self.newest: float | None = max(self._times) if self._times else None
+
+    def _empty(self) -> MissionState:
+        state = MissionState()
+        for rid in self.model.team:
+            state.robot(rid).location = self.model.base  # the world places every robot at the base first
+        return state
+
+    # ---------------------------------------------------------------- growing
+    def add(self, events: Iterable[dict[str, Any]]) -> int:
+        """Append events (a live feed); returns how many. One older than the newest is put in its place."""
+        n = 0
+        with self._lock:
+            for e in events:
+                t = e["time"]
+                if not self._times or t >= self._times[-1]:
+                    i = len(self._events)
+                    self._events.append(e)
+                    self._times.append(t)
+                else:
+                    i = bisect.bisect_right(self._times, t)  # late by a little: near the end, cheap to shift
+                    self._events.insert(i, e)
+                    self._times.insert(i, t)
+                    while len(self._snaps) > 1 and self._snaps[-1][0] > i:
+                        self._snaps.pop()  # a later snapshot lacks this event
+                    j = len(self._messages) - 1
+                    while j >= 0 and self._messages[j] >= i:
+                        self._messages[j] += 1
+                        j -= 1
+                if e["kind"] in MESSAGE_KINDS:
+                    bisect.insort(self._messages, i)
+                apply(self.head, e)
+                n += 1
+                size = len(self._events)
+                if i == size - 1 and size % self.every == 0 and self._snaps[-1][0] < size:
+                    self._snaps.append((size, self.head.copy()))  # the head has folded exactly these events
+            self.version += n
+            if self._times:
+                self.newest = self._times[-1]
+        return n
+
+    # ---------------------------------------------------------------- reading
+    @property
+    def t0(self) -> float | None:
+        """Epoch time of the mission's first logged event."""
+        return self._times[0] if self._times else None
+
+    @property
+    def duration(self) -> float:
+        """Seconds from the first event to the last."""
+        return self._times[-1] - self._times[0] if self._times else 0.0
+
+    def __len__(self) -> int:
+        return len(self._events)
+
+    def state_at(self, t: float) -> MissionState:
+        """The state after every event up to ``t`` seconds from the first (a new copy, the caller's to keep)."""
+        with self._lock:
+            if not self._times:
+                return self._empty()
+            end = bisect.bisect_right(self._times, self._times[0] + t)
+            if end == len(self._events):
+                return self.head.copy()
+            k = bisect.bisect_right([i for i, _ in self._snaps], end) - 1
+            at, snap = self._snaps[k]
+            state = snap.copy()
+            for i in range(at, end):
+                apply(state, self._events[i])
+                if (i + 1) % self.every == 0 and (i + 1) > self._snaps[-1][0]:
+                    self._snaps.append((i + 1, state.copy()))
+            return state
+
+    def messages(self, t: float, robot: str | None = None, kind: str | None = None, limit: int = 60) -> list[dict[str, Any]]:
+        """The latest message events up to ``t``, newest last, of ``robot`` (sender or receiver) and message ``kind``.
+
+        ``kind`` is a message kind (``plan``, ``info``, ``ack``, ``position``,
+        ``heartbeat``) or ``rejected`` for every message refused for its
+        signature (by a robot, or found forged by the monitor).
+        """
+        out: list[dict[str, Any]] = []
+        with self._lock:
+            if not self._times:
+                return out
+            end = bisect.bisect_right(self._times, self._times[0] + t)
+            j = bisect.bisect_left(self._messages, end) - 1
+            while j >= 0 and len(out) < limit:
+                e = self._events[self._messages[j]]
+                j -= 1
+                if robot and robot not in (e.get("sender"), e.get("receiver"), e.get("robot")):
+                    continue
+                if kind == "rejected":
+                    if e["kind"] == "radio":
+                        continue
+                elif kind and e.get("message") != kind:
+                    continue
+                out.append(e)
+        out.reverse()
+        return out
+
+    def snapshots(self) -> int:
+        """How many snapshots are kept (memory grows with it)."""
+        return len(self._snaps)

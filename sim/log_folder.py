@@ -1,0 +1,102 @@
+"""A mission's log folder describes itself: ``manifest.json`` names what a replay needs.
+
+``cavex run`` writes, beside the event logs (``<robot>.jsonl``, ``radio.jsonl``,
+``launcher.jsonl``) and the summaries, the world (``world.json``), the
+scenario (``scenario.json``), a copy of the diagram the robots ran
+(``diagram.bpmn``, with its source path and SHA-256) and this manifest
+(``cavex-logs/1``), which also names the mission id, the team and the
+endpoint of the mission's router. Every event of every log carries its time
+as epoch seconds under ``time``, so the logs of all processes merge into one
+timeline. ``cavex monitor LOG_DIR`` replays the mission from the folder alone.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import shutil
+import time
+from pathlib import Path
+from typing import Literal
+
+from pydantic import Field
+
+from cavex.errors import InvalidInput
+from planner.files import write_json
+from planner.validation import Strict, load_model
+
+__all__ = ["DIAGRAM_COPY", "LOGS_FORMAT", "MANIFEST", "DiagramRef", "LogManifest", "describe", "read_manifest", "sha256_of"]
+
+LOGS_FORMAT = "cavex-logs/1"
+"""The ``format`` of a log folder's manifest."""
+
+MANIFEST = "manifest.json"
+"""The manifest's file name inside the log folder."""
+
+DIAGRAM_COPY = "diagram.bpmn"
+"""Where the diagram the robots ran is copied to inside the log folder."""
+
+
+class DiagramRef(Strict):
+    """The robots' diagram: its copy in the folder, where it came from and its hash."""
+
+    file: str = DIAGRAM_COPY
+    source: str
+    sha256: str = Field(pattern=r"^[0-9a-f]{64}$")
+
+
+class LogManifest(Strict):
+    """What a log folder holds (file names are relative to the folder)."""
+
+    format: Literal["cavex-logs/1"] = LOGS_FORMAT
+    mission: str
+    """The mission id: the Zenoh prefix ``cavex/<mission>/`` of the run."""
+    name: str
+    """The scenario's name."""
+    team: list[str]
+    base: str
+    """The base location (the cave mouth)."""
+    world: str = "world.json"
+    scenario: str = "scenario.json"
+    diagram: DiagramRef
+    started: float
+    """Epoch seconds when the launcher wrote this manifest."""
+    endpoint: str | None = None
+    """The Zenoh endpoint of the mission's router while the mission runs."""
+
+
+def sha256_of(path: Path) -> str:
+    """SHA-256 of a file's bytes, in hex."""
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def describe(
+    folder: Path, mission: str, name: str, team: list[str], base: str, diagram: Path, endpoint: str | None = None
+) -> LogManifest:
+    """Copy the diagram into ``folder`` and write its manifest (the world and scenario are already there)."""
+    copy = folder / DIAGRAM_COPY
+    shutil.copyfile(diagram, copy)
+    manifest = LogManifest(
+        mission=mission, name=name, team=list(team), base=base,
+        diagram=DiagramRef(source=str(diagram.resolve()), sha256=sha256_of(copy)),
+        started=round(time.time(), 4), endpoint=endpoint,
+    )
+    write_json(folder / MANIFEST, manifest)
+    return manifest
+
+
+def read_manifest(folder: Path) -> LogManifest | None:
+    """The folder's manifest, ``None`` if it has none (a folder of an older cavex).
+
+    Raises
+    ------
+    InvalidInput
+        if the manifest is malformed, or the diagram copy does not match its hash.
+    """
+    path = folder / MANIFEST
+    if not path.exists():
+        return None
+    manifest = load_model(LogManifest, path)
+    copy = folder / manifest.diagram.file
+    if copy.exists() and sha256_of(copy) != manifest.diagram.sha256:
+        raise InvalidInput(str(copy), f"the diagram does not match the SHA-256 in {path} (was it edited?)")
+    return manifest
