@@ -116,8 +116,10 @@ def run_robot_process(
         world_info = wait_for_world(session, mission, timeout=30.0)
         from executive.motion import WorldMotion
         from executive.registry import Registry
+        from executive.host import RobotHost
+        from executive.operations import OPERATIONS
         from executive.reporting import ReportingRuntime
-        from executive.runtime import OPERATIONS, RobotConfig, RobotHost
+        from executive.runtime import RobotConfig
 
         motion = WorldMotion(WorldClient(session, mission, robot, timeout=30.0))
         cfg = RobotConfig(
