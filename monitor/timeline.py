@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import bisect
 import threading
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from typing import Any
 
 from monitor.logs import MissionModel
@@ -56,6 +56,8 @@ class Timeline:
                 self._snaps.append((i, self.head.copy()))
         self.version = len(self._events)
         """Grows with every event added (the server pushes a new state when it changes)."""
+        self.listeners: list[Callable[[], None]] = []
+        """Called (on the adding thread) after each :meth:`add` that added something."""
         self.newest: float | None = max(self._times) if self._times else None
 
     def _empty(self) -> MissionState:
@@ -95,6 +97,9 @@ class Timeline:
             self.version += n
             if self._times:
                 self.newest = self._times[-1]
+        if n:
+            for tell in list(self.listeners):
+                tell()
         return n
 
     # ---------------------------------------------------------------- reading
@@ -111,9 +116,11 @@ class Timeline:
     def __len__(self) -> int:
         return len(self._events)
 
-    def state_at(self, t: float) -> MissionState:
-        """The state after every event up to ``t`` seconds from the first (a new copy, the caller's to keep)."""
+    def state_at(self, t: float | None) -> MissionState:
+        """The state after every event up to ``t`` seconds from the first (``None``: all); a copy, the caller's to keep."""
         with self._lock:
+            if t is None:
+                return self.head.copy()
             if not self._times:
                 return self._empty()
             end = bisect.bisect_right(self._times, self._times[0] + t)

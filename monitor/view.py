@@ -57,7 +57,7 @@ def state_view(
     """The state at ``t`` seconds from the first event (``None``: the newest), as the page reads it."""
     duration = timeline.duration
     at = duration if t is None else max(0.0, float(t))
-    state = timeline.head.copy() if t is None else timeline.state_at(at)
+    state = timeline.state_at(None if t is None else at)
     base_cycle = state.cycle
     robots = {}
     for rid in sorted(state.robots, key=location_order):

@@ -1,0 +1,212 @@
+"""The monitor's web server (Starlette on uvicorn): the page, its JSON endpoints and a server-sent event stream.
+
+=====================================  ==============================================================
+route                                  what
+=====================================  ==============================================================
+``GET /``                              the page (``monitor/static/index.html``)
+``GET /api/mission``                   the fixed part: team, world map, diagram origin, live or not
+``GET /api/state?t=SECONDS``           the state at ``t`` s from the first event (:mod:`monitor.view`);
+                                       ``robot=``, ``kind=``, ``limit=`` filter the message log
+``GET /api/stream``                    server-sent events: ``state`` (the newest state) whenever the
+                                       mission moves on (live), at most every :data:`PUSH_EVERY` s
+``GET /api/diagram.bpmn``              the diagram the robots ran
+``GET /api/diagram.svg``               the same drawn by cavex from its DI (no bpmn-js needed)
+``GET /api/health``                    events held, live or not, whether the live feed is subscribed
+``GET /vendor/bpmn-js/...``            bpmn-js's prebuilt bundles and styles, when the npm package
+                                       is found (:func:`find_bpmn_js`)
+=====================================  ==============================================================
+
+It serves one mission. The mission key, if the live feed has one, stays in
+the feed: nothing here reads it.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+from starlette.applications import Starlette
+from starlette.requests import Request
+from starlette.responses import FileResponse, JSONResponse, Response, StreamingResponse
+from starlette.routing import Mount, Route
+from starlette.staticfiles import StaticFiles
+
+from monitor.timeline import Timeline
+from monitor.view import mission_view, state_view
+
+__all__ = ["BPMN_JS_ENV", "PUSH_EVERY", "STATIC", "ServerThread", "create_app", "find_bpmn_js"]
+
+STATIC = Path(__file__).resolve().parent / "static"
+"""The page's own files (shipped in the wheel as package data)."""
+
+BPMN_JS_ENV = "CAVEX_BPMN_JS"
+"""Environment variable naming bpmn-js's ``dist`` folder (else it is looked for in ``.tools`` and ``node_modules``)."""
+
+PUSH_EVERY = 0.05
+"""Shortest time between two states pushed on the stream (seconds): bursts of events make one push."""
+
+_BUNDLE = "bpmn-navigated-viewer.production.min.js"
+_KEEPALIVE = 15.0
+
+
+def find_bpmn_js(given: str | Path | None = None) -> Path | None:
+    """bpmn-js's ``dist`` folder: ``given``, ``$CAVEX_BPMN_JS``, or the npm install of cavex's tools; ``None`` if none.
+
+    A folder counts only if it holds the prebuilt viewer bundle.
+    """
+    here = Path(__file__).resolve().parent.parent
+    candidates = [Path(p) for p in (given, os.environ.get(BPMN_JS_ENV)) if p]
+    for root in (Path.cwd(), here):
+        candidates += [root / ".tools" / "node_modules" / "bpmn-js" / "dist", root / "node_modules" / "bpmn-js" / "dist"]
+    for c in candidates:
+        if (c / _BUNDLE).is_file():
+            return c
+    return None
+
+
+def _error(status: int, message: str) -> JSONResponse:
+    return JSONResponse({"error": message}, status_code=status)
+
+
+def _seconds(value: str | None) -> float | None:
+    """The ``t`` parameter: seconds >= 0, or ``None`` when absent; raises ``ValueError`` with the reason."""
+    if value is None or value == "":
+        return None
+    t = float(value)
+    if not math.isfinite(t) or t < 0:
+        raise ValueError(f"t must be seconds >= 0 from the mission's first event, got {value!r}")
+    return t
+
+
+def create_app(timeline: Timeline, live: Any = None, bpmn_js: Path | None = None) -> Starlette:
+    """The app serving ``timeline`` (a finished mission, or one a live feed ``live`` appends to)."""
+
+    diagram_svg_text: list[str] = []
+
+    async def page(_request: Request) -> Response:
+        return FileResponse(STATIC / "index.html", media_type="text/html")
+
+    async def mission(_request: Request) -> Response:
+        return JSONResponse(mission_view(timeline, live is not None, bpmn_js is not None))
+
+    async def state(request: Request) -> Response:
+        q = request.query_params
+        try:
+            t = _seconds(q.get("t"))
+            limit = int(q.get("limit", "60"))
+            if not 0 <= limit <= 1000:
+                raise ValueError(f"limit must be 0..1000, got {limit}")
+        except ValueError as exc:
+            return _error(400, str(exc) if "must" in str(exc) else f"t and limit must be numbers: {exc}")
+        view = state_view(timeline, t, robot=q.get("robot") or None, kind=q.get("kind") or None, limit=limit)
+        view["live"] = live is not None
+        return JSONResponse(view)
+
+    async def diagram_bpmn(_request: Request) -> Response:
+        return Response(timeline.model.diagram_xml, media_type="application/xml")
+
+    async def diagram_svg(_request: Request) -> Response:
+        if not diagram_svg_text:
+            from monitor.diagram import diagram_svg as draw
+
+            diagram_svg_text.append(draw(timeline.model.diagram_xml, timeline.model.diagram_source or "diagram"))
+        return Response(diagram_svg_text[0], media_type="image/svg+xml")
+
+    async def health(_request: Request) -> Response:
+        return JSONResponse({
+            "ok": True, "events": len(timeline), "live": live is not None,
+            "subscribed": bool(getattr(live, "subscribed", False)),
+        })
+
+    async def stream(request: Request) -> Response:
+        q = request.query_params
+        robot, kind = q.get("robot") or None, q.get("kind") or None
+        loop = asyncio.get_running_loop()
+        wake = asyncio.Event()
+
+        def tell() -> None:
+            loop.call_soon_threadsafe(wake.set)
+
+        timeline.listeners.append(tell)
+
+        async def events() -> Any:
+            try:
+                sent = -1
+                while True:
+                    if timeline.version != sent:
+                        sent = timeline.version
+                        view = state_view(timeline, None, robot=robot, kind=kind)
+                        view["live"] = live is not None
+                        yield f"id: {sent}\nevent: state\ndata: {json.dumps(view, separators=(',', ':'))}\n\n"
+                        await asyncio.sleep(PUSH_EVERY)
+                    wake.clear()
+                    if timeline.version == sent:
+                        try:
+                            await asyncio.wait_for(wake.wait(), _KEEPALIVE)
+                        except asyncio.TimeoutError:
+                            yield ": keep-alive\n\n"
+            finally:
+                if tell in timeline.listeners:
+                    timeline.listeners.remove(tell)
+
+        return StreamingResponse(events(), media_type="text/event-stream",
+                                 headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})
+
+    routes: list[Any] = [
+        Route("/", page),
+        Route("/api/mission", mission),
+        Route("/api/state", state),
+        Route("/api/stream", stream),
+        Route("/api/diagram.bpmn", diagram_bpmn),
+        Route("/api/diagram.svg", diagram_svg),
+        Route("/api/health", health),
+        Mount("/static", app=StaticFiles(directory=STATIC), name="static"),
+    ]
+    if bpmn_js is not None:
+        routes.append(Mount("/vendor/bpmn-js", app=StaticFiles(directory=bpmn_js), name="bpmn-js"))
+    return Starlette(routes=routes)
+
+
+class ServerThread:
+    """An app served by uvicorn on a thread of this process (tests, the benchmark); a context manager.
+
+    ``port`` 0 takes a free one; :attr:`url` says which.
+    """
+
+    def __init__(self, app: Starlette, host: str = "127.0.0.1", port: int = 0) -> None:
+        import socket
+        import threading
+
+        import uvicorn
+
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self._sock.bind((host, port))
+        self.url = f"http://{host}:{self._sock.getsockname()[1]}"
+        config = uvicorn.Config(app, log_level="warning", access_log=False, lifespan="off")
+        self.server = uvicorn.Server(config)
+        self._thread = threading.Thread(target=self.server.run, kwargs={"sockets": [self._sock]}, daemon=True)
+        self._thread.start()
+        deadline = time.monotonic() + 10.0
+        while not self.server.started:
+            if time.monotonic() > deadline or not self._thread.is_alive():
+                raise RuntimeError(f"the monitor's server did not start on {self.url}")
+            time.sleep(0.01)
+
+    def close(self) -> None:
+        """Stop serving (open streams are cut) and wait for the thread."""
+        self.server.should_exit = True
+        self.server.force_exit = True
+        self._thread.join(10.0)
+        self._sock.close()
+
+    def __enter__(self) -> ServerThread:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
