@@ -254,6 +254,7 @@ def world_cmd(
         None, "--state-dir",
         help="Keep the positions here (default: LOG_DIR/checkpoints); the same command carries on after a crash.",
     ),
+    events: bool = typer.Option(True, help="Publish each radio decision on cavex/<mission>/events/radio (cavex monitor)."),
 ) -> None:
     """Run the simulated world and its radio medium until Ctrl-C / SIGTERM.
 
@@ -290,7 +291,7 @@ def world_cmd(
         state = CheckpointFile(folder, "world", mission) if folder is not None else None
         service = WorldService(
             session, world, mission, time_scale=time_scale, faults=fault_model, log_dir=log_dir, robots=robot or (),
-            state=state,
+            state=state, publish_events=events,
         )
         try:
             where = f", radio log {service.log_path}" if service.log_path else ""
@@ -414,18 +415,28 @@ def diagram(
     console.print(f"ok: {engine.diagram}", highlight=False)
 
 
-def _run_and_report(scn: Any, scenario_file: Path, base_dir: Optional[Path], log_dir: Path, json_out: Optional[Path]) -> Any:
+def _run_and_report(scn: Any, scenario_file: Path, base_dir: Optional[Path], log_dir: Path, json_out: Optional[Path],
+                    monitor: Any = None) -> Any:
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     from planner import write_json
     from sim.launcher import run_scenario
 
-    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[note]}"),
-                  TimeElapsedColumn(), console=err_console, transient=False) as bar:
-        task = bar.add_task(f"mission {scn.name}", total=None, note="starting processes")
-        result = run_scenario(scn, scenario_file, log_dir, base_dir,
-                              progress=lambda cycles, note: bar.update(task, note=note))
-        bar.update(task, note="done")
+    def world_up(m: Any) -> None:  # cavex run --monitor: the monitor subscribes before any robot starts
+        err_console.print(f"monitor: {monitor.start(m.mission, m.endpoint, log_dir)}", highlight=False)
+
+    try:
+        with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[note]}"),
+                      TimeElapsedColumn(), console=err_console, transient=False) as bar:
+            task = bar.add_task(f"mission {scn.name}", total=None, note="starting processes")
+            result = run_scenario(scn, scenario_file, log_dir, base_dir,
+                                  progress=lambda cycles, note: bar.update(task, note=note),
+                                  world_up=world_up if monitor is not None else None)
+            bar.update(task, note="done")
+    except BaseException:
+        if monitor is not None:
+            monitor.stop()
+        raise
     if json_out is not None:
         write_json(json_out, result)
     console.print(
@@ -434,6 +445,13 @@ def _run_and_report(scn: Any, scenario_file: Path, base_dir: Optional[Path], log
         f"planning {result.planning_seconds_total:.1f} s, wall {result.wall_seconds:.1f} s; logs in {log_dir}",
         highlight=False,
     )
+    if monitor is not None:
+        err_console.print(f"monitor: {monitor.url} shows the finished mission (or: cavex monitor {log_dir}); "
+                          "Ctrl-C to stop", highlight=False)
+        try:
+            _wait_for_signal()
+        finally:
+            monitor.stop()
     return result
 
 
@@ -443,13 +461,47 @@ def run(
     scenario: Path = typer.Argument(..., help="cavex-scenario/1 file (JSON, or YAML with PyYAML)."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Write the cavex-mission/1 result here."),
     log_dir: Optional[Path] = typer.Option(None, help="Folder for event logs (default: out/<scenario name>)."),
+    monitor: bool = typer.Option(False, "--monitor", help="Watch it in the browser (prints the URL); "
+                                 "after the mission the monitor replays it until Ctrl-C."),
+    monitor_port: Optional[int] = typer.Option(None, help="The monitor's port on 127.0.0.1 (default: a free one)."),
 ) -> None:
     """Run a mission as one OS process per robot, over Zenoh, through the simulated radio."""
     from sim.scenario import load_scenario
 
     scn, base_dir = load_scenario(scenario)
-    result = _run_and_report(scn, scenario, base_dir, log_dir or Path("out") / scn.name, json_out)
+    child = None
+    if monitor:
+        from monitor.command import MonitorChild
+
+        child = MonitorChild(port=monitor_port)
+    result = _run_and_report(scn, scenario, base_dir, log_dir or Path("out") / scn.name, json_out, child)
     raise typer.Exit(0 if result.complete else 1)
+
+
+@app.command("monitor")
+@user_errors
+def monitor_cmd(
+    log_dir: Optional[Path] = typer.Argument(None, help="A mission's log folder to replay (cavex run writes out/<name>)."),
+    mission: Optional[str] = typer.Option(None, "--mission", help="Follow this live mission (cavex/<mission>/...)."),
+    connect: Optional[list[str]] = typer.Option(None, "--connect", help="Zenoh endpoint of its router (repeatable)."),
+    port: Optional[int] = typer.Option(None, help="Port of the page (default 8470, or a free one when it is taken)."),
+    host: str = typer.Option("127.0.0.1", help="Address to serve on (default: this machine only)."),
+    world: Optional[Path] = typer.Option(None, help="Live: the world file, to show what is still unknown."),
+    diagram: Optional[Path] = typer.Option(None, help="Live: the diagram the robots run (default bpmn/robot.bpmn)."),
+    key_file: Optional[Path] = typer.Option(None, help="Live: the mission key (else $CAVEX_MISSION_KEY), to mark forged messages."),
+    zenoh_file: Optional[Path] = typer.Option(None, "--zenoh-config", help="JSON5 Zenoh config to start from."),
+    bpmn_js: Optional[Path] = typer.Option(None, help="bpmn-js's dist folder (default: $CAVEX_BPMN_JS or .tools)."),
+    exit_with_parent: bool = typer.Option(False, hidden=True),
+) -> None:
+    """Watch a mission in the browser: each robot's BPMN task, the cave map, the radio; replay or live.
+
+    With LOG_DIR it replays a finished mission from its folder; with --mission and --connect it follows a live one
+    as a read-only Zenoh subscriber (a LOG_DIR beside them adds the run's world, team and diagram).
+    """
+    from monitor.command import run_monitor
+
+    run_monitor(log_dir, mission, connect or [], host, port, world, diagram, key_file, zenoh_file, bpmn_js,
+                exit_with_parent, announce=lambda text: console.print(text, highlight=False, soft_wrap=True))
 
 
 @app.command()

@@ -279,7 +279,8 @@ class Radio:
         subscribe to ``cavex/<m>/pos/*`` and record the reports (default: only
         when no ``positions`` are given).
     publish_events
-        also publish each decision on ``cavex/<m>/events/radio``.
+        also publish each decision on ``cavex/<m>/events/radio`` (for monitors: dropped
+        rather than waited for when the network is congested).
     clock
         seconds on a monotonic scale, for delays and outage windows.
     keep
@@ -519,7 +520,7 @@ class Radio:
     def _publish_event(self, data: bytes) -> None:
         try:
             self.session.put(
-                self.keys.events("radio"), data, congestion_control=zenoh.CongestionControl.BLOCK, express=self.express
+                self.keys.events("radio"), data, congestion_control=zenoh.CongestionControl.DROP, express=self.express
             )
         except zenoh.ZError as exc:
             with self._lock:

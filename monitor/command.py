@@ -1,0 +1,223 @@
+"""``cavex monitor`` (replay a log folder, or follow a live mission) and the monitor of ``cavex run --monitor``.
+
+``cavex monitor LOG_DIR`` replays a finished mission from its folder alone.
+``cavex monitor --mission M --connect EP`` follows a live one (``LOG_DIR``
+beside them adds the world and diagram from the run's folder; ``--key-file`` or
+``$CAVEX_MISSION_KEY`` checks signatures). Both serve the page on
+127.0.0.1 unless ``--host`` says otherwise, and print its URL.
+
+``cavex run SCENARIO --monitor`` starts ``cavex monitor LOG_DIR --mission ...
+--connect ...`` as a child process once the mission's router is up and
+before any robot starts (:class:`MonitorChild`), prints the URL, and after
+the mission keeps it serving until Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+import urllib.request
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from cavex.errors import CavexError, InvalidInput
+from monitor.logs import MissionModel, read_folder
+from monitor.timeline import Timeline
+
+__all__ = ["DEFAULT_PORT", "MonitorChild", "replay", "follow", "serve", "run_monitor"]
+
+DEFAULT_PORT = 8470
+"""The port ``cavex monitor`` tries first (a free one is taken when it is busy)."""
+
+
+def replay(folder: Path) -> Timeline:
+    """The timeline of a finished mission's log folder."""
+    model, events = read_folder(folder)
+    return Timeline(model, events)
+
+
+def _live_model(mission: str, log_dir: Path | None, world: Path | None, diagram: Path | None) -> MissionModel:
+    """The fixed part of a live mission: from its log folder's manifest when given, else from the options."""
+    from sim.log_folder import read_manifest, sha256_of
+
+    model = MissionModel(name=mission, team=[], mission=mission)
+    manifest = read_manifest(log_dir) if log_dir is not None else None
+    if log_dir is not None and manifest is None:
+        raise InvalidInput(str(log_dir), "holds no manifest.json: give the folder cavex run writes (--log-dir)")
+    if manifest is not None and log_dir is not None:
+        if manifest.mission != mission:
+            raise InvalidInput(str(log_dir / "manifest.json"),
+                               f"is of mission {manifest.mission!r}, not {mission!r}")
+        model.name, model.team, model.base = manifest.name, list(manifest.team), manifest.base
+        world = world or log_dir / manifest.world
+        diagram = diagram or log_dir / manifest.diagram.file
+        model.folder = log_dir
+    if world is not None:
+        from sim.world import load_world
+
+        model.world = load_world(world)
+        model.base = model.base or model.world.base
+    else:
+        model.notes.append("no world given: the map shows what the base station knows")
+    if diagram is None:
+        from executive.engine import default_diagram
+
+        diagram = default_diagram()
+    model.diagram_xml = diagram.read_text(encoding="utf-8")
+    model.diagram_source = str(diagram)
+    model.diagram_sha256 = sha256_of(diagram)
+    return model
+
+
+def follow(
+    mission: str, connect: Sequence[str], log_dir: Path | None = None, world: Path | None = None,
+    diagram: Path | None = None, key_file: Path | None = None, zenoh_file: Path | None = None,
+) -> tuple[Timeline, Any]:
+    """A timeline fed live from the mission's Zenoh keys, and the feed (close it when done)."""
+    from executive.auth import MissionKey
+    from executive.keys import check_id
+    from monitor.live import LiveFeed
+
+    check_id("cavex monitor", "--mission", mission)
+    key = MissionKey.load(key_file)
+    timeline = Timeline(_live_model(mission, log_dir, world, diagram))
+    return timeline, LiveFeed(timeline, mission, connect, key, zenoh_file)
+
+
+def _socket(host: str, port: int | None) -> socket.socket:
+    """A listening socket on ``host``: ``port``, or :data:`DEFAULT_PORT` and a free one when it is taken."""
+    sock = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        sock.bind((host, DEFAULT_PORT if port is None else port))
+    except OSError as exc:
+        if port is not None:
+            sock.close()
+            raise CavexError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
+        sock.bind((host, 0))
+    sock.listen(128)
+    return sock
+
+
+def serve(
+    timeline: Timeline, live: Any, host: str = "127.0.0.1", port: int | None = None, bpmn_js: Path | None = None,
+    announce: Callable[[str], None] = print, exit_with_parent: bool = False,
+) -> None:
+    """Serve the page until SIGINT or SIGTERM (uvicorn's own handlers); prints the URL through ``announce``."""
+    import uvicorn
+
+    from monitor.server import create_app, find_bpmn_js
+
+    sock = _socket(host, port)
+    shown = f"[{host}]" if ":" in host else host
+    url = f"http://{shown}:{sock.getsockname()[1]}/"
+    app = create_app(timeline, live, find_bpmn_js(bpmn_js))
+    server = uvicorn.Server(uvicorn.Config(app, log_level="warning", access_log=False, lifespan="off"))
+    if exit_with_parent:
+        parent = os.getppid()
+
+        def watch() -> None:
+            while not server.should_exit:
+                if os.getppid() != parent:
+                    server.should_exit = True
+                time.sleep(0.5)
+
+        threading.Thread(target=watch, daemon=True).start()
+    announce(url)
+    try:
+        server.run(sockets=[sock])
+    finally:
+        sock.close()
+
+
+def run_monitor(
+    log_dir: Path | None, mission: str | None, connect: Sequence[str], host: str, port: int | None,
+    world: Path | None = None, diagram: Path | None = None, key_file: Path | None = None,
+    zenoh_file: Path | None = None, bpmn_js: Path | None = None, exit_with_parent: bool = False,
+    announce: Callable[[str], None] = print,
+) -> None:
+    """The body of ``cavex monitor``: replay ``log_dir``, or follow ``mission`` at ``connect``."""
+    if mission is None:
+        if log_dir is None:
+            raise InvalidInput("cavex monitor", "give a LOG_DIR to replay, or --mission M --connect EP to follow")
+        if connect:
+            raise InvalidInput("cavex monitor", "--connect follows a live mission: give --mission too")
+        timeline = replay(log_dir)
+        announce(f"replaying {len(timeline)} events ({timeline.duration:.1f} s) of {timeline.model.name}")
+        serve(timeline, None, host, port, bpmn_js, lambda url: announce(f"monitor: {url}"), exit_with_parent)
+        return
+    if not connect:
+        raise InvalidInput("cavex monitor", "--mission follows a live mission: give the router with --connect EP")
+    timeline, live = follow(mission, connect, log_dir, world, diagram, key_file, zenoh_file)
+    try:
+        checked = "checking signatures" if live._key is not None else "no mission key: signatures are not checked"
+        announce(f"following mission {mission} at {', '.join(connect)} ({checked})")
+        serve(timeline, live, host, port, bpmn_js, lambda url: announce(f"monitor: {url}"), exit_with_parent)
+    finally:
+        live.close()
+
+
+class MonitorChild:
+    """The monitor of ``cavex run --monitor``: ``cavex monitor --mission ... --connect ...`` as a child process.
+
+    :meth:`start` launches it and waits until it is subscribed, so it misses
+    none of the robots' events; :meth:`stop` ends it. It also exits by itself
+    when the launcher goes away.
+    """
+
+    def __init__(self, host: str = "127.0.0.1", port: int | None = None, out: Path | None = None) -> None:
+        self.host = host
+        self.port = port
+        self.out = out
+        self.url: str | None = None
+        self.proc: subprocess.Popen[bytes] | None = None
+
+    def start(self, mission: str, endpoint: str, log_dir: Path, timeout: float = 30.0) -> str:
+        """Start following ``mission``; the page's URL once the monitor is subscribed."""
+        from executive.zenoh_config import free_port
+
+        port = self.port if self.port is not None else free_port()
+        out = open(self.out or log_dir / "monitor.out", "wb")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "cavex", "monitor", str(log_dir), "--mission", mission, "--connect", endpoint,
+             "--host", self.host, "--port", str(port), "--exit-with-parent"],
+            stdout=out, stderr=subprocess.STDOUT,
+        )
+        out.close()
+        shown = f"[{self.host}]" if ":" in self.host else self.host
+        url = f"http://{shown}:{port}/"
+        deadline = time.monotonic() + timeout
+        while True:
+            if self.proc.poll() is not None:
+                said = (log_dir / "monitor.out").read_text(errors="replace").strip().splitlines()[-3:]
+                raise CavexError(f"the monitor exited (status {self.proc.returncode}): " + " / ".join(said))
+            try:
+                with urllib.request.urlopen(url + "api/health", timeout=1.0) as r:
+                    if json.loads(r.read()).get("subscribed"):
+                        break
+            except OSError:
+                pass
+            if time.monotonic() > deadline:
+                self.stop()
+                raise CavexError(f"the monitor did not come up at {url} within {timeout:g} s")
+            time.sleep(0.1)
+        self.url = url
+        return url
+
+    def stop(self, grace: float = 5.0) -> None:
+        """End the monitor (SIGTERM, then SIGKILL); idempotent."""
+        p = self.proc
+        if p is None or p.poll() is not None:
+            return
+        p.terminate()
+        try:
+            p.wait(grace)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
