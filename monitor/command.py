@@ -156,7 +156,7 @@ def run_monitor(
         raise InvalidInput("cavex monitor", "--mission follows a live mission: give the router with --connect EP")
     timeline, live = follow(mission, connect, log_dir, world, diagram, key_file, zenoh_file)
     try:
-        checked = "checking signatures" if live._key is not None else "no mission key: signatures are not checked"
+        checked = "checking signatures" if live.checks_signatures else "no mission key: signatures are not checked"
         announce(f"following mission {mission} at {', '.join(connect)} ({checked})")
         serve(timeline, live, host, port, bpmn_js, lambda url: announce(f"monitor: {url}"), exit_with_parent)
     finally:

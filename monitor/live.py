@@ -72,6 +72,8 @@ class LiveFeed:
         """Samples taken in (every key of the mission)."""
         self.forged = 0
         self.subscribed = False
+        self.checks_signatures = key is not None
+        """Whether messages are checked against the mission key (the key itself stays private)."""
         self._session = open_session(zenoh_config("client", connect=connect, config_file=zenoh_file), "monitor session")
         try:
             self._sub = self._session.declare_subscriber(self._head + "**", self._on_sample)

@@ -50,6 +50,9 @@ class Timeline:
         self._messages: list[int] = [i for i, e in enumerate(self._events) if e["kind"] in MESSAGE_KINDS]
         self._snaps: list[tuple[int, MissionState]] = [(0, self._empty())]
         self.head = self._empty()
+        """Every event folded in (while :attr:`_dirty` is ``None``): the state a live monitor follows."""
+        self._dirty: int | None = None
+        """The first event a late arrival put before what the head has folded (it is folded again when read)."""
         for i, e in enumerate(self._events, 1):
             apply(self.head, e)
             if i % every == 0:
@@ -87,13 +90,15 @@ class Timeline:
                     while j >= 0 and self._messages[j] >= i:
                         self._messages[j] += 1
                         j -= 1
+                    self._dirty = i if self._dirty is None else min(self._dirty, i)  # the head missed it
                 if e["kind"] in MESSAGE_KINDS:
                     bisect.insort(self._messages, i)
-                apply(self.head, e)
                 n += 1
-                size = len(self._events)
-                if i == size - 1 and size % self.every == 0 and self._snaps[-1][0] < size:
-                    self._snaps.append((size, self.head.copy()))  # the head has folded exactly these events
+                if self._dirty is None:
+                    apply(self.head, e)
+                    size = len(self._events)
+                    if size % self.every == 0 and self._snaps[-1][0] < size:
+                        self._snaps.append((size, self.head.copy()))  # the head has folded exactly these events
             self.version += n
             if self._times:
                 self.newest = self._times[-1]
@@ -119,21 +124,25 @@ class Timeline:
     def state_at(self, t: float | None) -> MissionState:
         """The state after every event up to ``t`` seconds from the first (``None``: all); a copy, the caller's to keep."""
         with self._lock:
-            if t is None:
+            if t is None or (self._times and self._times[0] + t >= self._times[-1]):
+                if self._dirty is not None:
+                    self.head = self._fold_to(len(self._events))
+                    self._dirty = None
                 return self.head.copy()
             if not self._times:
                 return self._empty()
-            end = bisect.bisect_right(self._times, self._times[0] + t)
-            if end == len(self._events):
-                return self.head.copy()
-            k = bisect.bisect_right([i for i, _ in self._snaps], end) - 1
-            at, snap = self._snaps[k]
-            state = snap.copy()
-            for i in range(at, end):
-                apply(state, self._events[i])
-                if (i + 1) % self.every == 0 and (i + 1) > self._snaps[-1][0]:
-                    self._snaps.append((i + 1, state.copy()))
-            return state
+            return self._fold_to(bisect.bisect_right(self._times, self._times[0] + t))
+
+    def _fold_to(self, end: int) -> MissionState:
+        """The first ``end`` events folded, from the nearest snapshot (keeping new snapshots on the way)."""
+        k = bisect.bisect_right([i for i, _ in self._snaps], end) - 1
+        at, snap = self._snaps[k]
+        state = snap.copy()
+        for i in range(at, end):
+            apply(state, self._events[i])
+            if (i + 1) % self.every == 0 and (i + 1) > self._snaps[-1][0]:
+                self._snaps.append((i + 1, state.copy()))
+        return state
 
     def messages(self, t: float, robot: str | None = None, kind: str | None = None, limit: int = 60) -> list[dict[str, Any]]:
         """The latest message events up to ``t``, newest last, of ``robot`` (sender or receiver) and message ``kind``.
