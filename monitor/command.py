@@ -66,7 +66,7 @@ def _live_model(mission: str, log_dir: Path | None, world: Path | None, diagram:
     else:
         model.notes.append("no world given: the map shows what the base station knows")
     if diagram is None:
-        from executive.engine import default_diagram
+        from executive.diagram import default_diagram
 
         diagram = default_diagram()
     model.diagram_xml = diagram.read_text(encoding="utf-8")

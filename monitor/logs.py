@@ -158,7 +158,7 @@ def _read_diagram(folder: Path, manifest: Any, model: MissionModel) -> None:
     if copy is not None and copy.exists():
         path, source = copy, manifest.diagram.source
     else:
-        from executive.engine import default_diagram
+        from executive.diagram import default_diagram
 
         path = default_diagram()
         source = str(path)

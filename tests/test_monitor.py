@@ -20,7 +20,7 @@ with warnings.catch_warnings():  # newer Starlette asks for httpx2 over httpx; e
 
 from cavex.errors import InvalidInput
 from executive.auth import MissionKey, sign
-from executive.engine import default_diagram
+from executive.diagram import default_diagram
 from executive.event_log import EventLog
 from executive.keys import MissionKeys
 from executive.messages import MessageFactory, encode
