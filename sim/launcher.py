@@ -303,7 +303,7 @@ def run_scenario(
     before any robot starts: ``cavex run --monitor`` starts the monitor there,
     so that it sees the mission from its first event.
     """
-    from executive.engine import default_diagram
+    from executive.diagram import default_diagram
     from executive.zenoh_config import free_port, local_endpoint
     from sim.hub import connect_when_up
     from sim.world_service import wait_for_world

@@ -1,0 +1,206 @@
+"""The monitor on the logs of a real mission: cave8, two robots, one OS process each, Zenoh on 127.0.0.1.
+
+The reducer, the endpoints and the page (in a real headless Chromium) are
+checked against what the robots' own log files say, read here line by line.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+with warnings.catch_warnings():  # newer Starlette asks for httpx2 over httpx; either drives the TestClient
+    warnings.simplefilter("ignore", DeprecationWarning)
+    from starlette.testclient import TestClient
+
+from monitor.browser import Browser, find_chromium
+from monitor.command import replay
+from monitor.reducer import is_activity
+from monitor.server import ServerThread, create_app, find_bpmn_js
+from monitor.timeline import Timeline
+from monitor.view import state_view
+from sim.mission import MissionResult
+
+from mission_logs import events
+
+pytestmark = pytest.mark.slow
+
+ROOT = Path(__file__).resolve().parent.parent
+ROBOTS = ("r1", "r2")
+
+
+@pytest.fixture(scope="module")
+def mission(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, MissionResult]:
+    """A finished mission's log folder and its result."""
+    tmp = tmp_path_factory.mktemp("monitor-mission")
+    scenario = {"format": "cavex-scenario/1", "name": "monitored", "world": "cave8", "seed": 3, "robots": 2,
+                "time_scale": 0.05, "planner": {"time_limit": 30}}
+    (tmp / "s.json").write_text(json.dumps(scenario))
+    r = subprocess.run([sys.executable, "-m", "cavex", "run", str(tmp / "s.json"), "--json", str(tmp / "r.json"),
+                        "--log-dir", str(tmp / "logs")], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert r.returncode == 0, r.stdout + r.stderr
+    return tmp / "logs", MissionResult.model_validate_json((tmp / "r.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def timeline(mission: tuple[Path, MissionResult]) -> Timeline:
+    return replay(mission[0])
+
+
+def own_log(folder: Path, robot: str, until: float) -> tuple[set[str], str | None]:
+    """What a robot's own log says at epoch time ``until``: the elements it is in, the last location it reached."""
+    began: dict[str, dict[str, Any]] = {}  # task id -> its started event, while it has not ended
+    where = None
+    for e in events(folder / f"{robot}.jsonl"):
+        if e["time"] > until:
+            break
+        if e["kind"] == "task" and e["task_event"] == "started":
+            began[e["task"]] = e
+        elif e["kind"] == "task" and e["task_event"] in ("finished", "cancelled", "error"):
+            began.pop(e["task"], None)  # ("pending": a handler is still at work, the task runs on)
+        elif e["kind"] in ("move_finished", "explored", "walked_home"):
+            where = e["at"]
+    active = {e["element"] for e in began.values() if is_activity(e["type"])}
+    return active, where
+
+
+def seek_times(folder: Path, t0: float) -> list[float]:
+    """Seconds from the first event at which r1 is on its way: just after some of its moves begin."""
+    starts = [e["time"] for e in events(folder / "r1.jsonl") if e["kind"] == "move_started"]
+    assert len(starts) >= 4
+    return [round(starts[i] - t0 + 0.002, 3) for i in (1, len(starts) // 2, len(starts) - 2)]
+
+
+# ------------------------------------------------------------------ the reducer
+def test_the_state_at_a_time_is_what_each_robot_s_log_says(mission: tuple[Path, MissionResult], timeline: Timeline) -> None:
+    folder, _ = mission
+    assert timeline.model.team == ["base", *ROBOTS] and timeline.model.world is not None and timeline.model.notes == []
+    assert timeline.model.name == "monitored" and timeline.model.mission
+    assert timeline.model.diagram_sha256 and "Task_" in timeline.model.diagram_xml
+    t0 = timeline.t0
+    assert t0 is not None
+    busy = 0
+    for t in seek_times(folder, t0):
+        state = timeline.state_at(t)
+        for rid in ("base", *ROBOTS):
+            active, where = own_log(folder, rid, t0 + t)
+            r = state.robots[rid]
+            assert set(r.active.values()) == active, (rid, t)
+            assert r.location == (where if where is not None else "0"), (rid, t)
+            busy += bool(active)
+    assert busy >= 3  # the robots were doing something at those times
+
+
+def test_the_end_state_is_the_mission_s_result(mission: tuple[Path, MissionResult], timeline: Timeline) -> None:
+    folder, result = mission
+    assert result.complete and result.robots_home
+    end = state_view(timeline, None)
+    assert end["progress"]["known"] == result.locations_known_at_base == end["progress"]["locations_total"] == 8
+    assert end["progress"]["frontiers"] == 0 and end["progress"]["final"] is True
+    planned = [e for e in events(folder / "base.jsonl") if e["kind"] == "planned"]
+    assert end["progress"]["cycle"] == planned[-1]["cycle"] and end["progress"]["robots_at_base"] == 3
+    assert [p.cycle for p in result.plans] == [e["cycle"] for e in planned if not e["final"]]  # the last one: home
+    for rid in ROBOTS:
+        r = end["robots"][rid]
+        assert r["location"] == "0" and r["active"] == [] and r["status"] == "done"
+        arrivals = [e["at"] for e in events(folder / f"{rid}.jsonl") if e["kind"] in ("move_finished", "explored", "walked_home")]
+        assert r["moves"] == sum(1 for a, b in zip(["0", *arrivals], arrivals) if a != b) > 0  # every step to a new place
+    radio = events(folder / "radio.jsonl")
+    assert end["counts"]["forward"] == sum(1 for d in radio if d["decision"] == "forward") > 0
+    assert end["counts"]["drop"] == sum(1 for d in radio if d["decision"] == "drop")
+    assert end["counts"]["rejected"] == end["counts"]["forged"] == 0
+
+
+# ------------------------------------------------------------------ the endpoints
+def test_the_endpoints_on_a_real_mission(mission: tuple[Path, MissionResult], timeline: Timeline) -> None:
+    folder, _ = mission
+    t0 = timeline.t0
+    assert t0 is not None
+    t = seek_times(folder, t0)[1]
+    with TestClient(create_app(timeline)) as c:
+        m = c.get("/api/mission").json()
+        assert m["team"] == ["base", *ROBOTS] and len(m["world"]["locations"]) == 8 and m["events"] == len(timeline)
+        assert c.get("/api/diagram.bpmn").text == timeline.model.diagram_xml
+        s = c.get("/api/state", params={"t": t}).json()
+        assert s["t0"] == t0 and s["t"] == t
+        for rid in ROBOTS:
+            active, where = own_log(folder, rid, t0 + t)
+            assert set(s["robots"][rid]["active"]) == active and s["robots"][rid]["location"] == (where or "0")
+        msgs = c.get("/api/state", params={"t": t, "robot": "r2", "kind": "position"}).json()["messages"]
+        assert msgs and all(x["message"] == "position" and "r2" in (x["sender"], x["receiver"]) for x in msgs)
+        assert all(x["time"] <= t0 + t for x in msgs)
+
+
+# ------------------------------------------------------------------ the page, in a real browser
+@pytest.fixture(scope="module")
+def chromium() -> str:
+    exe = find_chromium()
+    if exe is None:
+        reason = "no Chromium on this machine (Debian: apt-get install chromium; .ci/run installs it as root)"
+        print(f"SKIP: {reason}", flush=True)
+        pytest.skip(reason)
+    return exe
+
+
+PAGE_STATE = """(() => {
+  const badges = [...document.querySelectorAll('#diagram .robot-badge')].map(b => [b.dataset.robot, b.dataset.element]);
+  const marked = [...document.querySelectorAll('#diagram .cavex-active')].map(g => g.dataset.elementId);
+  const robots = {};
+  for (const g of document.querySelectorAll('#map .map-robot')) {
+    const c = g.querySelector('circle');
+    const home = document.querySelector(`#map .map-location[data-location="${g.dataset.location}"]`);
+    robots[g.dataset.robot] = {location: g.dataset.location, x: +c.getAttribute('cx'), y: +c.getAttribute('cy'),
+                               hx: +home.getAttribute('cx'), hy: +home.getAttribute('cy'), r: +home.getAttribute('r')};
+  }
+  const known = [...document.querySelectorAll('#map .map-location.known')].map(c => c.dataset.location);
+  const rows = [...document.querySelectorAll('#robots tbody tr')].map(tr => tr.dataset.robot);
+  return {badges, marked, robots, known, rows, t: document.body.dataset.renderedT,
+          renderer: document.body.dataset.renderer};
+})()"""
+
+
+@pytest.mark.parametrize("renderer", ["bpmn-js", "svg"])
+def test_the_page_shows_each_robot_where_the_logs_say(
+    mission: tuple[Path, MissionResult], timeline: Timeline, chromium: str, renderer: str
+) -> None:
+    folder, _ = mission
+    bpmn_js = find_bpmn_js()
+    if renderer == "bpmn-js" and bpmn_js is None:
+        reason = "bpmn-js is not installed in .tools (python3 tasks.py test installs it with npm)"
+        print(f"SKIP: {reason}", flush=True)
+        pytest.skip(reason)
+    t0 = timeline.t0
+    assert t0 is not None
+    t = seek_times(folder, t0)[1]
+    world = timeline.model.world
+    assert world is not None
+    xy = {loc.id: loc.xy for loc in world.network.locations}
+    with ServerThread(create_app(timeline, bpmn_js=bpmn_js)) as srv, Browser(1600, 1000, chromium) as b:
+        b.open(f"{srv.url}/?t={t}&renderer={'svg' if renderer == 'svg' else 'auto'}")
+        b.wait_for("document.body.dataset.ready === 'true'", 60, "the monitor page ready")
+        page = b.evaluate(PAGE_STATE)
+        assert page["renderer"] == renderer and float(page["t"]) == t
+        assert b.console_errors() == []
+        want = state_view(timeline, t)
+        assert page["rows"] == ["base", *ROBOTS]
+        for rid in ("base", *ROBOTS):
+            active, where = own_log(folder, rid, t0 + t)
+            assert {e for r, e in page["badges"] if r == rid} == active, rid  # a badge on each task it is in
+            assert active <= set(page["marked"])  # and the task marked
+            shown = page["robots"][rid]
+            assert shown["location"] == (where or "0"), rid
+            # drawn at its location (on a small ring around it when robots share it), the map's y pointing up
+            hx, hy = xy[shown["location"]]
+            assert (shown["hx"], shown["hy"]) == pytest.approx((hx, -hy))
+            assert math.dist((shown["x"], shown["y"]), (shown["hx"], shown["hy"])) <= 2 * shown["r"]
+        assert set(page["known"]) == set(want["map"]["known"])
+        if renderer == "bpmn-js":
+            (ROOT / "docs").mkdir(exist_ok=True)
+            b.screenshot(ROOT / "docs" / "monitor.png")
