@@ -14,6 +14,7 @@ and rejected, the base station's map) is :mod:`executive.reporting`'s.
 
 from __future__ import annotations
 
+import contextlib
 import threading
 from typing import IO, Any
 
@@ -51,10 +52,8 @@ class EventLog:
             if pub is not None:
                 for line in text.splitlines():
                     if line:
-                        try:
+                        with contextlib.suppress(Exception):  # the network is not the log: the file has it
                             pub.put(line)
-                        except Exception:  # the network is not the log: a failed put loses nothing on disk
-                            pass
         return len(text)
 
     def flush(self) -> None:
@@ -69,9 +68,7 @@ class EventLog:
                 self.file.close()
                 self.file = None
             if self._publisher is not None:
-                try:
+                with contextlib.suppress(Exception):  # the session may be closing already
                     self._publisher.undeclare()
-                except Exception:  # the session may be closing already
-                    pass
                 self._publisher = None
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import asyncio
 import base64
+import contextlib
 import itertools
 import json
 import re
@@ -22,11 +23,11 @@ import time
 import urllib.request
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import Any, Self
 
 from cavex.errors import CavexError
 
-__all__ = ["CHROMIUM_FLAGS", "BrowserError", "find_chromium", "Browser"]
+__all__ = ["CHROMIUM_FLAGS", "Browser", "BrowserError", "find_chromium"]
 
 CHROMIUM_FLAGS = (
     "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
@@ -195,10 +196,8 @@ class Browser:
         """Close the connection and kill Chromium; idempotent."""
         ws = getattr(self, "_ws", None)
         if ws is not None:
-            try:
+            with contextlib.suppress(Exception):  # the browser may be gone already
                 self._loop.run_until_complete(ws.close())
-            except Exception:  # noqa: BLE001 - the browser may be gone already
-                pass
             self._ws = None
         if self._proc.poll() is None:
             self._proc.kill()
@@ -207,7 +206,7 @@ class Browser:
             self._loop.close()
         shutil.rmtree(self._profile, ignore_errors=True)
 
-    def __enter__(self) -> Browser:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None) -> None:

@@ -30,7 +30,7 @@ from cavex.errors import CavexError, InvalidInput
 from monitor.logs import MissionModel, read_folder
 from monitor.timeline import Timeline
 
-__all__ = ["DEFAULT_PORT", "MonitorChild", "replay", "follow", "serve", "run_monitor"]
+__all__ = ["DEFAULT_PORT", "MonitorChild", "follow", "replay", "run_monitor", "serve"]
 
 DEFAULT_PORT = 8470
 """The port ``cavex monitor`` tries first (a free one is taken when it is busy)."""
@@ -183,13 +183,12 @@ class MonitorChild:
         from executive.zenoh_config import free_port
 
         port = self.port if self.port is not None else free_port()
-        out = open(self.out or log_dir / "monitor.out", "wb")
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "cavex", "monitor", str(log_dir), "--mission", mission, "--connect", endpoint,
-             "--host", self.host, "--port", str(port), "--exit-with-parent"],
-            stdout=out, stderr=subprocess.STDOUT,
-        )
-        out.close()
+        with open(self.out or log_dir / "monitor.out", "wb") as out:  # the child keeps its own copy open
+            self.proc = subprocess.Popen(
+                [sys.executable, "-m", "cavex", "monitor", str(log_dir), "--mission", mission, "--connect", endpoint,
+                 "--host", self.host, "--port", str(port), "--exit-with-parent"],
+                stdout=out, stderr=subprocess.STDOUT,
+            )
         shown = f"[{self.host}]" if ":" in self.host else self.host
         url = f"http://{shown}:{port}/"
         deadline = time.monotonic() + timeout

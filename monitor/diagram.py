@@ -20,7 +20,7 @@ from lxml import etree
 
 from cavex.errors import InvalidInput
 
-__all__ = ["Shape", "Edge", "read_di", "diagram_svg"]
+__all__ = ["Edge", "Shape", "diagram_svg", "read_di"]
 
 _NS = {
     "bpmn": "http://www.omg.org/spec/BPMN/20100524/MODEL",
@@ -179,8 +179,8 @@ def diagram_svg(xml: str | bytes, where: str = "diagram") -> str:
     width, height = max(xe + xs) - x0 + m, max(ye + ys) - y0 + m
     out = [
         f'<svg xmlns="http://www.w3.org/2000/svg" class="cavex-diagram" viewBox="{x0:g} {y0:g} {width:g} {height:g}">',
-        '<defs><marker id="cavex-arrow" viewBox="0 0 10 10" refX="10" refY="5" markerWidth="8" markerHeight="8" '
-        'orient="auto-start-reverse"><path d="M0,0L10,5L0,10z" class="bpmn-arrow"/></marker></defs>',
+        ('<defs><marker id="cavex-arrow" viewBox="0 0 10 10" refX="10" refY="5" markerWidth="8" markerHeight="8" '
+         'orient="auto-start-reverse"><path d="M0,0L10,5L0,10z" class="bpmn-arrow"/></marker></defs>'),
         '<g class="viewport">',
     ]
     for e in edges:

@@ -23,7 +23,7 @@ import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Self
 
 from cavex.errors import DecodeError
 from executive.keys import MissionKeys
@@ -134,7 +134,7 @@ class LiveFeed:
         finally:
             self._session.close()
 
-    def __enter__(self) -> LiveFeed:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc: object) -> None:

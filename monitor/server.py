@@ -28,7 +28,7 @@ import math
 import os
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Self
 
 from starlette.applications import Starlette
 from starlette.requests import Request
@@ -148,7 +148,7 @@ def create_app(timeline: Timeline, live: Any = None, bpmn_js: Path | None = None
                     if timeline.version == sent:
                         try:
                             await asyncio.wait_for(wake.wait(), _KEEPALIVE)
-                        except asyncio.TimeoutError:
+                        except TimeoutError:
                             yield ": keep-alive\n\n"
             finally:
                 if tell in timeline.listeners:
@@ -205,7 +205,7 @@ class ServerThread:
         self._thread.join(10.0)
         self._sock.close()
 
-    def __enter__(self) -> ServerThread:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -16,7 +16,7 @@ import hashlib
 import shutil
 import time
 from pathlib import Path
-from typing import Literal
+from typing import Final, Literal
 
 from pydantic import Field
 
@@ -26,7 +26,7 @@ from planner.validation import Strict, load_model
 
 __all__ = ["DIAGRAM_COPY", "LOGS_FORMAT", "MANIFEST", "DiagramRef", "LogManifest", "describe", "read_manifest", "sha256_of"]
 
-LOGS_FORMAT = "cavex-logs/1"
+LOGS_FORMAT: Final = "cavex-logs/1"
 """The ``format`` of a log folder's manifest."""
 
 MANIFEST = "manifest.json"

@@ -18,6 +18,8 @@ with warnings.catch_warnings():  # newer Starlette asks for httpx2 over httpx; e
     warnings.simplefilter("ignore", DeprecationWarning)
     from starlette.testclient import TestClient
 
+from zenoh_helpers import client, hub, new_mission, wait_until  # noqa: F401 - hub is a fixture
+
 from cavex.errors import InvalidInput
 from executive.auth import MissionKey, sign
 from executive.diagram import default_diagram
@@ -27,12 +29,10 @@ from executive.messages import MessageFactory, encode
 from monitor.diagram import diagram_svg, read_di
 from monitor.live import LiveFeed
 from monitor.logs import MissionModel, normalize, read_folder
-from monitor.reducer import MissionState, apply, fold
+from monitor.reducer import apply, fold
 from monitor.server import ServerThread, create_app
 from monitor.timeline import Timeline
 from monitor.view import state_view
-
-from zenoh_helpers import client, hub, new_mission, wait_until  # noqa: F401 - hub is a fixture
 
 T0 = 1_800_000_000.0
 

@@ -20,6 +20,8 @@ with warnings.catch_warnings():  # newer Starlette asks for httpx2 over httpx; e
     warnings.simplefilter("ignore", DeprecationWarning)
     from starlette.testclient import TestClient
 
+from mission_logs import events
+
 from monitor.browser import Browser, find_chromium
 from monitor.command import replay
 from monitor.reducer import is_activity
@@ -27,8 +29,6 @@ from monitor.server import ServerThread, create_app, find_bpmn_js
 from monitor.timeline import Timeline
 from monitor.view import state_view
 from sim.mission import MissionResult
-
-from mission_logs import events
 
 pytestmark = pytest.mark.slow
 
@@ -44,7 +44,7 @@ def mission(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, MissionResu
                 "time_scale": 0.05, "planner": {"time_limit": 30}}
     (tmp / "s.json").write_text(json.dumps(scenario))
     r = subprocess.run([sys.executable, "-m", "cavex", "run", str(tmp / "s.json"), "--json", str(tmp / "r.json"),
-                        "--log-dir", str(tmp / "logs")], capture_output=True, text=True, timeout=300, cwd=ROOT)
+                        "--log-dir", str(tmp / "logs")], capture_output=True, text=True, timeout=300, cwd=ROOT, check=False)
     assert r.returncode == 0, r.stdout + r.stderr
     return tmp / "logs", MissionResult.model_validate_json((tmp / "r.json").read_text())
 
