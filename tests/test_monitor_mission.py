@@ -8,12 +8,14 @@ from __future__ import annotations
 
 import json
 import math
+import signal
 import subprocess
 import sys
 import warnings
 from pathlib import Path
 from typing import Any
 
+import httpx
 import pytest
 
 with warnings.catch_warnings():  # newer Starlette asks for httpx2 over httpx; either drives the TestClient
@@ -37,16 +39,38 @@ ROBOTS = ("r1", "r2")
 
 
 @pytest.fixture(scope="module")
-def mission(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, MissionResult]:
-    """A finished mission's log folder and its result."""
+def run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, MissionResult, dict[str, Any]]:
+    """``cavex run --monitor`` of a small mission: its log folder, its result, and what the live monitor showed last."""
     tmp = tmp_path_factory.mktemp("monitor-mission")
     scenario = {"format": "cavex-scenario/1", "name": "monitored", "world": "cave8", "seed": 3, "robots": 2,
                 "time_scale": 0.05, "planner": {"time_limit": 30}}
     (tmp / "s.json").write_text(json.dumps(scenario))
-    r = subprocess.run([sys.executable, "-m", "cavex", "run", str(tmp / "s.json"), "--json", str(tmp / "r.json"),
-                        "--log-dir", str(tmp / "logs")], capture_output=True, text=True, timeout=300, cwd=ROOT, check=False)
-    assert r.returncode == 0, r.stdout + r.stderr
-    return tmp / "logs", MissionResult.model_validate_json((tmp / "r.json").read_text())
+    cmd = [sys.executable, "-m", "cavex", "run", str(tmp / "s.json"), "--json", str(tmp / "r.json"),
+           "--log-dir", str(tmp / "logs"), "--monitor"]
+    said: list[str] = []
+    with subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) as p:
+        try:
+            assert p.stdout is not None
+            for line in p.stdout:  # the monitor's URL first, then the mission, then "shows the finished mission"
+                said.append(line.rstrip())
+                if "shows the finished mission" in line:
+                    break
+            urls = [w for x in said if x.startswith("monitor: http") for w in x.split() if w.startswith("http")]
+            assert urls, "\n".join(said)
+            with httpx.Client(timeout=10) as c:
+                live = c.get(urls[0] + "api/state").json()
+                live["mission"] = c.get(urls[0] + "api/mission").json()
+        finally:
+            p.send_signal(signal.SIGINT)  # the monitor replays it until Ctrl-C
+            p.wait(30)
+    assert p.returncode == 0, "\n".join(said)
+    return tmp / "logs", MissionResult.model_validate_json((tmp / "r.json").read_text()), live
+
+
+@pytest.fixture(scope="module")
+def mission(run: tuple[Path, MissionResult, dict[str, Any]]) -> tuple[Path, MissionResult]:
+    """The finished mission's log folder and its result."""
+    return run[0], run[1]
 
 
 @pytest.fixture(scope="module")
@@ -116,6 +140,18 @@ def test_the_end_state_is_the_mission_s_result(mission: tuple[Path, MissionResul
     assert end["counts"]["forward"] == sum(1 for d in radio if d["decision"] == "forward") > 0
     assert end["counts"]["drop"] == sum(1 for d in radio if d["decision"] == "drop")
     assert end["counts"]["rejected"] == end["counts"]["forged"] == 0
+
+
+def test_the_live_monitor_saw_what_the_replay_shows(run: tuple[Path, MissionResult, dict[str, Any]], timeline: Timeline) -> None:
+    """``cavex run --monitor`` followed the mission over Zenoh; its last state is the replay's of the log folder."""
+    _, _, live = run
+    assert live["live"] is True and live["mission"]["live"] is True and live["mission"]["team"] == ["base", *ROBOTS]
+    end = state_view(timeline, None)
+    for rid in ("base", *ROBOTS):
+        for field in ("location", "active", "cycle", "labels", "status", "moves"):
+            assert live["robots"][rid][field] == end["robots"][rid][field], (rid, field)
+    assert live["map"] == end["map"] and live["progress"] == end["progress"]
+    assert live["counts"] == end["counts"] and live["events"] == end["events"] == len(timeline)
 
 
 # ------------------------------------------------------------------ the endpoints

@@ -289,8 +289,9 @@ function follow(on) {
   ui.source = new EventSource(`/api/stream?${filters()}`);
   ui.source.addEventListener('state', (msg) => {
     const view = JSON.parse(msg.data);
-    if (view.newest) ui.latencies.push(Date.now() / 1000 - view.newest);
     render(view);
+    // event-to-page latency of the newest event, once drawn (bench/monitor.py reads these)
+    if (view.newest) ui.latencies.push(Date.now() / 1000 - view.newest);
   });
 }
 
