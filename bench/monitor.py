@@ -1,0 +1,299 @@
+"""Benchmark of the mission monitor: live latency and CPU, replay seeks, memory (``python bench/monitor.py``).
+
+Four figures, on the real stack (one OS process per robot, Zenoh on
+127.0.0.1, the monitor as its own process, the page in headless Chromium):
+
+1. **Event-to-page latency** while following a live 20-robot mission: a robot
+   logs an event (its epoch time is in the line), the line goes over Zenoh to
+   the monitor, into its timeline, out on the server-sent event stream, and the
+   page draws it; the page then records ``now - newest event time``
+   (median, p99; target under 200 ms). The server pushes at most every
+   ``PUSH_EVERY`` s, which bounds the wait of an event that arrives just after a push.
+2. **Monitor CPU** while it follows that mission: its process's CPU seconds
+   over the mission's wall seconds (share of one core).
+3. **Seeking in a 100,000-event replay** (target under 300 ms): the mission's
+   own log, repeated later in time until it holds 100,000 events, served by
+   ``cavex monitor LOG_DIR``; ``GET /api/state?t=`` at random times over HTTP,
+   and the page's slider moved to random times until it has drawn them.
+   The floor is the fold itself: one snapshot copy and at most
+   ``SNAPSHOT_EVERY`` events folded (measured in-process, no HTTP).
+4. **Memory** the servers hold (resident set, peak), and per event.
+
+    python bench/monitor.py [--robots 20] [--world cave60] [--events 100000] [--json bench/results/monitor.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import urllib.request
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from rich.console import Console
+from rich.progress import Progress
+from rich.table import Table
+
+from monitor.browser import Browser, find_chromium
+from monitor.command import MonitorChild
+from monitor.logs import read_folder
+from monitor.server import PUSH_EVERY
+from monitor.timeline import SNAPSHOT_EVERY, Timeline
+
+__all__ = ["main"]
+
+console = Console()
+TICK = os.sysconf("SC_CLK_TCK")
+
+
+def cpu_seconds(pid: int) -> float:
+    """User plus system CPU seconds of a process (from ``/proc``)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / TICK
+
+
+def memory_mb(pid: int) -> tuple[float, float]:
+    """Resident set and its peak, in MB (from ``/proc``)."""
+    status = dict(line.split(":", 1) for line in Path(f"/proc/{pid}/status").read_text().splitlines() if ":" in line)
+    return int(status["VmRSS"].split()[0]) / 1024, int(status["VmHWM"].split()[0]) / 1024
+
+
+def pct(values: list[float], q: float) -> float:
+    """The ``q`` quantile (0..1) of ``values``, nearest rank."""
+    s = sorted(values)
+    return s[min(len(s) - 1, max(0, round(q * (len(s) - 1))))]
+
+
+# ------------------------------------------------------------------ 1, 2: live
+def live(work: Path, robots: int, world: str, chromium: str) -> dict[str, Any]:
+    """Run a mission with the monitor following it and a page open on it."""
+    from sim.launcher import run_scenario
+    from sim.scenario import load_scenario
+
+    scenario = {"format": "cavex-scenario/1", "name": f"monitor{robots}", "world": world, "seed": 2,
+                "robots": robots, "time_scale": 0.1, "planner": {"time_limit": 10}}
+    f = work / "scenario.json"
+    f.write_text(json.dumps(scenario))
+    scn, base_dir = load_scenario(f)
+    logs = work / "live"
+    child = MonitorChild()
+    state: dict[str, Any] = {}
+
+    def world_up(m: Any) -> None:  # the monitor and the page are following before the first robot starts
+        url = child.start(m.mission, m.endpoint, logs)
+        assert child.proc is not None
+        b = Browser(1600, 1000, chromium)
+        b.open(url)
+        b.wait_for("document.body.dataset.ready === 'true'", 60, "the monitor page ready")
+        state.update(browser=b, pid=child.proc.pid, cpu0=cpu_seconds(child.proc.pid), t0=time.monotonic())
+
+    try:
+        with Progress(console=console, transient=True) as bar:
+            task = bar.add_task(f"live mission: {robots} robots in {world}", total=None)
+            result = run_scenario(scn, f, logs, base_dir, progress=lambda c, note: bar.update(task, description=note),
+                                  world_up=world_up)
+        wall = time.monotonic() - state["t0"]
+        cpu = cpu_seconds(state["pid"]) - state["cpu0"]
+        rss, peak = memory_mb(state["pid"])
+        b: Browser = state["browser"]
+        time.sleep(0.5)  # the last pushes reach the page
+        latencies = [x * 1000 for x in b.evaluate("window.cavexMonitor.latencies")]
+        shown = b.evaluate("document.body.dataset.events")
+        with urllib.request.urlopen(f"{child.url}api/health", timeout=5) as r:
+            events = int(json.loads(r.read())["events"])
+    finally:
+        if "browser" in state:
+            state["browser"].close()
+        child.stop()
+    return {
+        "robots": robots, "world": world, "complete": result.complete, "mission_wall_s": round(wall, 2),
+        "events": events, "events_on_page": int(shown or 0), "pushes": len(latencies),
+        "latency_ms_median": round(statistics.median(latencies), 1), "latency_ms_p99": round(pct(latencies, 0.99), 1),
+        "latency_ms_max": round(max(latencies), 1), "push_every_ms": PUSH_EVERY * 1000,
+        "monitor_cpu_s": round(cpu, 2), "monitor_cpu_share": round(cpu / wall, 3),
+        "monitor_rss_mb": round(rss, 1), "monitor_peak_mb": round(peak, 1), "log_dir": str(logs),
+    }
+
+
+# ------------------------------------------------------------------ 3, 4: replay
+def repeated_log(source: Path, target: Path, events: int) -> int:
+    """A log folder holding ``events`` events: ``source``'s, then again shifted later in time, as often as needed."""
+    if target.exists():
+        shutil.rmtree(target)
+    target.mkdir(parents=True)
+    for name in ("manifest.json", "world.json", "scenario.json", "diagram.bpmn"):
+        if (source / name).exists():
+            shutil.copy(source / name, target / name)
+    lines = {p.stem: [json.loads(x) for x in p.read_text().splitlines() if x.strip()] for p in source.glob("*.jsonl")}
+    times = [e["time"] for ls in lines.values() for e in ls if isinstance(e.get("time"), (int, float))]
+    span = max(times) - min(times) + 1.0
+    stamped = sorted((e["time"], stem, i) for stem, ls in lines.items() for i, e in enumerate(ls)
+                     if isinstance(e.get("time"), (int, float)))
+    out: dict[str, list[str]] = {stem: [] for stem in lines}
+    written, copy = 0, 0
+    while written < events:
+        for t, stem, i in stamped:
+            if written == events:
+                break
+            e = dict(lines[stem][i], time=round(t + copy * span, 4))
+            out[stem].append(json.dumps(e))
+            written += 1
+        copy += 1
+    for stem, ls in out.items():
+        (target / f"{stem}.jsonl").write_text("\n".join(ls) + "\n")
+    return written
+
+
+def replay(folder: Path, seeks: int, chromium: str | None) -> dict[str, Any]:
+    """Serve ``folder`` with ``cavex monitor`` and seek in it over HTTP and in the page."""
+    from executive.zenoh_config import free_port
+
+    model, events = read_folder(folder)
+    began = time.perf_counter()
+    tl = Timeline(model, events)
+    build = time.perf_counter() - began
+    rng = random.Random(7)
+    floor = []
+    for _ in range(seeks):
+        t = rng.uniform(0, tl.duration * 0.999)
+        s = time.perf_counter()
+        tl.state_at(t)
+        floor.append((time.perf_counter() - s) * 1000)
+    port = free_port()
+    out = folder / "monitor.out"
+    with open(out, "wb") as log:
+        began = time.perf_counter()
+        proc = subprocess.Popen([sys.executable, "-m", "cavex", "monitor", str(folder), "--port", str(port)],
+                                cwd=ROOT, stdout=log, stderr=subprocess.STDOUT)
+    url = f"http://127.0.0.1:{port}/"
+    try:
+        while True:
+            try:
+                with urllib.request.urlopen(url + "api/health", timeout=1) as r:
+                    n = json.loads(r.read())["events"]
+                break
+            except OSError:
+                if proc.poll() is not None or time.perf_counter() - began > 120:
+                    raise RuntimeError(f"cavex monitor did not come up: {out.read_text()[-500:]}") from None
+                time.sleep(0.1)
+        load = time.perf_counter() - began
+        http = []
+        for _ in range(seeks):
+            t = rng.uniform(0, tl.duration * 0.999)
+            s = time.perf_counter()
+            with urllib.request.urlopen(f"{url}api/state?t={t:.3f}", timeout=10) as r:
+                json.loads(r.read())
+            http.append((time.perf_counter() - s) * 1000)
+        page: list[float] = []
+        if chromium is not None:
+            with Browser(1600, 1000, chromium) as b:
+                b.open(url)
+                b.wait_for("document.body.dataset.ready === 'true'", 60, "the replay page ready")
+                for _ in range(max(10, seeks // 5)):
+                    t = round(rng.uniform(0, tl.duration * 0.999), 2)
+                    ms = b.evaluate(
+                        "(async () => { const s = document.getElementById('slider'); const t0 = performance.now();"
+                        f" s.value = {t}; s.dispatchEvent(new Event('input'));"
+                        f" while (Math.abs(Number(document.body.dataset.renderedT) - {t}) > 0.006)"
+                        "   await new Promise(r => setTimeout(r, 1));"
+                        " return performance.now() - t0; })()"
+                    )
+                    page.append(float(ms))
+        rss, peak = memory_mb(proc.pid)
+    finally:
+        proc.terminate()
+        proc.wait(10)
+    row = {
+        "events": n, "duration_s": round(tl.duration, 1), "snapshot_every": SNAPSHOT_EVERY,
+        "timeline_build_s": round(build, 2), "server_ready_s": round(load, 2),
+        "fold_ms_median": round(statistics.median(floor), 2), "fold_ms_max": round(max(floor), 2),
+        "http_ms_median": round(statistics.median(http), 1), "http_ms_p99": round(pct(http, 0.99), 1),
+        "http_ms_max": round(max(http), 1),
+        "server_rss_mb": round(rss, 1), "server_peak_mb": round(peak, 1),
+        "server_bytes_per_event": round(rss * 1024 * 1024 / n),
+    }
+    if page:
+        row.update(page_ms_median=round(statistics.median(page), 1), page_ms_p99=round(pct(page, 0.99), 1),
+                   page_ms_max=round(max(page), 1))
+    return row
+
+
+def table(out: dict[str, Any]) -> Table:
+    """The figures as a rich table."""
+    t = Table(title="cavex monitor")
+    for c in ("what", "measured", "target / bound"):
+        t.add_column(c)
+    lv, rp = out.get("live"), out["replay"]
+    if lv:
+        t.add_row(f"event → page, live {lv['robots']} robots ({lv['pushes']} pushes)",
+                  f"median {lv['latency_ms_median']} ms, p99 {lv['latency_ms_p99']} ms, max {lv['latency_ms_max']} ms",
+                  f"< 200 ms; pushes every ≤ {lv['push_every_ms']:g} ms")
+        t.add_row("monitor CPU while following", f"{lv['monitor_cpu_share'] * 100:.1f} % of a core "
+                  f"({lv['monitor_cpu_s']} s over {lv['mission_wall_s']} s, {lv['events']} events)", "")
+        t.add_row("live monitor memory", f"{lv['monitor_rss_mb']} MB (peak {lv['monitor_peak_mb']} MB)", "")
+    t.add_row(f"seek, {rp['events']:,} events, HTTP", f"median {rp['http_ms_median']} ms, p99 {rp['http_ms_p99']} ms, "
+              f"max {rp['http_ms_max']} ms", f"< 300 ms; fold alone median {rp['fold_ms_median']} ms, "
+              f"max {rp['fold_ms_max']} ms (≤ {rp['snapshot_every']} events)")
+    if "page_ms_median" in rp:
+        t.add_row("seek in the page (slider → drawn)", f"median {rp['page_ms_median']} ms, p99 {rp['page_ms_p99']} ms, "
+                  f"max {rp['page_ms_max']} ms", "< 300 ms")
+    t.add_row("replay server memory", f"{rp['server_rss_mb']} MB (peak {rp['server_peak_mb']} MB), "
+              f"{rp['server_bytes_per_event']} B/event", "")
+    t.add_row("replay load", f"timeline {rp['timeline_build_s']} s; server answers after {rp['server_ready_s']} s", "")
+    return t
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark, print the table, write the JSON."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--robots", type=int, default=20)
+    parser.add_argument("--world", default="cave60")
+    parser.add_argument("--events", type=int, default=100_000, help="events in the replayed log")
+    parser.add_argument("--seeks", type=int, default=100)
+    parser.add_argument("--replay-only", type=Path, default=None, help="skip the live mission: replay this log folder")
+    parser.add_argument("--json", type=Path, default=Path("bench/results/monitor.json"))
+    args = parser.parse_args(argv)
+    chromium = find_chromium()
+    if chromium is None:
+        console.print("no Chromium (apt-get install chromium): the page figures are left out")
+    work = Path(tempfile.mkdtemp(prefix="cavex-bench-monitor-"))
+    out: dict[str, Any] = {"machine": {"cpus": os.cpu_count(), "load": os.getloadavg()[0]}}
+    try:
+        if args.replay_only is None:
+            if chromium is None:
+                console.print("the live latency is measured in the page: skipped without Chromium")
+                source = None
+            else:
+                out["live"] = live(work, args.robots, args.world, chromium)
+                source = Path(out["live"]["log_dir"])
+        else:
+            source = args.replay_only
+        if source is None:
+            return 1
+        with console.status(f"writing a {args.events:,}-event log"):
+            repeated_log(source, work / "replay", args.events)
+        with console.status("seeking in the replay"):
+            out["replay"] = replay(work / "replay", args.seeks, chromium)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    console.print(table(out))
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(out, indent=1) + "\n")
+    console.print(f"results: {args.json}", highlight=False)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
