@@ -16,9 +16,10 @@ if __name__ == "cavex.cli" and (_status := run_fast()) is not None:
 
 import functools  # noqa: E402
 import json  # noqa: E402
+from collections.abc import Callable  # noqa: E402
 from enum import Enum  # noqa: E402
 from pathlib import Path  # noqa: E402
-from typing import Any, Callable, Optional  # noqa: E402
+from typing import Any, Optional  # noqa: E402
 
 import typer  # noqa: E402
 from rich.console import Console  # noqa: E402
@@ -59,6 +60,7 @@ class SchemaName(str, Enum):
     cycle = "cycle"
     scenario = "scenario"
     mission = "mission"
+    faults = "faults"
 
 
 class SolverName(str, Enum):
@@ -379,11 +381,14 @@ def robot(
     connect: list[str] = typer.Option(..., "--connect", help="Zenoh endpoint of the hub (repeatable)."),
     log_dir: Optional[Path] = typer.Option(None, help="Write the event log and summary here."),
     zenoh_file: Optional[Path] = typer.Option(None, "--zenoh-config", help="JSON5 Zenoh config to start from."),
-    diagram_file: Optional[Path] = typer.Option(None, "--diagram", help="A BPMN diagram to run instead of bpmn/robot.bpmn."),
+    diagram_file: Optional[Path] = typer.Option(
+        None, "--diagram", help="A BPMN diagram to run instead of the scenario's (default bpmn/robot.bpmn)."
+    ),
     key_file: Optional[Path] = typer.Option(None, help="The mission key (else $CAVEX_MISSION_KEY); messages are signed with it."),
     checkpoint_dir: Optional[Path] = typer.Option(
         None, help="Keep the checkpoint here (default: LOG_DIR/checkpoints); the same command resumes from it after a crash."
     ),
+    body: str = typer.Option("world", "--body", help="The robot's body: a cavex.bodies entry point or module:factory."),
 ) -> None:
     """Run one robot (or the base station) of a mission in this process."""
     from executive.process import run_robot_process
@@ -391,29 +396,35 @@ def robot(
     raise typer.Exit(
         run_robot_process(robot_id, str(scenario), mission, connect, str(log_dir) if log_dir else None,
                           str(zenoh_file) if zenoh_file else None, str(diagram_file) if diagram_file else None,
-                          str(key_file) if key_file else None, str(checkpoint_dir) if checkpoint_dir else None)
+                          str(key_file) if key_file else None, str(checkpoint_dir) if checkpoint_dir else None,
+                          body=body)
     )
 
 
 @app.command()
 @user_errors
 def diagram(
-    path: Optional[Path] = typer.Argument(None, help="A BPMN diagram (default: bpmn/robot.bpmn)."),
+    path: Optional[Path] = typer.Argument(None, help="A BPMN diagram (default: the scenario's, else bpmn/robot.bpmn)."),
+    scenario: Optional[Path] = typer.Option(None, "--scenario", help="Check the diagrams this scenario names."),
     plugins: bool = typer.Option(True, help="Also load operations from installed cavex.operations entry points."),
 ) -> None:
     """Check a robot diagram against the mission's operations and list its service tasks."""
-    from executive.engine import MISSION_OPERATIONS, RobotEngine
-    from executive.registry import Registry
-    from executive.operations import OPERATIONS
+    from executive.operations import check_diagram, mission_registry
+    from executive.scenario import load_mission
 
-    registry = Registry()
-    registry.update(OPERATIONS)
-    if plugins:
-        registry.load_entry_points()
-    engine = RobotEngine(registry, None, diagram=path, required=MISSION_OPERATIONS)
-    for spec in engine.service_tasks():
-        console.print(f"{spec.bpmn_id:28} {spec.bpmn_name or '':26} -> {spec.operation_name}", highlight=False)
-    console.print(f"ok: {engine.diagram}", highlight=False)
+    registry = mission_registry(plugins)
+    chosen: list[Path | None] = [path]
+    if path is None and scenario is not None:
+        scn, base_dir = load_mission(scenario)
+        named: list[Path | None] = list(sorted(set(scn.diagrams(base_dir).values())))
+        chosen = named or [None]
+        if len(scn.diagrams(base_dir)) < len(scn.team()):
+            chosen.append(None)  # robots the scenario does not name run the shipped diagram
+    for one in dict.fromkeys(chosen):
+        engine = check_diagram(one, registry)
+        for spec in engine.service_tasks():
+            console.print(f"{spec.bpmn_id:28} {spec.bpmn_name or '':26} -> {spec.operation_name}", highlight=False)
+        console.print(f"ok: {engine.diagram}", highlight=False)
 
 
 def _run_and_report(scn: Any, scenario_file: Path, base_dir: Optional[Path], log_dir: Path, json_out: Optional[Path],
@@ -489,7 +500,7 @@ def monitor_cmd(
     host: str = typer.Option("127.0.0.1", help="Address to serve on (default: this machine only)."),
     world: Optional[Path] = typer.Option(None, help="Live: the world file, to show what is still unknown."),
     diagram: Optional[Path] = typer.Option(None, help="Live: the diagram the robots run (default bpmn/robot.bpmn)."),
-    key_file: Optional[Path] = typer.Option(None, help="Live: the mission key (else $CAVEX_MISSION_KEY), to mark forged messages."),
+    key_file: Optional[Path] = typer.Option(None, help="Live: the mission key (else $CAVEX_MISSION_KEY), to mark forgeries."),
     zenoh_file: Optional[Path] = typer.Option(None, "--zenoh-config", help="JSON5 Zenoh config to start from."),
     bpmn_js: Optional[Path] = typer.Option(None, help="bpmn-js's dist folder (default: $CAVEX_BPMN_JS or .tools)."),
     exit_with_parent: bool = typer.Option(False, hidden=True),
@@ -526,17 +537,25 @@ def demo(
 @app.command("sim")
 @user_errors
 def sim_cmd(
-    world: Optional[str] = typer.Option(None, "--world", help="A cavex-world/1 file, or a built-in cave name like cave100 (N locations)."),
-    robots: Optional[int] = typer.Option(None, "--robots", min=1, help="Number of mobile robots (the base station comes on top)."),
+    world: Optional[str] = typer.Option(
+        None, "--world", help="A cavex-world/1 file, or a built-in cave name like cave100 (N locations)."
+    ),
+    robots: Optional[int] = typer.Option(
+        None, "--robots", min=1, help="Number of mobile robots (the base station comes on top)."
+    ),
     scenario: Optional[Path] = typer.Option(
-        None, "--scenario", help="Simulate this cavex-scenario/1 as `cavex run` would run it (instead of --world/--robots and the options below)."
+        None,
+        "--scenario",
+        help="Simulate this cavex-scenario/1 as `cavex run` would run it (instead of --world/--robots and the options below).",
     ),
     seed: int = typer.Option(1, "--seed", help="Seed of a built-in cave (reported in the result)."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Write the cavex-mission/1 result here."),
     gif: Optional[Path] = typer.Option(None, "--gif", help="Animate the mission into this GIF."),
     time_limit: float = typer.Option(10.0, "--time-limit", help="Seconds per solver call (the best plan found is kept)."),
     solver: SolverName = typer.Option(SolverName.highs, help="MILP solver."),
-    exploration_steps: int = typer.Option(10, "--exploration-steps", min=0, help="Each explorer's budget per cycle, out and back."),
+    exploration_steps: int = typer.Option(
+        10, "--exploration-steps", min=0, help="Each explorer's budget per cycle, out and back."
+    ),
     max_cycles: int = typer.Option(200, "--max-cycles", min=1, help="Give up after this many cycles."),
     events: Optional[Path] = typer.Option(None, "--events", help="Write the JSON-lines event log here."),
 ) -> None:
@@ -578,6 +597,7 @@ def sim_cmd(
         if scn is not None:
             mission = Mission.from_scenario(scn, w, record=events, progress=show)
         else:
+            assert robots is not None  # checked above: without a scenario, --world and --robots are both given
             mission = Mission(
                 w, robots, seed=seed, solver=solver.value, time_limit=time_limit, max_cycles=max_cycles,
                 exploration_steps=exploration_steps, record=events, progress=show,
@@ -663,4 +683,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    main()

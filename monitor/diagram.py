@@ -62,7 +62,7 @@ def _bounds(node: etree._Element, where: str) -> tuple[float, float, float, floa
     if b is None:
         raise InvalidInput(where, f"shape {node.get('id')!r} has no dc:Bounds")
     try:
-        return float(b.get("x")), float(b.get("y")), float(b.get("width")), float(b.get("height"))  # type: ignore[arg-type]
+        return float(b.get("x")), float(b.get("y")), float(b.get("width")), float(b.get("height"))
     except (TypeError, ValueError):
         raise InvalidInput(where, f"shape {node.get('id')!r} has bounds that are not numbers") from None
 

@@ -1,6 +1,6 @@
 """Property tests of the checker: valid plans are accepted, and each kind of damage is rejected for its rule.
 
-Valid plans come from the shared examples and from a generator that builds
+Valid plans come from the spec examples (tests/data/spec) and from a generator that builds
 plans step by step so that they obey spec section 3 by construction (it tracks
 possession, reach, information consistency and collisions itself, without the
 checker). Each mutation then breaks exactly one thing; the declared numbers are
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections import defaultdict
 from dataclasses import dataclass, field
-from pathlib import Path
+from itertools import pairwise
 from typing import Any
 
 import pytest
@@ -20,8 +20,7 @@ from hypothesis import strategies as st
 
 from planner import MASTER, Plan, Problem, frontier_reward, load_plan, load_problem
 from planner.check import check_plan, holdings
-
-EXAMPLES = Path(__file__).resolve().parents[1].parent / "shared" / "spec" / "examples"
+from tests.datafiles import spec_example
 
 FAST = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
@@ -87,7 +86,7 @@ def plan_data(problem: Problem, traj: dict[str, list[str]], comms: list[dict[str
     """A plan file whose numbers are computed here, from the generator's own bookkeeping."""
     net = problem.network
     mobility = sum(
-        net.mobility[a][b]["cost"] for path in traj.values() for a, b in zip(path, path[1:]) if a != b
+        net.mobility[a][b]["cost"] for path in traj.values() for a, b in pairwise(path) if a != b
     )
     communication = 0.0
     for c in comms:
@@ -198,19 +197,14 @@ def cases(draw: st.DrawFn, min_T: int = 0, masters: list[list[str]] | None = Non
 
 
 def example_case(name: str) -> Case:
-    if not EXAMPLES.is_dir():
-        pytest.skip(f"shared spec examples not found at {EXAMPLES}")
-    problem = load_problem(EXAMPLES / f"{name}.problem.json")
-    plan = load_plan(EXAMPLES / f"{name}.plan.json")
+    problem_file, plan_file = spec_example(name)
+    problem, plan = load_problem(problem_file), load_plan(plan_file)
     return Case(problem, plan, holdings(problem, plan))
 
 
 def examples_or_generated(**kw: Any) -> st.SearchStrategy[Case]:
-    """The two shared examples (when present) and generated plans."""
-    generated = cases(**kw)
-    if not EXAMPLES.is_dir():
-        return generated
-    return st.one_of(st.sampled_from(["fork-pre", "fork-post"]).map(example_case), generated)
+    """The two spec examples and generated plans."""
+    return st.one_of(st.sampled_from(["fork-pre", "fork-post"]).map(example_case), cases(**kw))
 
 
 # ------------------------------------------------------------------ helpers
@@ -276,7 +270,9 @@ def test_teleport_is_rule_1(case: Case, data: st.DataObject) -> None:
     path = list(case.plan.trajectories[rid])
     path[t] = far
     report = check_plan(case.problem, moved(case, rid, path))
-    assert any(v.rule == 1 and v.robots == (rid,) and v.t == t - 1 and v.locations == (came_from, far) for v in report.violations), texts(report)
+    assert any(
+        v.rule == 1 and v.robots == (rid,) and v.t == t - 1 and v.locations == (came_from, far) for v in report.violations
+    ), texts(report)
 
 
 @FAST
@@ -289,7 +285,9 @@ def test_moving_a_static_robot_is_rule_1(case: Case, data: st.DataObject) -> Non
     path = list(case.plan.trajectories[rid])
     path[t + 1 :] = [there] * (case.T - t)
     report = check_plan(case.problem, renumbered(case.problem, moved(case, rid, path)))
-    assert any(v.rule == 1 and v.robots == (rid,) and "static" in v.message and v.t == t for v in report.violations), texts(report)
+    assert any(v.rule == 1 and v.robots == (rid,) and "static" in v.message and v.t == t for v in report.violations), texts(
+        report
+    )
 
 
 @FAST
@@ -379,7 +377,9 @@ def test_dropping_a_message_needed_for_connectivity_is_rule_5(case: Case, data: 
     options = [i for i, c in enumerate(msgs) if c.info not in (MASTER, c.receiver) and deliveries[(c.receiver, c.info)] == 1]
     i = pick(data, options)
     c = msgs[i]
-    problem = with_problem(case, connectivity=[*case.problem.model_dump()["connectivity"], {"src": [c.info], "snk": [c.receiver]}])
+    problem = with_problem(
+        case, connectivity=[*case.problem.model_dump()["connectivity"], {"src": [c.info], "snk": [c.receiver]}]
+    )
     assert check_plan(problem, case.plan).valid
     kept = [d.model_dump(by_alias=True) for j, d in enumerate(msgs) if j != i]
     report = check_plan(problem, with_plan(case, communications=kept))

@@ -18,8 +18,6 @@ with warnings.catch_warnings():  # newer Starlette asks for httpx2 over httpx; e
     warnings.simplefilter("ignore", DeprecationWarning)
     from starlette.testclient import TestClient
 
-from zenoh_helpers import client, hub, new_mission, wait_until  # noqa: F401 - hub is a fixture
-
 from cavex.errors import InvalidInput
 from executive.auth import MissionKey, sign
 from executive.diagram import default_diagram
@@ -33,6 +31,7 @@ from monitor.reducer import apply, fold
 from monitor.server import ServerThread, create_app
 from monitor.timeline import Timeline
 from monitor.view import state_view
+from zenoh_helpers import client, hub, new_mission, wait_until  # noqa: F401 - hub is a fixture
 
 T0 = 1_800_000_000.0
 

@@ -23,7 +23,6 @@ with warnings.catch_warnings():  # newer Starlette asks for httpx2 over httpx; e
     from starlette.testclient import TestClient
 
 from mission_logs import events
-
 from monitor.browser import Browser, find_chromium
 from monitor.command import replay
 from monitor.reducer import is_activity

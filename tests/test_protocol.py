@@ -11,7 +11,6 @@ from __future__ import annotations
 import threading
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import pytest
 
@@ -23,16 +22,14 @@ from executive.transport import Faults, InMemoryNetwork, VirtualClock
 from planner.files import load_plan, load_problem
 from planner.plan import Communication, Plan
 from planner.problem import MASTER, Problem
+from tests.datafiles import spec_example
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
-EXAMPLES = SHARED / "spec" / "examples"
 MISSION = "test-mission"
 
 
 def example(name: str) -> tuple[Problem, Plan]:
-    if not EXAMPLES.is_dir():
-        pytest.skip(f"spec examples not found at {EXAMPLES}")
-    return load_problem(EXAMPLES / f"{name}.problem.json"), load_plan(EXAMPLES / f"{name}.plan.json")
+    problem_file, plan_file = spec_example(name)
+    return load_problem(problem_file), load_plan(plan_file)
 
 
 def comm(t: int, sender: str, receiver: str, info: str) -> Communication:
@@ -89,7 +86,7 @@ class Team:
         that moment every message it sent in the step must be held by its receiver.
         """
         at = {r: 0 for r in self.robots}
-        for r, c in self.couriers.items():
+        for c in self.couriers.values():
             c.begin(0, **steps[0])
         finished: set[str] = set()
         while len(finished) < len(self.robots):
@@ -105,7 +102,7 @@ class Team:
                 for receiver, label, _ in ex.outgoing:  # acked, hence held by the receiver
                     assert self.couriers[receiver].ledger.arrived(ex.step, r, label), (r, receiver, label)
                     assert self.stores[receiver].holds(label)
-                for sender, label, _ in ex.incoming:
+                for _sender, label, _ in ex.incoming:
                     assert self.stores[r].holds(label)
                 if at[r] + 1 < len(steps):
                     at[r] += 1

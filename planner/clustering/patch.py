@@ -8,9 +8,8 @@ independent checker (:func:`verified_plan`); a patch that fails raises
 from __future__ import annotations
 
 from collections import defaultdict, deque
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import Callable
 
 import networkx as nx
 
@@ -21,7 +20,21 @@ from planner.network import location_order
 from planner.plan import Communication, Plan, SolverInfo
 from planner.problem import MASTER, Collision, Problem, Robot
 
-__all__ = ["PatchError", "PhasePatch", "assemble_plan", "verified_plan", "m_chain", "chain_messages", "shortest_path", "hops", "pad_path", "restrict_collision", "local_plan", "worst_status", "Solve"]
+__all__ = [
+    "PatchError",
+    "PhasePatch",
+    "assemble_plan",
+    "verified_plan",
+    "m_chain",
+    "chain_messages",
+    "shortest_path",
+    "hops",
+    "pad_path",
+    "restrict_collision",
+    "local_plan",
+    "worst_status",
+    "Solve",
+]
 
 
 Solve = Callable[..., Plan]
@@ -99,13 +112,15 @@ def chain_messages(chain: Mapping[str, str | None], needers: Iterable[str]) -> l
 
 
 def shortest_path(graph: nx.DiGraph, source: str, target: str) -> list[str]:
-    return nx.shortest_path(graph, source, target)
+    path: list[str] = nx.shortest_path(graph, source, target)
+    return path
 
 
 def hops(graph: nx.DiGraph, source: str, target: str) -> int:
     """Fewest moves from ``source`` to ``target`` (a large number when there is no way)."""
     try:
-        return nx.shortest_path_length(graph, source, target)
+        length: int = nx.shortest_path_length(graph, source, target)
+        return length
     except nx.NetworkXNoPath:
         return 10**6
 
