@@ -1,8 +1,8 @@
 """What a running engine reports: one dict per task state change and workflow event.
 
 ``pump()`` returns, and ``on_event`` receives at once, one dict per thing that
-happened, ready for a JSON-lines log. Every dict has ``kind`` and ``time`` (UTC,
-ISO 8601); task events add ``task`` (task id), ``element`` (BPMN id), ``name``
+happened, ready for a JSON-lines log. Every dict has ``kind`` and ``time``
+(epoch seconds, like every other cavex log line: one clock); task events add ``task`` (task id), ``element`` (BPMN id), ``name``
 (BPMN name) and ``type`` (``ServiceTask``, ``ExclusiveGateway``, ...):
 
 =============  ===============================================================
@@ -109,7 +109,7 @@ class TaskObserver:
 
     def emit(self, event: dict[str, Any]) -> None:
         """Time-stamp ``event``, keep it for :meth:`drain` and hand it to ``on_event``."""
-        event["time"] = iso(utc_now())
+        event["time"] = round(utc_now().timestamp(), 4)  # epoch seconds, the one clock of every cavex log
         self.events.append(event)
         if self.on_event is not None:
             self.on_event(event)
