@@ -68,6 +68,7 @@ from planner.network import Network
 from planner.plan import Plan
 from planner.problem import Problem
 from planner.validation import ID_PATTERN, Strict
+from sim.metrics import note_arrivals, note_sightings
 from sim.scenario import Scenario
 from sim.world import World
 
@@ -187,6 +188,10 @@ class MissionTrace:
     known: list[tuple[int, frozenset[str], frozenset[tuple[str, str]]]] = field(default_factory=list)
     phases: list[tuple[int, str, int, int]] = field(default_factory=list)
     cycles: list[CycleRecord] = field(default_factory=list)
+    sightings: dict[str, int] = field(default_factory=dict)
+    """Location -> the step some robot first saw it (for data latency, :mod:`sim.metrics`)."""
+    arrivals: dict[str, int] = field(default_factory=dict)
+    """Location -> the step it reached the base station's map."""
 
     @property
     def length(self) -> int:
@@ -386,6 +391,8 @@ class Mission:
             for a in cyc.exploration
         ]
         paths = self._schedule(cyc, {w.robot: w for w in walks})
+        for a, w in zip(cyc.exploration, walks):
+            note_sightings(self.trace.sightings, w, start + a.start)
         pre, post = cyc.pre.plan, cyc.post.plan
         for c in pre.communications if pre is not None else ():
             self.trace.messages.append((start + c.t, c.sender, c.receiver, c.info))
@@ -481,7 +488,10 @@ class Mission:
         total = len(self.world.network.ids)
         station = self.station
         self._event("start", world=self.name, robots=len(self.team), seed=self.seed, locations=total)
-        station.sense(explore(self.sensing, BASE_ROBOT, self.world.base, 0, 0).fragment)
+        first = explore(self.sensing, BASE_ROBOT, self.world.base, 0, 0)
+        station.sense(first.fragment)
+        note_sightings(self.trace.sightings, first, 0)
+        note_arrivals(self.trace.arrivals, first.fragment, 0)
         net, frontiers = station.known()
         self._snapshot(net)
         self._report(0, len(net.ids), len(frontiers), "base station sensed its surroundings")
@@ -491,8 +501,10 @@ class Mission:
                 break
             before = (frozenset(net.ids), frozenset(net.mobility.edges))
             walks = self._cycle(cyc)
-            for d in station.absorb(cyc, self._received(cyc)):
+            received = self._received(cyc)
+            for d in station.absorb(cyc, received):
                 self._event("deliver", at=d.step, label=d.label)
+                note_arrivals(self.trace.arrivals, received[d.label], d.step)
             net, frontiers = station.known()
             if (frozenset(net.ids), frozenset(net.mobility.edges)) != before:
                 self._snapshot(net)
