@@ -486,6 +486,7 @@ def sim_cmd(
     exploration_steps: int = typer.Option(10, "--exploration-steps", min=0, help="Each explorer's budget per cycle, out and back."),
     max_cycles: int = typer.Option(200, "--max-cycles", min=1, help="Give up after this many cycles."),
     events: Optional[Path] = typer.Option(None, "--events", help="Write the JSON-lines event log here."),
+    policy: str = typer.Option("cavex", "--policy", help="paper, cavex (planned cycles) or a baseline: sneakernet, relay-chain, rendezvous."),
 ) -> None:
     """Simulate an exploration mission in discrete time (exit 0 complete, 1 not complete)."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -507,6 +508,13 @@ def sim_cmd(
         raise InvalidInput("cavex sim", "give --scenario FILE, or both --world and --robots")
     else:
         w = world_for(world, seed)
+    from cavex.experiments_command import parse_policies
+    from sim.baselines import PLANNED
+
+    if parse_policies(policy)[0] not in PLANNED:
+        from cavex.experiments_command import sim_baseline
+
+        raise typer.Exit(sim_baseline(policy, w, scn.robots if scn is not None else robots, seed, json_out, console))  # type: ignore[arg-type]
     total = len(w.network.ids)
     with Progress(
         TextColumn("[bold]{task.description}"),
@@ -555,53 +563,53 @@ def sim_cmd(
         raise typer.Exit(1)
 
 
+_EXECUTOR = typer.Option("local", "--executor", help="local (a process pool, -j N) or dask (pip install 'cavex[dask]').")
+_SCHEDULER = typer.Option(None, "--scheduler", help="The Dask scheduler, tcp://HOST:8786 (with --executor dask).")
+_JOBS = typer.Option(1, "-j", "--jobs", min=1, help="Local worker processes.")
+
+
 @app.command("sweep")
 @user_errors
 def sweep_cmd(
     world: str = typer.Option("cave100", "--world", help="A cavex-world/1 file, or a built-in cave name like cave100."),
     robots: str = typer.Option("1-20", "--robots", help="Team sizes: a range 1-20, a list 1,5,10, or both."),
-    seeds: str = typer.Option("1", "--seeds", help="Seeds: a range 1-5 or a list (one generated cave per seed)."),
+    seeds: str = typer.Option("1", "--seeds", help="Seeds: a range 1-10 or a list (one generated cave per seed)."),
     out: Path = typer.Option(..., "--out", help="Folder for results.csv, fig7.png, fig8.png and missions/."),
     time_limit: float = typer.Option(10.0, "--time-limit", help="Seconds per solver call."),
     solver: SolverName = typer.Option(SolverName.highs, help="MILP solver."),
-    exploration_steps: int = typer.Option(10, "--exploration-steps", min=0, help="Each explorer's budget per cycle."),
+    exploration_steps: str = typer.Option("10", "--exploration-steps", help="Each explorer's budget per cycle; a list 6,10,16 also draws budget.png."),
+    executor: str = _EXECUTOR,
+    scheduler: Optional[str] = _SCHEDULER,
+    jobs: int = _JOBS,
 ) -> None:
-    """Run the experiment of the paper's Figures 7 and 8 over team sizes and seeds."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+    """Run the experiment of the paper's Figures 7 and 8 over team sizes, seeds and exploration budgets."""
+    from cavex.experiments_command import sweep
 
-    from sim.sweep import parse_counts, run_sweep
+    raise typer.Exit(sweep(world, robots, seeds, out, budgets=exploration_steps, executor=executor, workers=jobs,
+                           scheduler=scheduler, time_limit=time_limit, solver=solver.value, console=console, err=err_console))
 
-    counts = parse_counts(robots, "--robots")
-    seed_list = parse_counts(seeds, "--seeds")
-    with Progress(
-        TextColumn("[bold]sweep"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("missions; last: {task.fields[last]}"),
-        TimeElapsedColumn(),
-        console=err_console,
-    ) as bar:
-        task = bar.add_task("sweep", total=len(counts) * len(seed_list), last="-")
 
-        def done(row: Any) -> None:
-            r = row.result
-            state = "complete" if r.complete else "NOT complete"
-            bar.update(task, advance=1, last=f"{row.robots} robot(s) seed {row.seed}: {state}, {r.steps} steps, "
-                       f"{r.planning_seconds_total:.1f} s planning")
+@app.command("compare")
+@user_errors
+def compare_cmd(
+    world: str = typer.Option("cave100", "--world", help="A cavex-world/1 file, or a built-in cave name like cave100."),
+    robots: str = typer.Option("2-20", "--robots", help="Team sizes: a range 2-20, a list 3,6,10, or both."),
+    seeds: str = typer.Option("1-10", "--seeds", help="Seeds: a range or a list (one generated cave per seed)."),
+    policies: str = typer.Option("paper,cavex,sneakernet,relay-chain,rendezvous", "--policies", help="Policies, comma-separated."),
+    out: Path = typer.Option(..., "--out", help="Folder for results.csv, coverage.png, data_step.png, latency.png, summary.md."),
+    exploration_steps: int = typer.Option(10, "--exploration-steps", min=0, help="The planned policies' exploration budget."),
+    time_limit: float = typer.Option(10.0, "--time-limit", help="Seconds per solver call."),
+    solver: SolverName = typer.Option(SolverName.highs, help="MILP solver."),
+    executor: str = _EXECUTOR,
+    scheduler: Optional[str] = _SCHEDULER,
+    jobs: int = _JOBS,
+) -> None:
+    """Compare policies, planned and plan-less, on the same worlds and metrics (exit 1 when a mission failed)."""
+    from cavex.experiments_command import compare
 
-        rows = run_sweep(
-            world, counts, seed_list, out, solver=solver.value, time_limit=time_limit,
-            exploration_steps=exploration_steps, done=done,
-        )
-    incomplete = [f"{r.robots}/s{r.seed}" for r in rows if not r.result.complete]
-    console.print(
-        f"{len(rows)} mission(s), {len(rows) - len(incomplete)} complete"
-        + (f" (not complete: {', '.join(incomplete)})" if incomplete else "")
-        + f"; planning {sum(r.result.planning_seconds_total for r in rows):.1f} s, "
-        f"wall {sum(r.result.wall_seconds for r in rows):.1f} s -> {out}/results.csv, fig7.png, fig8.png",
-        highlight=False,
-        soft_wrap=True,
-    )
+    raise typer.Exit(compare(world, robots, seeds, policies, out, executor=executor, workers=jobs, scheduler=scheduler,
+                             exploration_steps=exploration_steps, time_limit=time_limit, solver=solver.value,
+                             console=console, err=err_console))
 
 
 def main() -> None:

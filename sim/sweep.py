@@ -7,42 +7,46 @@ figures are drawn from them:
 * ``fig7.png``: each robot's transitions (grey points), their mean and
   standard deviation (black), and the total exploration time (mission
   ``steps``, right axis), against the number of robots;
-* ``fig8.png``: per plan (one per cycle: pre- plus post-exploration plan),
-  the mean number of transitions of all robots, of messages across
-  communication edges (ExtCom) and of messages between robots at one location
-  (IntCom), against the number of robots.
+* ``fig8.png``: the paper's metric, the mean number of transitions per robot
+  and plan (one plan per cycle: pre- plus post-exploration plan), and per plan
+  the messages across communication edges (ExtCom) and between robots at one
+  location (IntCom), against the number of robots;
+* ``budget.png``, with several exploration budgets: exploration time against
+  team size per budget, and where each one's plateau begins (:func:`plateau`).
 
 With several seeds the points pool every mission and the lines show the mean
-over seeds with the standard deviation as error bars. A built-in world name
+over seeds with the standard deviation as error bars. The missions run on an
+executor (:mod:`sim.executors`); a rerun skips the rows already there. A built-in world name
 ``caveN`` is the generated cave of N locations for each seed
 (:func:`sim.cave.generate_cave`); a world file is the same for every seed.
 """
 
 from __future__ import annotations
 
-import csv
 import re
 import statistics
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from cavex.errors import FieldError, InvalidInput
 from planner.files import write_json
-from sim.mission import CycleRecord, Mission, MissionResult
+from sim.executors import KEY_COLUMNS, Job, Outcome, ResultsFile, TableRun, run_table
+from sim.mission import Mission
 from sim.world import World, load_world
 
-__all__ = ["SweepRow", "parse_counts", "world_for", "run_sweep", "write_results", "fig7", "fig8", "CSV_COLUMNS"]
+__all__ = [
+    "parse_counts", "world_for", "sweep_jobs", "sweep_row", "run_sweep", "plateau", "fig7", "fig8", "budget_figure",
+    "save_figure", "CSV_COLUMNS",
+]
 
 _NAMED = re.compile(r"^cave(\d+)$")
 
 CSV_COLUMNS = [
-    "world",
-    "robots",
-    "seed",
+    *KEY_COLUMNS,
     "complete",
     "robots_home",
     "cycles",
@@ -53,63 +57,44 @@ CSV_COLUMNS = [
     "transitions_std",
     "transitions",
     "plan_transitions_mean",
+    "transitions_per_robot_per_plan",
     "ext_com_per_plan",
     "int_com_per_plan",
-    "planning_seconds",
-    "wall_seconds",
     "reason",
 ]
-"""Columns of ``results.csv``; ``transitions`` lists every robot's count, separated by spaces."""
+"""Columns of ``results.csv``; ``transitions`` lists every robot's count, separated by spaces.
+
+``plan_transitions_mean`` is the mean over plans of all robots' moves in a
+plan; ``transitions_per_robot_per_plan`` divides it by the team size (the
+paper's Fig. 8 metric). Timings are in ``timings.csv`` (:mod:`sim.executors`)."""
 
 
-@dataclass
-class SweepRow:
-    """One mission of the sweep: its result and its cycles."""
-
-    robots: int
-    seed: int
-    result: MissionResult
-    cycles: list[CycleRecord]
-    reason: str
-
-    @property
-    def transitions(self) -> list[int]:
-        return list(self.result.transitions.values())
-
-    def per_plan(self) -> tuple[float, float, float]:
-        """Mean transitions, ExtCom and IntCom per cycle plan (0 without plans)."""
-        if not self.cycles:
-            return 0.0, 0.0, 0.0
-        return (
-            statistics.fmean(c.plan_moves for c in self.cycles),
-            statistics.fmean(c.ext_com for c in self.cycles),
-            statistics.fmean(c.int_com for c in self.cycles),
-        )
-
-    def csv(self) -> dict[str, object]:
-        r = self.result
-        t = self.transitions
-        moves, ext, internal = self.per_plan()
-        return {
-            "world": r.world,
-            "robots": self.robots,
-            "seed": self.seed,
-            "complete": r.complete,
-            "robots_home": r.robots_home,
-            "cycles": r.cycles,
-            "steps": r.steps,
-            "locations_known_at_base": r.locations_known_at_base,
-            "locations_total": r.locations_total,
-            "transitions_mean": round(statistics.fmean(t), 3),
-            "transitions_std": round(statistics.pstdev(t), 3),
-            "transitions": " ".join(str(x) for x in t),
-            "plan_transitions_mean": round(moves, 3),
-            "ext_com_per_plan": round(ext, 3),
-            "int_com_per_plan": round(internal, 3),
-            "planning_seconds": r.planning_seconds_total,
-            "wall_seconds": r.wall_seconds,
-            "reason": self.reason,
-        }
+def sweep_row(job: Job) -> tuple[dict[str, object], dict[str, object]]:
+    """Run one sweep job (on a worker): its ``results.csv`` row, and the mission result for ``missions/``."""
+    w = world_for(job.world, job.seed)
+    mission = Mission(w, job.robots, seed=job.seed, solver=job.solver, time_limit=job.time_limit,
+                      exploration_steps=job.exploration_steps)
+    r = mission.run()
+    t = list(r.transitions.values())
+    cycles = mission.trace.cycles
+    moves = statistics.fmean(c.plan_moves for c in cycles) if cycles else 0.0
+    row = {
+        "complete": r.complete,
+        "robots_home": r.robots_home,
+        "cycles": r.cycles,
+        "steps": r.steps,
+        "locations_known_at_base": r.locations_known_at_base,
+        "locations_total": r.locations_total,
+        "transitions_mean": round(statistics.fmean(t), 3),
+        "transitions_std": round(statistics.pstdev(t), 3),
+        "transitions": " ".join(str(x) for x in t),
+        "plan_transitions_mean": round(moves, 3),
+        "transitions_per_robot_per_plan": round(moves / job.robots, 3),
+        "ext_com_per_plan": round(statistics.fmean(c.ext_com for c in cycles), 3) if cycles else 0.0,
+        "int_com_per_plan": round(statistics.fmean(c.int_com for c in cycles), 3) if cycles else 0.0,
+        "reason": mission.reason,
+    }
+    return row, {"mission": r.dump()}
 
 
 def parse_counts(text: str, what: str = "--robots") -> list[int]:
@@ -153,6 +138,14 @@ def world_for(spec: str, seed: int) -> World:
     return generate_cave(locations=int(m.group(1)), seed=seed, name=spec)
 
 
+def sweep_jobs(world: str, robots: Iterable[int], seeds: Iterable[int], budgets: Iterable[int] = (10,), *,
+               solver: str = "highs", time_limit: float | None = 10.0) -> list[Job]:
+    """The sweep's jobs: budget, then team size, then seed."""
+    seeds = list(seeds)
+    robots = list(robots)
+    return [Job("sweep", "paper", world, n, s, b, (), time_limit, solver) for b in budgets for n in robots for s in seeds]
+
+
 def run_sweep(
     world: str,
     robots: Iterable[int],
@@ -160,53 +153,60 @@ def run_sweep(
     out: str | Path,
     solver: str = "highs",
     time_limit: float | None = 10.0,
-    exploration_steps: int = 10,
-    max_cycles: int = 200,
-    done: Callable[[SweepRow], None] | None = None,
-) -> list[SweepRow]:
-    """Run every mission of the sweep and write ``out/results.csv``, ``fig7.png``, ``fig8.png``.
+    exploration_steps: int | Iterable[int] = 10,
+    *,
+    executor: str = "local",
+    workers: int = 1,
+    scheduler: str | None = None,
+    client: Any = None,
+    done: Callable[[Outcome], None] | None = None,
+) -> TableRun:
+    """Run the sweep's missions not yet in ``out/results.csv``, then draw ``fig7.png``, ``fig8.png``.
 
-    Each mission's result also goes to ``out/missions/<world>-n<robots>-s<seed>.json``.
-    ``done`` is called after every mission (for progress displays).
+    With several exploration budgets, ``budget.png`` compares them and
+    Figures 7 and 8 show the first budget. Each mission's result also goes to
+    ``out/missions/<world>-n<robots>-s<seed>[-b<budget>].json``.
     """
     out = Path(out)
+    budgets = [exploration_steps] if isinstance(exploration_steps, int) else list(exploration_steps)
+    jobs = sweep_jobs(world, robots, seeds, budgets, solver=solver, time_limit=time_limit)
+
+    def finished(o: Outcome) -> None:
+        if o.ok and "mission" in o.extra:
+            suffix = f"-b{o.job.exploration_steps}" if len(budgets) > 1 else ""
+            write_json(out / "missions" / f"{Path(world).stem}-n{o.job.robots}-s{o.job.seed}{suffix}.json", o.extra["mission"])
+        if done is not None:
+            done(o)
+
     (out / "missions").mkdir(parents=True, exist_ok=True)
-    rows: list[SweepRow] = []
-    seeds = list(seeds)
-    for n in robots:
-        for seed in seeds:
-            w = world_for(world, seed)
-            mission = Mission(
-                w, n, seed=seed, solver=solver, time_limit=time_limit,
-                exploration_steps=exploration_steps, max_cycles=max_cycles,
-            )
-            result = mission.run()
-            write_json(out / "missions" / f"{Path(world).stem}-n{n}-s{seed}.json", result.dump())
-            row = SweepRow(robots=n, seed=seed, result=result, cycles=mission.trace.cycles, reason=mission.reason)
-            rows.append(row)
-            if done is not None:
-                done(row)
-    write_results(rows, out / "results.csv")
-    fig7(rows, out / "fig7.png")
-    fig8(rows, out / "fig8.png")
-    return rows
+    run = run_table(jobs, ResultsFile(out / "results.csv", CSV_COLUMNS), executor=executor, workers=workers,
+                    scheduler=scheduler, client=client, done=finished)
+    first = [r for r in run.rows if int(r["exploration_steps"]) == budgets[0]]
+    if first:
+        fig7(first, out / "fig7.png")
+        fig8(first, out / "fig8.png")
+    if len(budgets) > 1 and run.rows:
+        budget_figure(run.rows, out / "budget.png")
+    return run
 
 
-def write_results(rows: list[SweepRow], path: str | Path) -> Path:
-    """The sweep as CSV, one mission per row (:data:`CSV_COLUMNS`)."""
-    path = Path(path)
-    with path.open("w", newline="", encoding="utf-8") as f:
-        writer = csv.DictWriter(f, fieldnames=CSV_COLUMNS)
-        writer.writeheader()
-        for row in rows:
-            writer.writerow(row.csv())
-    return path
+def plateau(rows: list[dict[str, str]], within: float = 0.05) -> int | None:
+    """The smallest team size whose mean ``steps`` is within ``within`` of the best mean (None without rows)."""
+    groups = _by_count(rows)
+    if not groups:
+        return None
+    means = {n: statistics.fmean(float(r["steps"]) for r in g) for n, g in groups.items()}
+    best = min(means.values())
+    return min(n for n, m in means.items() if m <= best * (1 + within))
 
 
-def _by_count(rows: list[SweepRow]) -> dict[int, list[SweepRow]]:
-    groups: dict[int, list[SweepRow]] = {}
+Row = dict[str, str]
+
+
+def _by_count(rows: list[Row]) -> dict[int, list[Row]]:
+    groups: dict[int, list[Row]] = {}
     for row in rows:
-        groups.setdefault(row.robots, []).append(row)
+        groups.setdefault(int(row["robots"]), []).append(row)
     return dict(sorted(groups.items()))
 
 
@@ -214,7 +214,8 @@ def _mean_sd(values: list[float]) -> tuple[float, float]:
     return statistics.fmean(values), (statistics.pstdev(values) if len(values) > 1 else 0.0)
 
 
-def _save(fig: Figure, path: str | Path) -> Path:
+def save_figure(fig: Figure, path: str | Path) -> Path:
+    """Write a figure as PNG (100 dpi), creating the folder."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     FigureCanvasAgg(fig)
@@ -222,24 +223,30 @@ def _save(fig: Figure, path: str | Path) -> Path:
     return path
 
 
-def _title(rows: list[SweepRow]) -> str:
-    worlds = sorted({r.result.world for r in rows})
-    seeds = sorted({r.seed for r in rows})
-    return f"{', '.join(worlds)}; seeds {', '.join(map(str, seeds))}"
+def _title(rows: list[Row]) -> str:
+    worlds = sorted({r["world"] for r in rows})
+    seeds = sorted({int(r["seed"]) for r in rows})
+    span = f"{seeds[0]}-{seeds[-1]}" if len(seeds) > 2 else ", ".join(map(str, seeds))
+    budgets = sorted({r["exploration_steps"] for r in rows})
+    return f"{', '.join(worlds)}; seeds {span}; budget {', '.join(budgets)}"
 
 
-def fig7(rows: list[SweepRow], path: str | Path) -> Path:
-    """Transitions per robot (grey points, mean and standard deviation in black) and exploration time."""
+def _transitions(row: Row) -> list[float]:
+    return [float(x) for x in row["transitions"].split()]
+
+
+def fig7(rows: list[Row], path: str | Path) -> Path:
+    """Transitions per robot (grey points, mean and standard deviation in black) and exploration time (mean ± sd)."""
     groups = _by_count(rows)
     fig = Figure(figsize=(8, 4.8))
     ax = fig.add_subplot()
     for n, group in groups.items():
-        values = [t for row in group for t in row.transitions]
+        values = [t for row in group for t in _transitions(row)]
         k = len(values)
         xs = [n + (0.3 * (i / (k - 1) - 0.5) if k > 1 else 0.0) for i in range(k)]
-        ax.scatter(xs, values, s=14, color="#8a8a8a", alpha=0.8, linewidths=0, zorder=2)
+        ax.scatter(xs, values, s=8 if k > 40 else 14, color="#8a8a8a", alpha=0.6, linewidths=0, zorder=2)
     counts = list(groups)
-    stats = [_mean_sd([float(t) for row in g for t in row.transitions]) for g in groups.values()]
+    stats = [_mean_sd([t for row in g for t in _transitions(row)]) for g in groups.values()]
     ax.errorbar(counts, [m for m, _ in stats], yerr=[s for _, s in stats], color="black", marker="o",
                 markersize=4, capsize=3, linewidth=1.5, zorder=3, label="transitions per robot (mean, sd)")
     ax.set_xlabel("number of robots")
@@ -247,45 +254,79 @@ def fig7(rows: list[SweepRow], path: str | Path) -> Path:
     ax.set_ylim(bottom=0)
     ax.grid(alpha=0.3)
     right = ax.twinx()
-    steps = [_mean_sd([float(row.result.steps) for row in g]) for g in groups.values()]
+    steps = [_mean_sd([float(row["steps"]) for row in g]) for g in groups.values()]
     right.errorbar(counts, [m for m, _ in steps], yerr=[s for _, s in steps], color="#c0392b", marker="s",
-                   markersize=4, capsize=3, linewidth=1.5, linestyle="--", zorder=3, label="exploration time")
+                   markersize=4, capsize=3, linewidth=1.5, linestyle="--", zorder=3,
+                   label="exploration time (mean over seeds, sd)")
     right.set_ylabel("total exploration time (steps)", color="#c0392b")
     right.tick_params(axis="y", colors="#c0392b")
     right.set_ylim(bottom=0)
-    incomplete = [row for row in rows if not row.result.complete]
+    incomplete = [row for row in rows if row["complete"] != "True"]
     if incomplete:
-        ax.scatter([r.robots for r in incomplete], [0] * len(incomplete), marker="x", color="#c0392b", zorder=4,
+        ax.scatter([int(r["robots"]) for r in incomplete], [0] * len(incomplete), marker="x", color="#c0392b", zorder=4,
                    label="incomplete mission")
     handles = ax.get_legend_handles_labels()[0] + right.get_legend_handles_labels()[0]
     ax.legend(handles=handles, loc="upper center", fontsize=8, frameon=False)
     ax.set_xticks(counts)
     ax.set_title(f"Transitions and exploration time ({_title(rows)})", fontsize=10)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
-def fig8(rows: list[SweepRow], path: str | Path) -> Path:
-    """Mean transitions, ExtCom and IntCom per plan against the number of robots."""
+def fig8(rows: list[Row], path: str | Path) -> Path:
+    """The paper's Fig. 8: mean transitions per robot and plan, with ExtCom and IntCom per plan (mean ± sd over seeds)."""
     groups = _by_count(rows)
     counts = list(groups)
     fig = Figure(figsize=(8, 4.8))
     ax = fig.add_subplot()
-    series = (
-        (0, "transitions per plan", "black", "o", "-"),
-        (1, "ExtCom per plan", "#1f77b4", "s", "--"),
-        (2, "IntCom per plan", "#2ca02c", "^", ":"),
-    )
-    for k, label, colour, marker, style in series:
-        stats = [_mean_sd([row.per_plan()[k] for row in g]) for g in groups.values()]
-        ax.errorbar(counts, [m for m, _ in stats], yerr=[s for _, s in stats], color=colour, marker=marker,
-                    markersize=4, capsize=3, linewidth=1.5, linestyle=style, label=label)
+    right = ax.twinx()
+    stats = [_mean_sd([float(r["transitions_per_robot_per_plan"]) for r in g]) for g in groups.values()]
+    ax.errorbar(counts, [m for m, _ in stats], yerr=[s for _, s in stats], color="black", marker="o",
+                markersize=4, capsize=3, linewidth=1.5, label="transitions per robot and plan")
+    for column, label, colour, marker, style in (
+        ("ext_com_per_plan", "ExtCom per plan", "#1f77b4", "s", "--"),
+        ("int_com_per_plan", "IntCom per plan", "#2ca02c", "^", ":"),
+    ):
+        st = [_mean_sd([float(r[column]) for r in g]) for g in groups.values()]
+        right.errorbar(counts, [m for m, _ in st], yerr=[s for _, s in st], color=colour, marker=marker,
+                       markersize=4, capsize=3, linewidth=1.2, linestyle=style, label=label)
     ax.set_xlabel("number of robots")
-    ax.set_ylabel("mean per plan (pre- + post-exploration)")
+    ax.set_ylabel("mean transitions per robot and plan")
+    right.set_ylabel("messages per plan (pre- + post-exploration)")
     ax.set_ylim(bottom=0)
+    right.set_ylim(bottom=0)
     ax.set_xticks(counts)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, frameon=False)
-    ax.set_title(f"Transitions and messages per plan ({_title(rows)})", fontsize=10)
+    handles = ax.get_legend_handles_labels()[0] + right.get_legend_handles_labels()[0]
+    ax.legend(handles=handles, fontsize=8, frameon=False, loc="upper center")
+    ax.set_title(f"Transitions per robot and plan, messages per plan ({_title(rows)})", fontsize=10)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
+
+
+def budget_figure(rows: list[Row], path: str | Path) -> Path:
+    """Exploration time against team size, one line (mean ± sd band) per exploration budget, plateaus marked."""
+    budgets: dict[int, list[Row]] = {}
+    for r in rows:
+        budgets.setdefault(int(r["exploration_steps"]), []).append(r)
+    fig = Figure(figsize=(8, 4.8))
+    ax = fig.add_subplot()
+    cmap = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b"]
+    for i, (b, group) in enumerate(sorted(budgets.items())):
+        groups = _by_count(group)
+        xs = list(groups)
+        st = [_mean_sd([float(r["steps"]) for r in g]) for g in groups.values()]
+        colour = cmap[i % len(cmap)]
+        p = plateau(group)
+        ax.plot(xs, [m for m, _ in st], color=colour, marker="o", markersize=3, label=f"budget {b} (plateau at {p})")
+        ax.fill_between(xs, [m - s for m, s in st], [m + s for m, s in st], color=colour, alpha=0.12, linewidth=0)
+        if p is not None:
+            ax.axvline(p, color=colour, linestyle=":", linewidth=1)
+    ax.set_xlabel("number of robots")
+    ax.set_ylabel("total exploration time (steps)")
+    ax.set_ylim(bottom=0)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, frameon=False)
+    ax.set_title(f"Exploration budget and the plateau ({_title(rows)}); plateau: within 5 % of the best", fontsize=9)
+    fig.tight_layout()
+    return save_figure(fig, path)

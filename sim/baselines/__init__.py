@@ -50,7 +50,7 @@ POLICIES: list[str] = [*PLANNED, *BASELINES]
 
 DEFAULTS: dict[str, dict[str, int]] = {
     "sneakernet": {"deliver_after": 30},
-    "relay-chain": {"keep": 1, "deliver_after": 30},
+    "relay-chain": {"max_relays": 20, "deliver_after": 30},
     "rendezvous": {"period": 30},
 }
 """The tuned parameters (see the README's comparison section and :mod:`sim.tuning`)."""

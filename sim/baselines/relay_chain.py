@@ -5,8 +5,8 @@ A robot that hears the base, stands in radio reach of the chain (the base
 station or a relay it knows of) and would leave that reach with its next move
 stops and becomes a relay where it stands; the others explore beyond it, and
 deliver as soon as they are back in reach of the chain, which takes their data
-to the base at once. The first ``keep`` robots (by id) never become relays, so
-somebody always explores. A relay is released, and explores again, once it
+to the base at once. At most ``max_relays`` robots (the last ones by id) may
+become relays, and never the first, so somebody always explores. A relay is released, and explores again, once it
 knows no frontier and no teammate beyond it (on the known way to the base, the
 relay's location comes between them and the base).
 
@@ -25,13 +25,13 @@ __all__ = ["RelayChain"]
 
 
 class RelayChain(Sneakernet):
-    """The relay chain (module docstring); ``keep`` free explorers, explorers deliver after ``deliver_after``."""
+    """The relay chain (module docstring): at most ``max_relays`` relays; explorers deliver after ``deliver_after``."""
 
     name = "relay-chain"
 
-    def __init__(self, keep: int = 1, deliver_after: int = 30) -> None:
+    def __init__(self, max_relays: int = 20, deliver_after: int = 30) -> None:
         super().__init__(deliver_after)
-        self.keep = max(1, keep)
+        self.max_relays = max(0, max_relays)
         self.relays: set[str] = set()
 
     def start(self, team: list[str], base: str) -> None:
@@ -66,7 +66,7 @@ class RelayChain(Sneakernet):
                 return here
             self.relays.discard(robot)
         go = super().decide(robot, me, here, t, linked)
-        free = sorted(self.team, key=location_order)[: self.keep]
+        free = sorted(self.team, key=location_order)[: max(1, len(self.team) - self.max_relays)]
         if (
             robot not in free
             and linked
