@@ -169,7 +169,6 @@ class MissionMetrics:
             "locations_known_at_base": self.locations_known_at_base,
             "locations_total": self.locations_total,
             "plans": self.plans,
-            "wall_seconds": self.wall_seconds,
             "coverage": " ".join(f"{s}:{c}" for s, c in self.coverage),
             "note": self.note,
         }

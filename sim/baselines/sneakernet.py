@@ -8,9 +8,13 @@ knowledge:
   claimed before it (claims travel with the maps; between two robots claiming
   the same frontier, the earlier claim wins, then the smaller id), and senses
   it; the next nearest frontier follows;
+* with no free frontier, it heads for the nearest frontier a teammate has
+  claimed (without claiming it): that is where new frontiers open, at the
+  next fork (without this, a team at the cave mouth with one tunnel ahead
+  would wait for the first robot to come back);
 * it drives back towards the base station to deliver when its oldest
-  undelivered sighting is more than ``N`` steps old, or when it has no free
-  frontier left and holds undelivered data; it is delivered as soon as it
+  undelivered sighting is more than ``N`` steps old, or when it knows no
+  frontier at all and holds undelivered data; it is delivered as soon as it
   hears the base, directly or through robots in range, and then goes on;
 * robots merge maps whenever they are in range (:mod:`sim.baselines.runner`);
 * a robot that knows no frontier at all drives home and is finished there.
@@ -78,6 +82,8 @@ class Sneakernet:
         if nxt is not None:
             return nxt
         self.unclaim(robot, me, t)
-        if linked and me.frontiers:
-            return here  # delivered, every frontier taken: wait in reach of the base
+        if not stale:
+            follow = me.nearest(here, me.frontiers)
+            if follow is not None:
+                return me.step_towards(here, follow)
         return me.step_towards(here, self.base)
