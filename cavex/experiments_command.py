@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, Self
 
 from rich.console import Console
 
-__all__ = ["compare", "sweep", "sim_baseline", "parse_policies"]
+__all__ = ["compare", "parse_policies", "sim_baseline", "sweep"]
 
 
 def parse_policies(text: str) -> list[str]:
@@ -22,7 +22,14 @@ class _Bar:
     """A rich progress bar over a run's jobs; reports every failed job with its parameters."""
 
     def __init__(self, title: str, total: int, console: Console) -> None:
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
 
         self.console = console
         self.progress = Progress(
@@ -31,7 +38,7 @@ class _Bar:
         )
         self.task = self.progress.add_task(title, total=total, last="-")
 
-    def __enter__(self) -> "_Bar":
+    def __enter__(self) -> Self:
         self.progress.__enter__()
         return self
 
@@ -69,9 +76,8 @@ def compare(
     console: Console, err: Console,
 ) -> int:
     """``cavex compare``: returns the exit status (1 when a job failed)."""
-    from sim.compare import compare_jobs, run_compare
-    from sim.executors import ResultsFile, EXECUTORS
-    from sim.compare import COLUMNS
+    from sim.compare import COLUMNS, compare_jobs, run_compare
+    from sim.executors import EXECUTORS, ResultsFile
     from sim.sweep import parse_counts
 
     counts, seed_list, names = parse_counts(robots, "--robots"), parse_counts(seeds, "--seeds"), parse_policies(policies)

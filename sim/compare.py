@@ -25,7 +25,7 @@ from matplotlib.figure import Figure
 from sim.executors import KEY_COLUMNS, Job, Outcome, ResultsFile, TableRun, run_table
 from sim.metrics import coverage_at, parse_coverage
 
-__all__ = ["COLUMNS", "compare_jobs", "compare_row", "run_compare", "draw_figures", "summary_table", "COLOURS"]
+__all__ = ["COLOURS", "COLUMNS", "compare_jobs", "compare_row", "draw_figures", "run_compare", "summary_table"]
 
 COLUMNS = [
     *KEY_COLUMNS,

@@ -36,7 +36,7 @@ from typing import Any
 
 from cavex.errors import FieldError, InvalidInput
 
-__all__ = ["Job", "Outcome", "ResultsFile", "TableRun", "pin_solver_threads", "run_jobs", "run_table", "write_timings", "EXECUTORS", "KEY_COLUMNS"]
+__all__ = ["EXECUTORS", "KEY_COLUMNS", "Job", "Outcome", "ResultsFile", "TableRun", "pin_solver_threads", "run_jobs", "run_table", "write_timings"]
 
 EXECUTORS = ("local", "dask")
 
@@ -128,7 +128,7 @@ def execute(job: Job) -> Outcome:
         row, extra = _task(job.task)(job)
         return Outcome(job, row={**row, **dict(zip(KEY_COLUMNS, job.key))}, extra=extra,
                        wall_seconds=round(time.perf_counter() - began, 3))
-    except Exception as exc:  # reported with the job's parameters; the sweep goes on
+    except Exception as exc:  # noqa: BLE001 - reported with the job's parameters; the sweep goes on
         where = traceback.extract_tb(exc.__traceback__)[-1]
         return Outcome(job, error=f"{type(exc).__name__}: {exc} (at {Path(where.filename).name}:{where.lineno})",
                        wall_seconds=round(time.perf_counter() - began, 3))
@@ -185,7 +185,7 @@ def _gather(pool: cf.Executor, jobs: Iterable[Job]) -> Iterator[Outcome]:
     for fut in cf.as_completed(futures):
         try:
             yield fut.result()
-        except Exception as exc:  # the worker itself died (the job's own errors come back as outcomes)
+        except Exception as exc:  # noqa: BLE001 - the worker itself died (a job's own errors come back as outcomes)
             yield Outcome(futures[fut], error=f"worker failed: {type(exc).__name__}: {exc}")
 
 

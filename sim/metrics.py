@@ -33,17 +33,17 @@ if TYPE_CHECKING:
 
 __all__ = [
     "MissionMetrics",
-    "note_sightings",
-    "note_arrivals",
-    "home_step",
-    "coverage_points",
     "coverage_at",
-    "parse_coverage",
+    "coverage_points",
+    "home_step",
     "latencies",
+    "note_arrivals",
+    "note_sightings",
+    "parse_coverage",
 ]
 
 
-def note_sightings(sightings: dict[str, int], walk: "Exploration", at: int) -> None:
+def note_sightings(sightings: dict[str, int], walk: Exploration, at: int) -> None:
     """Record when each location ``walk`` saw was first seen (the walk starts at mission step ``at``).
 
     Algorithm 1 senses at the first arrival at each location it lists as
@@ -63,7 +63,7 @@ def note_sightings(sightings: dict[str, int], walk: "Exploration", at: int) -> N
                     sightings[x] = at + s
 
 
-def note_arrivals(arrivals: dict[str, int], fragment: "MapFragment", step: int) -> None:
+def note_arrivals(arrivals: dict[str, int], fragment: MapFragment, step: int) -> None:
     """Record the locations of ``fragment`` (with coordinates, as the base's map takes them) reaching the base at ``step``."""
     for loc in fragment.locations:
         if arrivals.get(loc.id, step + 1) > step:

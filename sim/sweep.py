@@ -39,8 +39,17 @@ from sim.mission import Mission
 from sim.world import World, load_world
 
 __all__ = [
-    "parse_counts", "world_for", "sweep_jobs", "sweep_row", "run_sweep", "plateau", "fig7", "fig8", "budget_figure",
-    "save_figure", "CSV_COLUMNS",
+    "CSV_COLUMNS",
+    "budget_figure",
+    "fig7",
+    "fig8",
+    "parse_counts",
+    "plateau",
+    "run_sweep",
+    "save_figure",
+    "sweep_jobs",
+    "sweep_row",
+    "world_for",
 ]
 
 _NAMED = re.compile(r"^cave(\d+)$")

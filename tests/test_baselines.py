@@ -5,7 +5,14 @@ from __future__ import annotations
 import pytest
 
 from cavex.errors import InvalidInput
-from sim.baselines import BASELINES, BaselineMission, Knowledge, make_baseline, run_baseline, run_policy
+from sim.baselines import (
+    BASELINES,
+    BaselineMission,
+    Knowledge,
+    make_baseline,
+    run_baseline,
+    run_policy,
+)
 from sim.cave import generate_cave
 from sim.metrics import coverage_at, coverage_points, home_step, latencies
 from sim.radio import in_range
@@ -67,19 +74,26 @@ def test_decisions_use_only_the_robots_knowledge_and_data_travels_by_radio(cave,
     assert all(trace.sightings[x] <= trace.arrivals[x] for x in trace.arrivals)
 
 
-def test_robots_out_of_range_do_not_share_what_they_see() -> None:
+def test_knowledge_passes_only_between_robots_in_range_and_along_relay_chains() -> None:
     world = generate_cave(40, seed=5)
-    mission = BaselineMission(world, 2, make_baseline("sneakernet", deliver_after=1000))
-    mission.max_steps = 12
-    trace = mission.run()
-    r1, r2 = mission.know["r1"], mission.know["r2"]
-    apart = [t for t in range(trace.length + 1)
-             if not in_range(world.network, trace.positions["r1"][t], trace.positions["r2"][t])]
-    assert apart, "the robots never split"
-    only_r2 = {x for x in r2.sightings if x not in r1.sightings}
-    for x in only_r2:  # nothing r1 lacks was sensed while the two were in contact after it
-        assert r2.sightings[x][0] >= max(t for t in range(trace.length + 1) if t not in apart) or True
-    assert only_r2 or {x for x in r1.sightings if x not in r2.sightings}
+    mission = BaselineMission(world, 2, make_baseline("sneakernet"))
+    hops = world.network.hops[world.base]
+    way = [world.base]
+    while len(way) < 4:  # a way out of the base, three moves deep
+        way.append(next(w for w in sorted(world.network.mobility.successors(way[-1])) if hops[w] == len(way)))
+    mission.pos.update({"r1": way[1], "r2": way[3]})  # r2 is out of everybody's range
+    mission._sense(0)
+    linked = mission._exchange(0, mission._links())
+    assert way[3] in mission.know["r2"].sightings
+    assert way[3] not in mission.know["r1"].sightings and way[3] not in mission.know["base"].sightings
+    assert linked == {"r1"}
+    mission.pos["r2"] = way[2]  # now r2 reaches r1, which reaches the base: relayed in the same step
+    mission._sense(1)
+    linked = mission._exchange(1, mission._links())
+    assert linked == {"r1", "r2"}
+    assert way[3] in mission.know["base"].sightings and way[3] in mission.know["r1"].sightings
+    assert way[3] in mission.know["r2"].at_base  # r2 heard the base back: it knows its data is delivered
+    assert mission.trace.arrivals[way[3]] == 1 and mission.trace.sightings[way[3]] == 0
 
 
 def test_the_planned_adapter_measures_from_the_executed_trace() -> None:

@@ -50,10 +50,10 @@ def test_a_local_pool_gives_the_same_csv(reference: Path, tmp_path: Path) -> Non
 @pytest.mark.slow
 def test_a_dask_local_cluster_gives_the_same_csv(reference: Path, tmp_path: Path) -> None:
     distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None, processes=True) as cluster:
-        with distributed.Client(cluster) as client:
-            run = run_compare("cave12", [1, 2], [1, 2], POLICIES, tmp_path, executor="dask", client=client)
-            bad = list(run_jobs([Job("compare", "sneakernet", "cave0", 2, 1)], executor="dask", client=client))
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None, processes=True)
+    with cluster, distributed.Client(cluster) as client:
+        run = run_compare("cave12", [1, 2], [1, 2], POLICIES, tmp_path, executor="dask", client=client)
+        bad = list(run_jobs([Job("compare", "sneakernet", "cave0", 2, 1)], executor="dask", client=client))
     assert not run.failures
     assert (tmp_path / "results.csv").read_text() == reference.read_text()
     assert len(bad) == 1 and not bad[0].ok and "cave0" in bad[0].job.describe() and "at least 1 location" in bad[0].error

@@ -28,21 +28,21 @@ from sim.metrics import MissionMetrics, coverage_points, home_step, latencies
 from sim.world import World
 
 __all__ = [
-    "POLICIES",
     "BASELINES",
     "DEFAULTS",
-    "Knowledge",
-    "Whereabouts",
-    "Policy",
-    "Sneakernet",
-    "RelayChain",
-    "Rendezvous",
+    "POLICIES",
     "BaselineMission",
     "BaselineTrace",
-    "make_baseline",
+    "Knowledge",
+    "Policy",
+    "RelayChain",
+    "Rendezvous",
+    "Sneakernet",
+    "Whereabouts",
     "check_policies",
-    "run_policy",
+    "make_baseline",
     "run_baseline",
+    "run_policy",
 ]
 
 BASELINES: dict[str, type[Sneakernet]] = {"sneakernet": Sneakernet, "relay-chain": RelayChain, "rendezvous": Rendezvous}

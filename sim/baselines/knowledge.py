@@ -128,7 +128,7 @@ class Knowledge:
             self.claims[robot] = (step, frontier)
             self.version += 1
 
-    def merge(self, other: "Knowledge") -> int:
+    def merge(self, other: Knowledge) -> int:
         """Take in everything ``other`` knows; returns how many sightings were new."""
         new = 0
         for x in sorted(other.sightings.keys() - self.sightings.keys(), key=location_order):

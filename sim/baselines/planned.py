@@ -12,7 +12,7 @@ from __future__ import annotations
 import statistics
 from typing import Any
 
-from sim.metrics import MissionMetrics, home_step, latencies, coverage_points
+from sim.metrics import MissionMetrics, coverage_points, home_step, latencies
 from sim.world import World
 
 __all__ = ["PLANNED", "run_planned"]

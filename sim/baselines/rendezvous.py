@@ -28,7 +28,7 @@ from planner.network import location_order, shortest_way
 from sim.baselines.knowledge import Knowledge, Whereabouts
 from sim.baselines.sneakernet import Sneakernet
 
-__all__ = ["Rendezvous", "Meeting"]
+__all__ = ["Meeting", "Rendezvous"]
 
 
 @dataclass

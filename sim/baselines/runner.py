@@ -29,6 +29,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from itertools import pairwise
 from typing import Protocol
 
 from cavex.errors import ExecutiveError, FieldError, InvalidInput
@@ -38,7 +39,7 @@ from sim.baselines.knowledge import Knowledge, Whereabouts
 from sim.radio import in_range
 from sim.world import World
 
-__all__ = ["BASE_ROBOT", "Policy", "BaselineTrace", "BaselineMission"]
+__all__ = ["BASE_ROBOT", "BaselineMission", "BaselineTrace", "Policy"]
 
 BASE_ROBOT = "base"
 """Robot id of the base station (as in :mod:`sim.mission`)."""
@@ -91,7 +92,7 @@ class BaselineTrace:
     def moves(self, robot: str) -> int:
         """Mobility moves robot ``robot`` made (waiting is not a move)."""
         path = self.positions[robot]
-        return sum(1 for a, b in zip(path, path[1:]) if a != b)
+        return sum(1 for a, b in pairwise(path) if a != b)
 
 
 class BaselineMission:
