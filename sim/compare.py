@@ -6,11 +6,12 @@ per mission (:data:`COLUMNS`), and three figures are drawn from it:
 
 * ``coverage.png``: locations on the base station's map over time, per
   policy (mean over seeds), for a few team sizes;
-* ``data_step.png``: the data step against the team size, mean with a ±sd band;
+* ``data_step.png``: the data step against the team size, mean with a ±sd band,
+  and the physical floor no policy can beat (:func:`sim.metrics.first_sight_bound`);
 * ``latency.png``: the mean data latency against the team size (mean ± sd
   band) and the mean of the maximum latency (dashed).
 
-``summary.md`` is the table of means per team size and policy.
+``summary.md`` is the table of means per team size and policy, with that floor.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from matplotlib.figure import Figure
 from sim.executors import KEY_COLUMNS, Job, Outcome, ResultsFile, TableRun, run_table
 from sim.metrics import coverage_at, parse_coverage
 
-__all__ = ["COLOURS", "COLUMNS", "compare_jobs", "compare_row", "draw_figures", "run_compare", "summary_table"]
+__all__ = ["COLOURS", "COLUMNS", "compare_jobs", "compare_row", "data_step_floor", "draw_figures", "run_compare", "summary_table"]
 
 COLUMNS = [
     *KEY_COLUMNS,
@@ -109,13 +110,27 @@ def _mean_sd(values: list[float]) -> tuple[float, float]:
     return statistics.fmean(values), (statistics.pstdev(values) if len(values) > 1 else 0.0)
 
 
+def data_step_floor(rows: list[dict[str, str]]) -> float:
+    """The mean over the rows' worlds (one per world and seed) of the data step no policy can beat."""
+    from sim.metrics import first_sight_bound
+    from sim.sweep import world_for
+
+    bounds = []
+    for world, seed in sorted({(r["world"], int(r["seed"])) for r in rows}):
+        w = world_for(world, seed)
+        bounds.append(first_sight_bound(w.network, w.base))
+    return statistics.fmean(bounds) if bounds else 0.0
+
+
 def summary_table(rows: list[dict[str, str]]) -> str:
     """Markdown: per team size, each policy's mean data step and mean latency (incomplete missions marked)."""
     groups = _groups(rows)
     policies = list(groups)
     sizes = sorted({n for g in groups.values() for n in g})
+    floor = data_step_floor(rows)
     head = "| robots | " + " | ".join(f"{p} data_step / latency" for p in policies) + " |"
-    lines = [head, "|" + "---|" * (len(policies) + 1)]
+    lines = [f"Mean over seeds; no policy can have all data at the base before step {floor:.0f} "
+             "(the farthest location's first sighting).", "", head, "|" + "---|" * (len(policies) + 1)]
     for n in sizes:
         cells = []
         for p in policies:
@@ -168,6 +183,9 @@ def draw_figures(rows: list[dict[str, str]], out: str | Path) -> list[Path]:
             if column == "latency_mean":
                 ax.plot(list(g), [statistics.fmean(float(r["latency_max"]) for r in v) for v in g.values()],
                         color=colour, linestyle="--", linewidth=1, alpha=0.7)
+        if column == "data_step":
+            ax.axhline(data_step_floor(rows), color="#555555", linestyle=":", linewidth=1.2,
+                       label="floor: farthest location first seen")
         ax.set_xlabel("number of robots")
         ax.set_ylabel(ylabel + ("; dashed: mean of the maximum" if column == "latency_mean" else ""))
         ax.set_ylim(bottom=0)

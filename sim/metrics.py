@@ -16,6 +16,9 @@
   baselines every transfer of new sightings to a robot (one per robot and
   step in which it received some).
 
+:func:`first_sight_bound` is the physical lower bound on ``data_step`` that
+holds for every policy and team size.
+
 Coverage is stored as its change points (``"step:count ..."``) so a CSV row
 keeps it whole.
 """
@@ -30,10 +33,12 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from executive.exploration import Exploration
     from executive.store import MapFragment
+    from planner.network import Network
 
 __all__ = [
     "MissionMetrics",
     "coverage_at",
+    "first_sight_bound",
     "coverage_points",
     "home_step",
     "latencies",
@@ -107,6 +112,27 @@ def coverage_at(points: Sequence[tuple[int, int]], step: int) -> int:
 def parse_coverage(text: str) -> list[tuple[int, int]]:
     """The change points from their CSV form ``"0:3 12:5"``."""
     return [(int(a), int(b)) for a, b in (part.split(":") for part in text.split())]
+
+
+def first_sight_bound(network: Network, base: str) -> int:
+    """The step before which no policy can have every location's data at the base.
+
+    A location is first seen by a robot standing on it or on a mobility
+    neighbour, and robots start at the base moving one location per step, so
+    the farthest location cannot be seen before the fewest moves to its nearest
+    sensing point; radio relaying at best adds nothing after that.
+    """
+    hops = network.hops[base]
+    near: dict[str, set[str]] = {x: {x} for x in network.ids}
+    for a, b in network.mobility.edges:
+        near[a].add(b)
+        near[b].add(a)
+    far = 0
+    for x, points in near.items():
+        reach = [hops[y] for y in points if y in hops]
+        if reach:
+            far = max(far, min(reach))
+    return far
 
 
 def latencies(sightings: Mapping[str, int], arrivals: Mapping[str, int]) -> list[int]:

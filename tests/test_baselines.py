@@ -119,3 +119,20 @@ def test_metrics_by_hand() -> None:
 def test_unknown_policy_names_the_known_ones() -> None:
     with pytest.raises(InvalidInput, match="sneakernet"):
         make_baseline("gossip")
+
+
+@pytest.mark.slow
+def test_the_data_step_floor_is_the_farthest_first_sighting_and_no_policy_beats_it(cave) -> None:
+    from planner.network import Location, MobilityEdge, Network
+    from sim.metrics import first_sight_bound
+
+    # 0 - 1 - 2 - 3 - 4 and a spur 2 - 5 - 6: location 4 is first seen from 3 (3 moves), 6 from 5 (3 moves)
+    edges = [("0", "1"), ("1", "2"), ("2", "3"), ("3", "4"), ("2", "5"), ("5", "6")]
+    net = Network(locations=[Location(id=str(i)) for i in range(7)], mobility_edges=[MobilityEdge(u=u, v=v) for u, v in edges])
+    assert first_sight_bound(net, "0") == 3
+    assert first_sight_bound(net, "2") == 1
+    floor = first_sight_bound(cave.network, cave.base)
+    assert floor >= 2
+    for policy in [*BASELINES, "paper"]:
+        m = run_policy(policy, cave, 6, 3)
+        assert m.complete and m.data_step >= floor, (policy, m.data_step, floor)
