@@ -129,8 +129,8 @@ def summary_table(rows: list[dict[str, str]]) -> str:
     sizes = sorted({n for g in groups.values() for n in g})
     floor = data_step_floor(rows)
     head = "| robots | " + " | ".join(f"{p} data_step / latency" for p in policies) + " |"
-    lines = [f"Mean over seeds; no policy can have all data at the base before step {floor:.0f} "
-             "(the farthest location's first sighting).", "", head, "|" + "---|" * (len(policies) + 1)]
+    lines = [(f"Mean over seeds; no policy can have all data at the base before step {floor:.0f} "
+              "(the farthest location's first sighting)."), "", head, "|" + "---|" * (len(policies) + 1)]
     for n in sizes:
         cells = []
         for p in policies:

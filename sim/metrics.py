@@ -38,8 +38,8 @@ if TYPE_CHECKING:
 __all__ = [
     "MissionMetrics",
     "coverage_at",
-    "first_sight_bound",
     "coverage_points",
+    "first_sight_bound",
     "home_step",
     "latencies",
     "note_arrivals",
@@ -128,7 +128,7 @@ def first_sight_bound(network: Network, base: str) -> int:
         near[a].add(b)
         near[b].add(a)
     far = 0
-    for x, points in near.items():
+    for points in near.values():
         reach = [hops[y] for y in points if y in hops]
         if reach:
             far = max(far, min(reach))
