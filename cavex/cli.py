@@ -16,9 +16,10 @@ if __name__ == "cavex.cli" and (_status := run_fast()) is not None:
 
 import functools  # noqa: E402
 import json  # noqa: E402
+from collections.abc import Callable  # noqa: E402
 from enum import Enum  # noqa: E402
 from pathlib import Path  # noqa: E402
-from typing import Any, Callable, Optional  # noqa: E402
+from typing import Any, Optional  # noqa: E402
 
 import typer  # noqa: E402
 from rich.console import Console  # noqa: E402
@@ -59,6 +60,7 @@ class SchemaName(str, Enum):
     cycle = "cycle"
     scenario = "scenario"
     mission = "mission"
+    faults = "faults"
 
 
 class SolverName(str, Enum):
@@ -378,11 +380,14 @@ def robot(
     connect: list[str] = typer.Option(..., "--connect", help="Zenoh endpoint of the hub (repeatable)."),
     log_dir: Optional[Path] = typer.Option(None, help="Write the event log and summary here."),
     zenoh_file: Optional[Path] = typer.Option(None, "--zenoh-config", help="JSON5 Zenoh config to start from."),
-    diagram_file: Optional[Path] = typer.Option(None, "--diagram", help="A BPMN diagram to run instead of bpmn/robot.bpmn."),
+    diagram_file: Optional[Path] = typer.Option(
+        None, "--diagram", help="A BPMN diagram to run instead of the scenario's (default bpmn/robot.bpmn)."
+    ),
     key_file: Optional[Path] = typer.Option(None, help="The mission key (else $CAVEX_MISSION_KEY); messages are signed with it."),
     checkpoint_dir: Optional[Path] = typer.Option(
         None, help="Keep the checkpoint here (default: LOG_DIR/checkpoints); the same command resumes from it after a crash."
     ),
+    body: str = typer.Option("world", "--body", help="The robot's body: a cavex.bodies entry point or module:factory."),
 ) -> None:
     """Run one robot (or the base station) of a mission in this process."""
     from executive.process import run_robot_process
@@ -390,29 +395,35 @@ def robot(
     raise typer.Exit(
         run_robot_process(robot_id, str(scenario), mission, connect, str(log_dir) if log_dir else None,
                           str(zenoh_file) if zenoh_file else None, str(diagram_file) if diagram_file else None,
-                          str(key_file) if key_file else None, str(checkpoint_dir) if checkpoint_dir else None)
+                          str(key_file) if key_file else None, str(checkpoint_dir) if checkpoint_dir else None,
+                          body=body)
     )
 
 
 @app.command()
 @user_errors
 def diagram(
-    path: Optional[Path] = typer.Argument(None, help="A BPMN diagram (default: bpmn/robot.bpmn)."),
+    path: Optional[Path] = typer.Argument(None, help="A BPMN diagram (default: the scenario's, else bpmn/robot.bpmn)."),
+    scenario: Optional[Path] = typer.Option(None, "--scenario", help="Check the diagrams this scenario names."),
     plugins: bool = typer.Option(True, help="Also load operations from installed cavex.operations entry points."),
 ) -> None:
     """Check a robot diagram against the mission's operations and list its service tasks."""
-    from executive.engine import MISSION_OPERATIONS, RobotEngine
-    from executive.registry import Registry
-    from executive.operations import OPERATIONS
+    from executive.operations import check_diagram, mission_registry
+    from executive.scenario import load_mission
 
-    registry = Registry()
-    registry.update(OPERATIONS)
-    if plugins:
-        registry.load_entry_points()
-    engine = RobotEngine(registry, None, diagram=path, required=MISSION_OPERATIONS)
-    for spec in engine.service_tasks():
-        console.print(f"{spec.bpmn_id:28} {spec.bpmn_name or '':26} -> {spec.operation_name}", highlight=False)
-    console.print(f"ok: {engine.diagram}", highlight=False)
+    registry = mission_registry(plugins)
+    chosen: list[Path | None] = [path]
+    if path is None and scenario is not None:
+        scn, base_dir = load_mission(scenario)
+        named: list[Path | None] = list(sorted(set(scn.diagrams(base_dir).values())))
+        chosen = named or [None]
+        if len(scn.diagrams(base_dir)) < len(scn.team()):
+            chosen.append(None)  # robots the scenario does not name run the shipped diagram
+    for one in dict.fromkeys(chosen):
+        engine = check_diagram(one, registry)
+        for spec in engine.service_tasks():
+            console.print(f"{spec.bpmn_id:28} {spec.bpmn_name or '':26} -> {spec.operation_name}", highlight=False)
+        console.print(f"ok: {engine.diagram}", highlight=False)
 
 
 def _run_and_report(scn: Any, scenario_file: Path, base_dir: Optional[Path], log_dir: Path, json_out: Optional[Path]) -> Any:
@@ -474,20 +485,30 @@ def demo(
 @app.command("sim")
 @user_errors
 def sim_cmd(
-    world: Optional[str] = typer.Option(None, "--world", help="A cavex-world/1 file, or a built-in cave name like cave100 (N locations)."),
-    robots: Optional[int] = typer.Option(None, "--robots", min=1, help="Number of mobile robots (the base station comes on top)."),
+    world: Optional[str] = typer.Option(
+        None, "--world", help="A cavex-world/1 file, or a built-in cave name like cave100 (N locations)."
+    ),
+    robots: Optional[int] = typer.Option(
+        None, "--robots", min=1, help="Number of mobile robots (the base station comes on top)."
+    ),
     scenario: Optional[Path] = typer.Option(
-        None, "--scenario", help="Simulate this cavex-scenario/1 as `cavex run` would run it (instead of --world/--robots and the options below)."
+        None,
+        "--scenario",
+        help="Simulate this cavex-scenario/1 as `cavex run` would run it (instead of --world/--robots and the options below).",
     ),
     seed: int = typer.Option(1, "--seed", help="Seed of a built-in cave (reported in the result)."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Write the cavex-mission/1 result here."),
     gif: Optional[Path] = typer.Option(None, "--gif", help="Animate the mission into this GIF."),
     time_limit: float = typer.Option(10.0, "--time-limit", help="Seconds per solver call (the best plan found is kept)."),
     solver: SolverName = typer.Option(SolverName.highs, help="MILP solver."),
-    exploration_steps: int = typer.Option(10, "--exploration-steps", min=0, help="Each explorer's budget per cycle, out and back."),
+    exploration_steps: int = typer.Option(
+        10, "--exploration-steps", min=0, help="Each explorer's budget per cycle, out and back."
+    ),
     max_cycles: int = typer.Option(200, "--max-cycles", min=1, help="Give up after this many cycles."),
     events: Optional[Path] = typer.Option(None, "--events", help="Write the JSON-lines event log here."),
-    policy: str = typer.Option("cavex", "--policy", help="paper, cavex (planned cycles) or a baseline: sneakernet, relay-chain, rendezvous."),
+    policy: str = typer.Option(
+        "cavex", "--policy", help="paper, cavex (planned cycles) or a baseline: sneakernet, relay-chain, rendezvous."
+    ),
 ) -> None:
     """Simulate an exploration mission in discrete time (exit 0 complete, 1 not complete)."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -534,6 +555,7 @@ def sim_cmd(
         if scn is not None:
             mission = Mission.from_scenario(scn, w, record=events, progress=show)
         else:
+            assert robots is not None  # checked above: without a scenario, --world and --robots are both given
             mission = Mission(
                 w, robots, seed=seed, solver=solver.value, time_limit=time_limit, max_cycles=max_cycles,
                 exploration_steps=exploration_steps, record=events, progress=show,
@@ -578,7 +600,9 @@ def sweep_cmd(
     out: Path = typer.Option(..., "--out", help="Folder for results.csv, fig7.png, fig8.png and missions/."),
     time_limit: float = typer.Option(10.0, "--time-limit", help="Seconds per solver call."),
     solver: SolverName = typer.Option(SolverName.highs, help="MILP solver."),
-    exploration_steps: str = typer.Option("10", "--exploration-steps", help="Each explorer's budget per cycle; a list 6,10,16 also draws budget.png."),
+    exploration_steps: str = typer.Option(
+        "10", "--exploration-steps", help="Each explorer's budget per cycle; a list 6,10,16 also draws budget.png."
+    ),
     executor: str = _EXECUTOR,
     scheduler: Optional[str] = _SCHEDULER,
     jobs: int = _JOBS,
@@ -596,7 +620,9 @@ def compare_cmd(
     world: str = typer.Option("cave100", "--world", help="A cavex-world/1 file, or a built-in cave name like cave100."),
     robots: str = typer.Option("2-20", "--robots", help="Team sizes: a range 2-20, a list 3,6,10, or both."),
     seeds: str = typer.Option("1-10", "--seeds", help="Seeds: a range or a list (one generated cave per seed)."),
-    policies: str = typer.Option("paper,cavex,sneakernet,relay-chain,rendezvous", "--policies", help="Policies, comma-separated."),
+    policies: str = typer.Option(
+        "paper,cavex,sneakernet,relay-chain,rendezvous", "--policies", help="Policies, comma-separated."
+    ),
     out: Path = typer.Option(..., "--out", help="Folder for results.csv, coverage.png, data_step.png, latency.png, summary.md."),
     exploration_steps: int = typer.Option(10, "--exploration-steps", min=0, help="The planned policies' exploration budget."),
     time_limit: float = typer.Option(10.0, "--time-limit", help="Seconds per solver call."),
@@ -619,4 +645,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    main()

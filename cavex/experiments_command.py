@@ -1,4 +1,7 @@
-"""The bodies of ``cavex compare``, ``cavex sweep`` and ``cavex sim --policy BASELINE``, behind small typer stubs in :mod:`cavex.cli`."""
+"""The bodies of ``cavex compare``, ``cavex sweep`` and ``cavex sim --policy BASELINE``.
+
+They sit behind small typer stubs in :mod:`cavex.cli`.
+"""
 
 from __future__ import annotations
 
@@ -82,7 +85,9 @@ def compare(
 
     counts, seed_list, names = parse_counts(robots, "--robots"), parse_counts(seeds, "--seeds"), parse_policies(policies)
     _check_executor(executor, scheduler, EXECUTORS)
-    jobs = compare_jobs(world, counts, seed_list, names, exploration_steps=exploration_steps, time_limit=time_limit, solver=solver)
+    jobs = compare_jobs(
+        world, counts, seed_list, names, exploration_steps=exploration_steps, time_limit=time_limit, solver=solver
+    )
     todo = len(ResultsFile(out / "results.csv", COLUMNS).todo(jobs))
     with _Bar("compare", todo, err) as bar:
         run = run_compare(world, counts, seed_list, names, out, executor=executor, workers=workers, scheduler=scheduler,

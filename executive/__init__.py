@@ -20,7 +20,8 @@ executive.engine
     ``RobotEngine``: any BPMN diagram on SpiffWorkflow 3.2, with error boundaries, signals,
     timers and asynchronous tasks.
 executive.diagram, executive.spiff, executive.task_events, executive.compaction
-    the robot diagram and its data contract; SpiffWorkflow's specs as the engine runs them;
+    the robot diagram (the shipped one is package data of ``bpmn``), its data contract and the
+    checks that reject a bad one; SpiffWorkflow's specs as the engine runs them;
     the events a running engine reports; the task tree kept small for missions of any length.
 executive.runtime
     ``RobotRuntime``: one robot's mission state, the context every operation receives.
@@ -30,15 +31,18 @@ executive.host
     ``RobotHost``: the loop that drives the engine, completes pending tasks and keeps the checkpoint.
 executive.exploration
     Algorithm 1: communication-free exploration beyond a frontier.
-executive.motion
-    the ``Motion`` interface (move, sense), simulated and over the world service.
+executive.body
+    the ``Body`` interface (position, move, sense) and the ``cavex.bodies`` plugins that
+    implement it: the seam to a simulator or a real robot.
+executive.scenario
+    the mission's part of a scenario: team, planner, limits, diagram.
 executive.zenoh_transport, executive.zenoh_config
     the Zenoh transport and the one config builder of every process.
 executive.keys, executive.presence
     the mission's key expressions, and a robot's inbox and liveliness token
     (Zenoh only, so a robot process announces itself before loading the rest).
-executive.team, executive.trace, executive.process
-    a team in one process (tests), executed traces as plans, one robot as an OS process.
+executive.trace, executive.process
+    executed traces as plans, one robot as an OS process.
 
 The communication layer's public names are re-exported below, one block per
 module, and imported on first use (PEP 562): ``import executive.messages``

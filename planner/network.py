@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import re
 from collections import deque
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from functools import cached_property
 from typing import TYPE_CHECKING
 
@@ -16,12 +16,21 @@ from planner.validation import ID_PATTERN, Strict, raise_if
 if TYPE_CHECKING:  # networkx costs a process about 20 MiB: it loads where graphs are built
     import networkx as nx
 
-__all__ = ["Location", "MobilityEdge", "CommunicationEdge", "Network", "location_order", "distances_to", "shortest_way", "first_move"]
+__all__ = [
+    "Location",
+    "MobilityEdge",
+    "CommunicationEdge",
+    "Network",
+    "location_order",
+    "distances_to",
+    "shortest_way",
+    "first_move",
+]
 
 _NUMBER = re.compile(r"(\d+)")
 
 
-def location_order(lid: str) -> tuple:
+def location_order(lid: str) -> tuple[tuple[int, int, str], ...]:
     """Sort key of an id (location or robot): digit runs compare by value (``"9" < "10"``), the rest as text."""
     return tuple((0, int(part), part) if part.isdigit() else (1, 0, part) for part in _NUMBER.split(lid) if part)
 
@@ -107,7 +116,7 @@ class CommunicationEdge(_Edge):
     cost: float = Field(default=0.01, ge=0)
 
 
-def _edge_errors(name: str, edges: list[_Edge], known: set[str]) -> list[FieldError]:
+def _edge_errors(name: str, edges: Sequence[_Edge], known: set[str]) -> list[FieldError]:
     errors: list[FieldError] = []
     seen: dict[tuple[str, str], int] = {}
     for i, e in enumerate(edges):
@@ -136,7 +145,7 @@ class Network(Strict):
     communication_edges: list[CommunicationEdge] = Field(default_factory=list)
 
     @model_validator(mode="after")
-    def _check(self) -> "Network":
+    def _check(self) -> Network:
         errors: list[FieldError] = []
         known: set[str] = set()
         for i, loc in enumerate(self.locations):
@@ -188,7 +197,7 @@ class Network(Strict):
         """Drawing coordinates: given ``xy`` where known, a layout otherwise."""
         given = {loc.id: loc.xy for loc in self.locations if loc.xy is not None}
         if len(given) == len(self.locations):
-            return given  # type: ignore[return-value]
+            return given
         import networkx as nx
 
         und = nx.Graph(self.mobility)

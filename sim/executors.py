@@ -36,7 +36,10 @@ from typing import Any
 
 from cavex.errors import FieldError, InvalidInput
 
-__all__ = ["EXECUTORS", "KEY_COLUMNS", "Job", "Outcome", "ResultsFile", "TableRun", "pin_solver_threads", "run_jobs", "run_table", "write_timings"]
+__all__ = [
+    "EXECUTORS", "KEY_COLUMNS", "Job", "Outcome", "ResultsFile", "TableRun",
+    "pin_solver_threads", "run_jobs", "run_table", "write_timings",
+]
 
 EXECUTORS = ("local", "dask")
 

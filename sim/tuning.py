@@ -30,7 +30,12 @@ def candidates(policy: str) -> Iterator[dict[str, int]]:
         yield dict(zip(names, values))
 
 
-def tune(world: str = "cave60", seed: int = 2, robots: tuple[int, ...] = tuple(range(2, 21, 2))) -> dict[str, tuple[dict[str, int], list[tuple[dict[str, int], float, float]]]]:
+Trial = tuple[dict[str, int], float, float]  # parameters, mean data step, mean latency
+
+
+def tune(
+    world: str = "cave60", seed: int = 2, robots: tuple[int, ...] = tuple(range(2, 21, 2))
+) -> dict[str, tuple[dict[str, int], list[Trial]]]:
     """Every baseline's best parameters and the table of (parameters, mean data step, mean latency) it was chosen from."""
     from sim.baselines import BASELINES, run_baseline
     from sim.sweep import world_for

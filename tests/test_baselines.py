@@ -70,7 +70,8 @@ def test_decisions_use_only_the_robots_knowledge_and_data_travels_by_radio(cave,
     for x, step in trace.arrivals.items():
         if step == 0:
             continue
-        assert any(in_range(net, trace.positions[r][step], base) for r in mission.team), f"{x} arrived at {step} with nobody in range"
+        near = any(in_range(net, trace.positions[r][step], base) for r in mission.team)
+        assert near, f"{x} arrived at {step} with nobody in range"
     assert all(trace.sightings[x] <= trace.arrivals[x] for x in trace.arrivals)
 
 

@@ -50,7 +50,16 @@ COMMANDS: dict[str, Callable[[Path, Path], list[str]]] = {
     "plan-cycle": lambda bad, d: ["plan-cycle", str(bad), "-o", str(d / "out.json")],
     "run": lambda bad, d: ["run", str(bad), "--log-dir", str(d / "logs")],
     "world": lambda bad, d: ["world", str(bad), "--mission", "m", "--connect", ENDPOINT],
-    "world --faults": lambda bad, d: ["world", str(d / "world.json"), "--mission", "m", "--connect", ENDPOINT, "--faults", str(bad)],
+    "world --faults": lambda bad, d: [
+        "world",
+        str(d / "world.json"),
+        "--mission",
+        "m",
+        "--connect",
+        ENDPOINT,
+        "--faults",
+        str(bad),
+    ],
 }
 GOOD = {"check problem": PROBLEM, "check plan": PLAN, "plan": PROBLEM, "plan-cycle": STATE, "run": SCENARIO, "world": WORLD,
         "world --faults": FAULTS}
@@ -125,7 +134,7 @@ def test_run_names_a_malformed_world_file_of_the_scenario(good: Path) -> None:
 
 def test_diagram_on_a_malformed_bpmn_file(good: Path) -> None:
     for content, says in ((b"<definitions", "not well-formed XML"), (b"\x00\x01", "not well-formed XML"),
-                          (b"<x/>", "invalid BPMN")):
+                          (b"<x/>", "not a BPMN diagram")):
         bad = write(good, "bad.bpmn", content)
         code, output = invoke(["diagram", str(bad), "--no-plugins"])
         assert_clean_exit_2(code, output, bad, says)

@@ -29,9 +29,13 @@ def reference(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_compare_writes_one_row_per_mission_and_the_figures(reference: Path) -> None:
     rows = _csv(reference)
-    assert [(r["policy"], r["robots"], r["seed"]) for r in rows][:4] == [("paper", "1", "1"), ("paper", "1", "2"), ("paper", "2", "1"), ("paper", "2", "2")]
+    first = [(r["policy"], r["robots"], r["seed"]) for r in rows][:4]
+    assert first == [("paper", "1", "1"), ("paper", "1", "2"), ("paper", "2", "1"), ("paper", "2", "2")]
     assert all(r["complete"] == "True" for r in rows)
-    for column in ("policy", "robots", "seed", "complete", "data_step", "home_step", "transitions_mean", "latency_mean", "latency_max", "messages"):
+    for column in (
+        "policy", "robots", "seed", "complete", "data_step", "home_step",
+        "transitions_mean", "latency_mean", "latency_max", "messages",
+    ):
         assert column in rows[0]
     assert rows[0]["transitions_per_robot_per_plan"] != "" and rows[-1]["transitions_per_robot_per_plan"] == ""
     for name in ("coverage.png", "data_step.png", "latency.png"):

@@ -203,7 +203,9 @@ class BaselineMission:
                 me = self.know[r]
                 go = self.policy.decide(r, me, self.pos[r], t, r in linked)
                 if go != self.pos[r] and not mobility.has_edge(self.pos[r], go):
-                    raise ExecutiveError(f"policy {self.policy.name!r} moved robot {r!r} from {self.pos[r]!r} to {go!r}: no mobility arc")
+                    raise ExecutiveError(
+                        f"policy {self.policy.name!r} moved robot {r!r} from {self.pos[r]!r} to {go!r}: no mobility arc"
+                    )
                 nxt[r] = go
                 claim = me.claims.get(r)
                 if claim is not None:
