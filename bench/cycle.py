@@ -275,7 +275,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.render is not None:
         import json
 
-        rows = json.loads(args.render.read_text())["rows"]
+        rows: list[dict[str, Any]] = json.loads(args.render.read_text())["rows"]
         for row in rows:  # results written before the gap to a non-optimal plan was kept
             ref = row.get("reference") or {}
             if "gap_to_found" not in row and ref.get("objective") and row.get("objective") is not None:
@@ -297,7 +297,7 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"--only: unknown case(s) {', '.join(sorted(unknown))}; cases are {', '.join(c.name for c in FULL)}")
         cases = [c for c in FULL if c.name in wanted]
     worlds: dict[int, World] = {}
-    rows: list[dict[str, Any]] = []
+    rows = []
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*columns, console=console, transient=True) as progress:
         task = progress.add_task("planning", total=len(cases))
@@ -305,12 +305,14 @@ def main(argv: list[str] | None = None) -> int:
             if case.locations not in worlds:
                 worlds[case.locations] = generate_cave(case.locations, seed=CAVE_SEED)
             progress.update(task, description=case.name)
-            rows.append(run_case(case, worlds[case.locations], clusters, args.time_limit, args.reference_limit, args.reference_max_size))
+            rows.append(
+                run_case(case, worlds[case.locations], clusters, args.time_limit, args.reference_limit, args.reference_max_size)
+            )
             progress.advance(task)
     console.print(table(rows))
     result = {
         "format": "cavex-bench-cycle/1",
-        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "machine": {"python": platform.python_version(), "platform": platform.platform(), "processor": platform.processor()},
         "cave_seed": CAVE_SEED,
         "clusters": clusters,

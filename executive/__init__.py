@@ -10,7 +10,9 @@ executive.store
     ``InformationStore``: the labels a robot holds; map fragments and their merge.
 executive.protocol
     ``StepExchange`` / ``Courier``: the communications of a plan step, dependency-driven,
-    re-sent until acknowledged, applied once; phase and leader helpers.
+    re-sent until acknowledged, applied once.
+executive.phases
+    spec section 4's phases of a step and each location's communication leader.
 
 The robot itself (imported on demand: SpiffWorkflow, Zenoh and the planner are heavy)
 --------------------------------------------------------------------------------------
@@ -18,24 +20,38 @@ executive.registry
     ``Registry``, ``Pending``, ``BpmnError``: how service tasks are bound to Python handlers.
 executive.engine
     ``RobotEngine``: any BPMN diagram on SpiffWorkflow 3.2, with error boundaries, signals,
-    timers, asynchronous tasks and a task tree kept small for missions of any length.
+    timers and asynchronous tasks.
+executive.diagram, executive.spiff, executive.task_events, executive.compaction
+    the robot diagram (the shipped one is package data of ``bpmn``), its data contract and the
+    checks that reject a bad one; SpiffWorkflow's specs as the engine runs them;
+    the events a running engine reports; the task tree kept small for missions of any length.
 executive.runtime
     ``RobotRuntime``: one robot's mission state, the context every operation receives.
+executive.jobs
+    ``MoveJob``, ``ExplorationJob``: what a robot runs on worker threads, logged for a restart.
+executive.vigil
+    ``Vigil``: whom a robot still counts on, judged by what crossed the radio against the plan.
 executive.operations
     ``OPERATIONS``: the mission's operations, one per service task of ``bpmn/robot.bpmn``.
 executive.host
     ``RobotHost``: the loop that drives the engine, completes pending tasks and keeps the checkpoint.
 executive.exploration
     Algorithm 1: communication-free exploration beyond a frontier.
-executive.motion
-    the ``Motion`` interface (move, sense), simulated and over the world service.
+executive.body
+    the ``Body`` interface (position, move, sense) and the ``cavex.bodies`` plugins that
+    implement it: the seam to a simulator or a real robot.
+executive.scenario
+    the mission's part of a scenario: team, planner, limits, diagram.
 executive.zenoh_transport, executive.zenoh_config
     the Zenoh transport and the one config builder of every process.
 executive.keys, executive.presence
     the mission's key expressions, and a robot's inbox and liveliness token
     (Zenoh only, so a robot process announces itself before loading the rest).
-executive.team, executive.trace, executive.process
-    a team in one process (tests), executed traces as plans, one robot as an OS process.
+executive.trace, executive.process
+    executed traces as plans, one robot as an OS process.
+executive.event_log, executive.reporting
+    a robot process's event log: JSON lines to its file and, live, to ``cavex/<m>/events/<robot>``;
+    what it logs beyond the runtime's events (accepted and rejected messages, the base station's map).
 
 The communication layer's public names are re-exported below, one block per
 module, and imported on first use (PEP 562): ``import executive.messages``
@@ -66,18 +82,8 @@ if TYPE_CHECKING:
         decode,
         encode,
     )
-    from executive.protocol import (
-        PHASES,
-        Courier,
-        ExchangeStats,
-        Ledger,
-        Phase,
-        StepExchange,
-        leaders,
-        phase_of,
-        plan_leaders,
-        plan_positions,
-    )
+    from executive.phases import PHASES, Phase, leaders, phase_of, plan_leaders, plan_positions
+    from executive.protocol import Courier, ExchangeStats, Ledger, StepExchange
     from executive.store import InformationStore, MapFragment, MergedMap, NotHeld, merge_fragments
     from executive.transport import (
         Faults,
@@ -111,19 +117,11 @@ __all__ += ["Faults", "InMemoryNetwork", "InMemoryTransport", "Transport", "Virt
 # executive.store
 __all__ += ["InformationStore", "MapFragment", "MergedMap", "NotHeld", "merge_fragments"]
 
+# executive.phases
+__all__ += ["PHASES", "Phase", "leaders", "phase_of", "plan_leaders", "plan_positions"]
+
 # executive.protocol
-__all__ += [
-    "PHASES",
-    "Courier",
-    "ExchangeStats",
-    "Ledger",
-    "Phase",
-    "StepExchange",
-    "leaders",
-    "phase_of",
-    "plan_leaders",
-    "plan_positions",
-]
+__all__ += ["Courier", "ExchangeStats", "Ledger", "StepExchange"]
 
 _EXPORTS: dict[str, str] = {
     **dict.fromkeys(
@@ -133,11 +131,8 @@ _EXPORTS: dict[str, str] = {
     ),
     **dict.fromkeys(["Faults", "InMemoryNetwork", "InMemoryTransport", "Transport", "VirtualClock"], "executive.transport"),
     **dict.fromkeys(["InformationStore", "MapFragment", "MergedMap", "NotHeld", "merge_fragments"], "executive.store"),
-    **dict.fromkeys(
-        ["PHASES", "Courier", "ExchangeStats", "Ledger", "Phase", "StepExchange", "leaders", "phase_of", "plan_leaders",
-         "plan_positions"],
-        "executive.protocol",
-    ),
+    **dict.fromkeys(["PHASES", "Phase", "leaders", "phase_of", "plan_leaders", "plan_positions"], "executive.phases"),
+    **dict.fromkeys(["Courier", "ExchangeStats", "Ledger", "StepExchange"], "executive.protocol"),
 }
 """Each public name and the module that defines it (``tests/test_lazy_imports.py`` keeps it equal to ``__all__``)."""
 

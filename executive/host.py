@@ -10,16 +10,17 @@ from __future__ import annotations
 
 import threading
 import time
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 from cavex.errors import CavexError, CheckpointError, ExecutiveError
 from executive.checkpoint import CheckpointFile
 from executive.engine import MISSION_OPERATIONS, RobotEngine
+from executive.jobs import ExplorationJob, MoveJob
 from executive.operations import OPERATIONS
 from executive.registry import Registry
-from executive.runtime import ExplorationJob, MoveJob, RobotRuntime, log
+from executive.runtime import RobotRuntime, log
 from planner.network import first_move
 
 __all__ = ["RobotHost"]
@@ -123,7 +124,7 @@ class RobotHost:
         due = self.engine.next_due()
         if due is None:
             return cap
-        left = (due - datetime.now(timezone.utc)).total_seconds()
+        left = (due - datetime.now(UTC)).total_seconds()
         return min(cap, max(rt.config.poll_seconds, left))
 
     def linger(self, deadline: float | None = None) -> None:
@@ -168,7 +169,8 @@ class RobotHost:
                     if rt.schedule is not None:
                         rt.k = rt.received_plan_at or 0
                         rt.event("plan_received", cycle=rt.cycle, k=rt.k)
-                        changed |= self.engine.complete(task.task_id, {"cycle": rt.cycle, "step": rt.k, "mission_over": rt.mission_over})
+                        progress = {"cycle": rt.cycle, "step": rt.k, "mission_over": rt.mission_over}
+                        changed |= self.engine.complete(task.task_id, progress)
                 elif kind == "comm":
                     if rt.regroup:
                         changed |= self.engine.complete(task.task_id, {"step": rt.k})
@@ -207,7 +209,7 @@ class RobotHost:
         if job.error is not None:
             raise ExecutiveError(f"robot {rt.robot!r} failed exploring: {job.error}")
         assert rt.schedule is not None and job.result is not None
-        here = rt.motion.position()
+        here = rt.body.position()
         if here != job.frontier:  # only if the walk was cut short
             edges = [*job.result.fragment.mobility_edges, *rt.schedule.cycle.pre.problem.network.mobility_edges]
             hop = first_move([arc for e in edges for arc in e.arcs()], here, job.frontier)

@@ -39,6 +39,8 @@ message go out sooner, never add one. Acknowledging only once the information is
 in the store (which checkpoints save) means an acked message is never lost with a
 buffer; and the sender stops re-sending at once instead of spending radio time.
 
+The phases and leaders of a step are :mod:`executive.phases`.
+
 Steps on the wire. ``step`` in a message is the exchange's ``step`` (default: the
 plan step t). When several cycle plans each count from t = 0, use a mission-wide
 step counter instead, so that a step number never repeats within a mission.
@@ -52,9 +54,8 @@ import time
 import weakref
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, fields
-from typing import Literal
 
-from cavex.errors import CavexError, ExecutiveError, InvalidInput, TransportError, UnknownRobot
+from cavex.errors import CavexError, ExecutiveError, InvalidInput, TransportError
 from executive.messages import (
     BROADCAST,
     AckMessage,
@@ -63,18 +64,13 @@ from executive.messages import (
     MessageFactory,
     PlanMessage,
 )
+from executive.phases import PHASES, Phase, leaders, phase_of, plan_leaders, plan_positions
 from executive.store import InformationStore
 from executive.transport import Clock, Transport
 from planner.plan import Communication, Plan
 from planner.problem import MASTER
 
 __all__ = [
-    "Phase",
-    "PHASES",
-    "leaders",
-    "plan_positions",
-    "plan_leaders",
-    "phase_of",
     "ExchangeStats",
     "Ledger",
     "StepExchange",
@@ -83,76 +79,7 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-Phase = Literal["pre", "ext", "post"]
-PHASES: tuple[Phase, ...] = ("pre", "ext", "post")
-"""The phases of spec section 4 in execution order: PreIntCom, ExtCom, PostIntCom."""
-
-
-# --------------------------------------------------------------------------- phases
-def leaders(positions: Mapping[str, str], named: Mapping[str, str] | None = None) -> dict[str, str]:
-    """The communication leader of each occupied location (spec section 4).
-
-    Parameters
-    ----------
-    positions
-        robot id -> location at the step.
-    named
-        location -> robot, leaders the plan names (``plan.leaders[str(t)]``); they
-        override the default, which is the lowest robot id present (string order).
-
-    Raises
-    ------
-    ExecutiveError
-        if a named leader is not at the location it leads.
-    """
-    out: dict[str, str] = {}
-    for robot, loc in positions.items():
-        if loc not in out or robot < out[loc]:
-            out[loc] = robot
-    for loc, robot in (named or {}).items():
-        if positions.get(robot) != loc:
-            where = f"is at {positions[robot]!r}" if robot in positions else "is not in the plan"
-            raise ExecutiveError(f"the plan names {robot!r} leader of location {loc!r}, but {robot!r} {where}")
-        out[loc] = robot
-    return out
-
-
 _default_leaders = leaders  # StepExchange has a parameter of the same name
-
-
-def plan_positions(plan: Plan, t: int) -> dict[str, str]:
-    """Where every robot of ``plan`` is at step ``t``."""
-    if not 0 <= t <= plan.horizon:
-        raise ExecutiveError(f"step {t} is outside the plan (horizon {plan.horizon})")
-    return {robot: traj[t] for robot, traj in plan.trajectories.items()}
-
-
-def plan_leaders(plan: Plan, t: int) -> dict[str, str]:
-    """The leaders of step ``t``: those the plan names, the lowest robot id elsewhere."""
-    named = (plan.leaders or {}).get(str(t))
-    return leaders(plan_positions(plan, t), named)
-
-
-def phase_of(comm: Communication, positions: Mapping[str, str], leaders: Mapping[str, str]) -> Phase:
-    """The phase of ``comm``: ``"ext"`` across locations, ``"pre"`` to the leader, ``"post"`` otherwise.
-
-    ``"post"`` covers messages from the leader and, should a plan have any, those
-    between two robots that are both not the leader (they may depend on what the
-    leader brings in, so they belong at the end).
-
-    Raises
-    ------
-    UnknownRobot
-        if sender or receiver has no position.
-    """
-    for robot in (comm.sender, comm.receiver):
-        if robot not in positions:
-            raise UnknownRobot(robot, positions, source=f"positions at step {comm.t}")
-    here = positions[comm.sender]
-    if positions[comm.receiver] != here:
-        return "ext"
-    return "pre" if leaders.get(here) == comm.receiver else "post"
-
 
 # ---------------------------------------------------------------------------- memory
 @dataclass
@@ -172,7 +99,7 @@ class ExchangeStats:
     ignored: int = 0
     send_errors: int = 0
 
-    def __add__(self, other: "ExchangeStats") -> "ExchangeStats":
+    def __add__(self, other: ExchangeStats) -> ExchangeStats:
         return ExchangeStats(**{f.name: getattr(self, f.name) + getattr(other, f.name) for f in fields(self)})
 
 
@@ -216,11 +143,11 @@ class Ledger:
             }
 
     @classmethod
-    def from_snapshot(cls, data: Mapping[str, Iterable[Iterable[object]]]) -> "Ledger":
+    def from_snapshot(cls, data: Mapping[str, Iterable[Iterable[object]]]) -> Ledger:
         """A ledger from :meth:`snapshot` output."""
         ledger = cls()
-        ledger.seen = {(str(a), int(b)) for a, b in data.get("seen", [])}  # type: ignore[call-overload, misc]
-        ledger.arrivals = {(None if t is None else int(t), str(s), str(x)) for t, s, x in data.get("arrivals", [])}  # type: ignore[call-overload, misc]
+        ledger.seen = {(str(a), int(b)) for a, b in data.get("seen", [])}  # type: ignore[call-overload]
+        ledger.arrivals = {(None if t is None else int(t), str(s), str(x)) for t, s, x in data.get("arrivals", [])}  # type: ignore[call-overload]
         return ledger
 
 
@@ -272,14 +199,21 @@ def _accept(
                     with ledger._lock:
                         ledger.seen.discard((msg.sender, msg.seq))
                         ledger.arrivals.discard((msg.step, msg.sender, msg.label))
-                    log.error("%s could not save %s from %s (#%d), not acknowledged: %s", store.owner, msg.label, msg.sender, msg.seq, exc)
+                    log.error(
+                        "%s could not save %s from %s (#%d), not acknowledged: %s",
+                        store.owner,
+                        msg.label,
+                        msg.sender,
+                        msg.seq,
+                        exc,
+                    )
                     return False
     if _transmit(transport, factory.ack(msg), stats):
         stats.acks_sent += 1
     return new
 
 
-_ENDPOINTS: "weakref.WeakKeyDictionary[Transport, dict[str, tuple[MessageFactory, Ledger]]]" = (
+_ENDPOINTS: weakref.WeakKeyDictionary[Transport, dict[str, tuple[MessageFactory, Ledger]]] = (
     weakref.WeakKeyDictionary()
 )
 _ENDPOINTS_LOCK = threading.Lock()
@@ -441,7 +375,7 @@ class StepExchange:
     @classmethod
     def for_plan(
         cls, robot: str, plan: Plan, t: int, store: InformationStore, transport: Transport, **kwargs: object
-    ) -> "StepExchange":
+    ) -> StepExchange:
         """The exchange of ``robot`` at step ``t`` of ``plan``, with the plan's positions and leaders."""
         return cls(
             robot,

@@ -102,8 +102,12 @@ _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.:-]{0,127}$")
 _PLAIN_TYPES: dict[str, type] = {"int": int, "float": float, "str": str, "bool": bool, "list": list, "dict": dict}
 
 
-class BpmnError(ExecutiveError):
+class BpmnError(Exception):
     """Raised by a handler to leave its task through an error boundary event.
+
+    A control-flow signal, not a failure: it is not a :class:`~cavex.errors.CavexError`
+    (the engine routes it to the boundary; one that no boundary catches becomes an
+    :class:`~cavex.errors.ExecutiveError` naming the task).
 
     Parameters
     ----------
@@ -169,7 +173,7 @@ class Operation:
     types: Mapping[str, type] = field(default_factory=dict)
 
     @classmethod
-    def of(cls, name: str, fn: Handler) -> "Operation":
+    def of(cls, name: str, fn: Handler) -> Operation:
         """Inspect ``fn`` and build its operation; reject signatures the engine cannot call."""
         if not callable(fn):
             raise ExecutiveError(f"operation {name!r}: handler {fn!r} is not callable")
@@ -304,7 +308,7 @@ class Registry:
 
         return decorate
 
-    def update(self, other: "Registry", *, replace: bool = False) -> None:
+    def update(self, other: Registry, *, replace: bool = False) -> None:
         """Add every operation of ``other``; clashes are errors unless ``replace``."""
         if not replace:
             clash = sorted(set(self._ops) & set(other._ops))

@@ -118,6 +118,8 @@ class Transport(ABC):
         self.stats = TransportStats()
         self._inbox: queue.Queue[Message] = queue.Queue()
         self._callback: Callback | None = None
+        self.observer: Callback | None = None
+        """Sees every accepted message before it is handed on (a robot process logs what it received with it)."""
         self._closed = False
         self._lock = threading.Lock()
 
@@ -199,6 +201,12 @@ class Transport(ABC):
 
         An exception of the callback is logged and counted in ``stats.callback_errors``.
         """
+        observer = self.observer
+        if observer is not None:
+            try:
+                observer(msg)
+            except Exception:  # an observer only watches: it must not stop the delivery
+                log.exception("%s: receive observer failed on %s #%d from %s", self.robot, msg.kind, msg.seq, msg.sender)
         callback = self._callback
         if callback is None:
             self._inbox.put(msg)
@@ -220,7 +228,7 @@ class Transport(ABC):
         """Stop sending and receiving; idempotent."""
         self._closed = True
 
-    def __enter__(self) -> "Transport":
+    def __enter__(self) -> Transport:
         return self
 
     def __exit__(
@@ -320,7 +328,7 @@ class InMemoryNetwork:
         self._stopping = False
 
     # ------------------------------------------------------------ members
-    def attach(self, robot: str, mission: str | None = None) -> "InMemoryTransport":
+    def attach(self, robot: str, mission: str | None = None) -> InMemoryTransport:
         """A new transport for ``robot`` on this network.
 
         Raises
@@ -420,7 +428,7 @@ class InMemoryNetwork:
             total += self.deliver_due(due)
 
     # ----------------------------------------------------------- threading
-    def start(self) -> "InMemoryNetwork":
+    def start(self) -> InMemoryNetwork:
         """Deliver on a background thread from now on, each copy at its due time on the clock."""
         with self._cond:
             if self._thread is not None:
@@ -455,7 +463,7 @@ class InMemoryNetwork:
         for t in transports:
             t.close()
 
-    def __enter__(self) -> "InMemoryNetwork":
+    def __enter__(self) -> InMemoryNetwork:
         return self
 
     def __exit__(

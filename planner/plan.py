@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import Field, model_validator
 
@@ -55,12 +55,14 @@ class Plan(Strict):
     leaders: dict[str, dict[str, str]] | None = None
 
     @model_validator(mode="after")
-    def _check(self) -> "Plan":
+    def _check(self) -> Plan:
         errors: list[FieldError] = []
         for rid, traj in self.trajectories.items():
             if len(traj) != self.horizon + 1:
                 errors.append(
-                    FieldError(f"trajectories.{rid}", f"has {len(traj)} positions, horizon {self.horizon} needs {self.horizon + 1}")
+                    FieldError(
+                        f"trajectories.{rid}", f"has {len(traj)} positions, horizon {self.horizon} needs {self.horizon + 1}"
+                    )
                 )
         for i, c in enumerate(self.communications):
             if c.t > self.horizon:
@@ -86,6 +88,6 @@ class Plan(Strict):
                 ext += 1
         return ext, internal
 
-    def dump(self) -> dict:
+    def dump(self) -> dict[str, Any]:
         """The plan as the JSON object of spec section 2."""
         return self.model_dump(by_alias=True, exclude_none=True, mode="json")

@@ -25,13 +25,14 @@ from pathlib import Path
 from typing import Any
 
 from cavex.errors import CavexError, ExecutiveError, TransportError
-from planner.cycle import CyclePlan
+from planner.cycle_plan import CyclePlan
 from planner.network import location_order
 from planner.files import write_json
+from sim.log_folder import LogManifest, describe
 from sim.mission import LostData, MissionResult, plan_summaries
 from sim.scenario import Scenario, resolve_world
 
-__all__ = ["run_scenario", "mission_result"]
+__all__ = ["keep_diagrams", "mission_result", "run_scenario"]
 
 
 def _cavex(*args: str) -> list[str]:
@@ -295,14 +296,50 @@ class _Status:
         return " · ".join(parts)
 
 
+def keep_diagrams(scenario: Scenario, base_dir: Path | None, log_dir: Path) -> str | dict[str, str] | None:
+    """Check the scenario's diagrams as the robots will load them, and keep a copy of each in the log folder.
+
+    Returns the scenario's ``diagram`` field pointing at the copies (None: every
+    robot runs the shipped diagram). A bad diagram fails here, before any
+    process starts, naming its file and element.
+    """
+    from executive.operations import check_diagram, mission_registry
+
+    chosen = scenario.diagrams(base_dir)
+    if not chosen:
+        return None
+    registry = mission_registry()
+    folder = log_dir / "diagrams"
+    shutil.rmtree(folder, ignore_errors=True)
+    folder.mkdir(parents=True)
+    copies: dict[Path, str] = {}
+    for rid, path in chosen.items():
+        if path not in copies:
+            check_diagram(path, registry)
+            name = path.name if not (folder / path.name).exists() else f"{rid}-{path.name}"
+            shutil.copyfile(path, folder / name)
+            copies[path] = str((folder / name).resolve())
+    if isinstance(scenario.diagram, str):
+        return copies[chosen["base"]]
+    return {rid: copies[path] for rid, path in chosen.items()}
+
+
 def run_scenario(
     scenario: Scenario,
     scenario_file: Path,
     log_dir: Path,
     base_dir: Path | None = None,
     progress: Callable[[int, str], None] | None = None,
+    world_up: Callable[[LogManifest], None] | None = None,
 ) -> MissionResult:
-    """Run ``scenario`` as one process per robot; always stops every process it started."""
+    """Run ``scenario`` as one process per robot; always stops every process it started.
+
+    The log folder describes itself (:mod:`sim.log_folder`). ``world_up`` is
+    called with its manifest once the world (the mission's router) answers and
+    before any robot starts: ``cavex run --monitor`` starts the monitor there,
+    so that it sees the mission from its first event.
+    """
+    from executive.diagram import default_diagram
     from executive.zenoh_config import free_port, local_endpoint
     from sim.hub import connect_when_up
     from sim.world_service import wait_for_world
@@ -316,6 +353,9 @@ def run_scenario(
     scenario_copy = log_dir / "scenario.json"
     data = scenario.model_dump(mode="json", exclude_none=True)
     data["world"] = str(world_file.resolve())
+    diagrams = keep_diagrams(scenario, base_dir, log_dir)
+    if diagrams:
+        data["diagram"] = diagrams
     scenario_copy.write_text(json.dumps(data, indent=1))
     faults_args: list[str] = []
     if scenario.faults is not None:
@@ -364,6 +404,9 @@ def run_scenario(
                     raise ExecutiveError(f"the world process exited ({exc}); it said: " + " / ".join(said)) from None
         assert session is not None
         wait_for_world(session, mission, timeout=30.0)
+        manifest = describe(log_dir, mission, scenario.name, team, world.base, default_diagram(), endpoint)
+        if world_up is not None:
+            world_up(manifest)
         for rid in team:
             commands[rid] = _cavex("robot", "--id", rid, "--scenario", str(scenario_copy), "--mission", mission,
                                    "--connect", endpoint, "--log-dir", str(log_dir))

@@ -50,8 +50,8 @@ import zenoh
 from pydantic import Field, model_validator
 
 from cavex.errors import DecodeError, FieldError
-from executive.messages import BROADCAST, decode
 from executive.keys import MissionKeys
+from executive.messages import BROADCAST, decode
 from executive.zenoh_config import zenoh_message
 from planner.network import Network
 from planner.validation import Strict, load_model, raise_if
@@ -140,7 +140,7 @@ class Outage(Strict):
     unit: Literal["seconds", "steps"] = "seconds"
 
     @model_validator(mode="after")
-    def _check(self) -> "Outage":
+    def _check(self) -> Outage:
         errors = []
         if (self.robot is None) == (self.link is None):
             errors.append(FieldError("", "give exactly one of 'robot' and 'link'"))
@@ -226,6 +226,10 @@ class Decision:
     delay: float = 0.0
     copy: int = 1
     detail: str = ""
+    time: float | None = None
+    """Epoch seconds of the judgement: the clock every cavex log shares (``t`` counts from the radio's start)."""
+    label: str | None = None
+    """The information label the message carries (``m`` for a plan), for whoever replays the log."""
 
     def to_json(self) -> str:
         """The decision as one compact JSON line (without the newline)."""
@@ -275,7 +279,8 @@ class Radio:
         subscribe to ``cavex/<m>/pos/*`` and record the reports (default: only
         when no ``positions`` are given).
     publish_events
-        also publish each decision on ``cavex/<m>/events/radio``.
+        also publish each decision on ``cavex/<m>/events/radio`` (for monitors: dropped
+        rather than waited for when the network is congested).
     clock
         seconds on a monotonic scale, for delays and outage windows.
     keep
@@ -362,6 +367,7 @@ class Radio:
         """Judge one message published on ``key`` and forward or drop each copy; returns the decisions."""
         now = self.clock()
         seconds = now - self._t0
+        wall = round(time.time(), 4)
         decisions: list[Decision] = []
         parsed = self.keys.parse_tx(key)
         key_sender, key_receiver = parsed if parsed is not None else (None, None)
@@ -381,15 +387,17 @@ class Radio:
                 ]
                 raise DecodeError("message envelope disagrees with its key: " + "; ".join(problems))
         except DecodeError as exc:
-            decisions.append(Decision(seconds, "drop", "undecodable", key_sender, key_receiver, detail=str(exc)))
+            decisions.append(Decision(seconds, "drop", "undecodable", key_sender, key_receiver, detail=str(exc), time=wall))
             self._finish(decisions, [])
             return decisions
 
         forwards: list[tuple[float, str]] = []
+        label = getattr(msg, "label", None)
 
         def note(verdict: Literal["forward", "drop"], reason: str, receiver: str, **extra: Any) -> None:
             decisions.append(
-                Decision(seconds, verdict, reason, msg.sender, receiver, msg.seq, msg.kind, msg.step, **extra)
+                Decision(seconds, verdict, reason, msg.sender, receiver, msg.seq, msg.kind, msg.step, **extra,
+                         time=wall, label=label)
             )
 
         with self.positions.lock:
@@ -512,7 +520,7 @@ class Radio:
     def _publish_event(self, data: bytes) -> None:
         try:
             self.session.put(
-                self.keys.events("radio"), data, congestion_control=zenoh.CongestionControl.BLOCK, express=self.express
+                self.keys.events("radio"), data, congestion_control=zenoh.CongestionControl.DROP, express=self.express
             )
         except zenoh.ZError as exc:
             with self._lock:
@@ -557,7 +565,7 @@ class Radio:
                 self._log.close()
                 self._log = None
 
-    def __enter__(self) -> "Radio":
+    def __enter__(self) -> Radio:
         return self
 
     def __exit__(self, *exc: object) -> None:

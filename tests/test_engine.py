@@ -4,15 +4,16 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import pytest
 from lxml import etree
 
-from cavex.errors import ExecutiveError, InvalidInput, UnknownOperation
+from cavex.errors import CavexError, ExecutiveError, InvalidInput, UnknownOperation
 from executive.engine import (
     MISSION_ERRORS,
     MISSION_OPERATIONS,
@@ -155,7 +156,7 @@ def drive(
             break
         assert time.monotonic() < deadline, f"mission did not finish in {timeout}s: {events[-5:]}"
         due = engine.next_due()
-        wait = 0.002 if due is None else (due - datetime.now(timezone.utc)).total_seconds()
+        wait = 0.002 if due is None else (due - datetime.now(UTC)).total_seconds()
         time.sleep(min(max(wait, 0.0), 0.05))
     return events
 
@@ -337,7 +338,7 @@ def test_timers_make_each_step_last_at_least_the_action_time() -> None:
     t0 = time.monotonic()
     engine.pump()
     due = engine.next_due()
-    assert due is not None and 0 < (due - datetime.now(timezone.utc)).total_seconds() <= 0.06
+    assert due is not None and 0 < (due - datetime.now(UTC)).total_seconds() <= 0.06
     drive(engine)
     moves = robot.stamps["transition"]
     assert len(moves) == 3
@@ -383,7 +384,7 @@ def test_restore_keeps_a_waiting_timer_and_its_due_time() -> None:
     assert restored.next_due() == due
     drive(restored)
     assert restored.is_completed()
-    assert datetime.now(timezone.utc) >= due
+    assert datetime.now(UTC) >= due
 
 
 def test_restore_after_many_compactions_continues_the_loop() -> None:
@@ -540,7 +541,7 @@ def test_registry_decorator_forms_duplicates_and_bad_handlers() -> None:
         ops.register("no_ctx", lambda: None)
     with pytest.raises(ExecutiveError, match="invalid operation name"):
         ops.register("has space", lambda ctx: None)
-    assert isinstance(BpmnError("X"), ExecutiveError)
+    assert not isinstance(BpmnError("X"), CavexError)  # a control-flow signal, not a failure
     assert BpmnError("X", "why", n=1).payload() == {"code": "X", "message": "why", "n": 1}
 
 

@@ -16,10 +16,9 @@ from typing import Any
 
 import pytest
 
+from mission_logs import comparable, events
 from sim.mission import Mission, MissionResult
 from sim.scenario import load_scenario, resolve_world
-
-from mission_logs import comparable, events
 
 pytestmark = pytest.mark.slow
 
