@@ -2,7 +2,7 @@
 
 Usage (from the repository root)::
 
-    .venv/bin/python bench/faults.py [--quick] [--seeds 1,2,3] [--world cave20] [--robots 3]
+    .venv/bin/python bench/faults.py [--quick] [--cases radio,variants,silent] [--seeds 1,2,3] [--world cave20] [--robots 3]
                                      [--max-wall 300] [--logs DIR]
                                      [--json bench/results/faults.json] [--render bench/results/faults.json]
 
@@ -23,7 +23,11 @@ fault-free one (faults should only slow a mission down).
 
 Further variants are scenario fields, not radio faults (:data:`VARIANTS`): a
 crash-restart, a world restart and a robot lost for good, run against the same
-reference.
+reference. The silent cases (:data:`SILENT`) silence r2's radio (for good, or
+for twice ``lost_after``) and shorten ``lost_after`` below an exploration's
+wall time; ``given up s`` is the wall time from the start of r2's silence to
+the first teammate giving it up (``-``: nobody did), and ``lost`` the robots
+the result's ``lost_data`` names.
 """
 
 from __future__ import annotations
@@ -109,6 +113,20 @@ VARIANTS: list[Case] = [
 """Cases that change the scenario rather than the radio: one robot killed mid-exploration and started again
 (it resumes from its checkpoint), the world with its radio killed and started again, and one robot lost for
 good (the others regroup at the base after ``lost_after`` seconds and finish without it)."""
+SILENT_FROM = 6.0
+"""Seconds of radio time after which the silent cases' r2 is silent."""
+SILENT: list[Case] = [
+    Case("radio silent", {"outages": [{"robot": "r2", "start": SILENT_FROM, "end": 1e6}]},
+         fields={"limits": {"max_wall_seconds": 300, "lost_after": 4}}),
+    Case("silent then back", {"outages": [{"robot": "r2", "start": SILENT_FROM, "end": SILENT_FROM + 8}]},
+         fields={"limits": {"max_wall_seconds": 300, "lost_after": 4}}),
+    Case("short lost_after", fields={"time_scale": 0.1, "limits": {"max_wall_seconds": 300, "lost_after": 0.5,
+                                                                   "grace_steps": 2, "grace_seconds": 0.5}}),
+]
+"""Issue 13's cases (executive/vigil.py): r2's radio silent for good while its process runs on (its token
+stays declared); silent for twice ``lost_after`` and then back; and no fault at all with a ``lost_after``
+shorter than an exploration (out of everyone's range as planned: nobody may be given up; at time_scale 0.1, so
+that an exploration lasts longer than lost_after)."""
 
 
 def radio_counts(path: Path) -> tuple[int, int]:
@@ -123,6 +141,27 @@ def radio_counts(path: Path) -> tuple[int, int]:
         if d.get("kind") in ("plan", "info") and d.get("copy", 1) == 1:  # copy 2 is the radio's duplicate
             sends[(d.get("sender"), d.get("seq"), d.get("receiver"))] += 1
     return sum(n - 1 for n in sends.values()), lost
+
+
+def given_up_after(run: Path, faults: dict[str, Any] | None) -> float | None:
+    """Wall seconds from the start of the first robot outage to the first teammate giving that robot up (None: nobody did)."""
+    outages = [o for o in (faults or {}).get("outages", []) if "robot" in o and o.get("unit", "seconds") == "seconds"]
+    radio = run / "radio.jsonl"
+    if not outages or not radio.exists():
+        return None
+    first = next((json.loads(x) for x in radio.read_text().splitlines() if x.strip()), None)
+    if first is None:
+        return None
+    silent_at = float(first["time"]) - float(first["t"]) + float(outages[0]["start"])  # radio start + outage start
+    robot = outages[0]["robot"]
+    times = [
+        float(e["time"])
+        for log in run.glob("*.jsonl")
+        if log.name not in ("radio.jsonl", "launcher.jsonl")
+        for e in (json.loads(x) for x in log.read_text().splitlines() if x.strip())
+        if e.get("kind") == "lost" and e.get("teammate") == robot
+    ]
+    return round(min(times) - silent_at, 2) if times else None
 
 
 def phases_of(summary: dict[str, Any]) -> list[dict[str, Any]]:
@@ -212,6 +251,10 @@ def run_case(case: Case, base: dict[str, Any], seed: int, logs: Path, max_wall: 
         cycles=result.cycles,
         transitions=result.transitions,
         lost_data=[x.model_dump() for x in result.lost_data],
+        given_up_s=given_up_after(folder / "run", case.faults),
+        given_up=sorted({e["teammate"] for log in (folder / "run").glob("*.jsonl") if log.name != "radio.jsonl"
+                         for e in (json.loads(x) for x in log.read_text().splitlines() if x.strip())
+                         if e.get("kind") == "lost"}),
         phases=phases_of(summaries.get("base", {})),
     )
     return row
@@ -230,7 +273,8 @@ def compare(row: dict[str, Any], reference: dict[str, Any] | None) -> None:
 
 
 COLUMNS = ("seed", "case", "completed", "at base", "resent\nsummaries", "re-sent\nradio log", "lost\ncopies",
-           "wall s", "planning\ns", "wall\nx fault-free", "steps", "steps vs\nfault-free", "same plans\n& moves", "load\n1 min")
+           "wall s", "planning\ns", "wall\nx fault-free", "steps", "steps vs\nfault-free", "same plans\n& moves",
+           "given up\ns", "lost", "load\n1 min")
 
 
 def _num(x: float | None) -> str:
@@ -260,6 +304,8 @@ def _cells(row: dict[str, Any]) -> list[str]:
         str(row["steps"]),
         "-" if delta is None else f"{delta:+d}",
         yes(row.get("same_plans")) + ("" if row.get("same_plans") is not False else f" ({row.get('plans_differ_at')})"),
+        _num(row.get("given_up_s")),
+        ",".join(x["label"] for x in row.get("lost_data", [])) or "-",
         _num(row.get("load_1min")),
     ]
 
@@ -285,6 +331,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--resend-interval", type=float, default=0.2, help="seconds between re-sends (default 0.2)")
     parser.add_argument("--time-limit", type=float, default=30.0, help="solver seconds per MILP (default 30)")
     parser.add_argument("--max-wall", type=float, default=300.0, help="the scenarios' max_wall_seconds (default 300)")
+    parser.add_argument("--cases", default="radio,variants,silent",
+                        help="cases, comma-separated: radio, variants, silent (default all; fault-free always runs)")
     parser.add_argument("--logs", type=Path, default=None, help="keep every run's logs here (default: a temporary folder)")
     parser.add_argument("--json", type=Path, default=Path("bench/results/faults.json"), help="where to write the results")
     parser.add_argument("--render", type=Path, default=None, help="only print the table of an earlier results file")
@@ -303,7 +351,10 @@ def main(argv: list[str] | None = None) -> int:
     base = {"format": "cavex-scenario/1", "world": args.world, "robots": args.robots, "time_scale": args.time_scale,
             "resend_interval": args.resend_interval, "planner": {"time_limit": args.time_limit},
             "limits": {"max_wall_seconds": args.max_wall}}
-    cases = (QUICK_RADIO if args.quick else RADIO) + VARIANTS
+    parser_cases = {"radio": (QUICK_RADIO if args.quick else RADIO), "variants": VARIANTS, "silent": SILENT}
+    cases = [c for part in args.cases.split(",") for c in parser_cases.get(part.strip(), [])]
+    if not cases:
+        parser.error(f"--cases: expected some of radio, variants, silent; got {args.cases!r}")
     cases = [FAULT_FREE] + [c for c in cases if c != FAULT_FREE]  # the reference first
     rows: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory(prefix="cavex-bench-faults-") as tmp:

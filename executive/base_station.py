@@ -168,6 +168,8 @@ class BaseStation:
         """Why the robots were sent home (empty while the mission explores)."""
         self.lost: dict[str, tuple[int, str]] = {}
         """Robots gone for good: the cycle in which they were lost, and why."""
+        self.finished: list[str] = []
+        """Robots that checked in at the end of a last plan (:func:`executive.vigil.check_ins`): done, home."""
         self.returned: set[str] = set()
         """Robots that came back after they were given up and whose label has not reached the base station since."""
         self._stalled = 0
@@ -268,6 +270,14 @@ class BaseStation:
                 self.positions.pop(r, None)
                 self.lost[r] = (cycle, reason)
 
+    def finish(self, robots: Iterable[str]) -> None:
+        """Robots done with the mission (home, checked in): a last plan made again leaves them out."""
+        for r in sorted(robots, key=location_order):
+            if r in self.team:
+                self.team.remove(r)
+                self.positions.pop(r, None)
+                self.finished.append(r)
+
     def rejoin(self, robot: str, at: str) -> None:
         """A robot given up came back (heard again, waiting at ``at``): later cycles are planned with it again."""
         if robot in self.lost:
@@ -353,6 +363,7 @@ class BaseStation:
             "team": self.team,
             "lost": {r: list(v) for r, v in self.lost.items()},
             "returned": sorted(self.returned),
+            "finished": self.finished,
         }
 
     def restore(self, data: Mapping[str, Any]) -> None:
@@ -370,6 +381,7 @@ class BaseStation:
         self.team = list(data.get("team", self.team))
         self.lost = {r: (int(c), str(why)) for r, (c, why) in data.get("lost", {}).items()}
         self.returned = set(data.get("returned", []))
+        self.finished = list(data.get("finished", []))
 
     # ------------------------------------------------------------- the outcome
     @property

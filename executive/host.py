@@ -177,6 +177,8 @@ class RobotHost:
                     elif rt.courier is not None and rt.courier.done:
                         if rt.courier.current is not None:
                             for o in rt.courier.current.outgoing:
+                                if (o[0], o[1]) in rt.unplanned:
+                                    continue
                                 rt.sent.append({"cycle": rt.cycle, "k": rt.k, "to": o[0], "info": o[1]})
                         changed |= self.engine.complete(task.task_id, {"step": rt.k})
                 elif kind == "move":

@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Any
 from executive.jobs import ExplorationJob
 from executive.registry import BpmnError, Pending, Registry
 from executive.runtime import RobotRuntime
+from executive.vigil import finish
 from planner.problem import MASTER
 
 if TYPE_CHECKING:
@@ -151,6 +152,8 @@ def plan_finished(ctx: RobotRuntime, step: int) -> dict[str, Any]:
         if done:
             if ctx.is_base:
                 ctx.absorb()
+                if sch.final and finish(ctx):
+                    return {"step": ctx.k, "mission_over": True}
             with ctx.lock:
                 ctx.next_start = ctx.regroup_end() + 1 if ctx.is_base else max(sch.end, ctx.global_step()) + 1
             return {"step": ctx.k, "mission_over": False}

@@ -40,7 +40,7 @@ from executive.phases import leaders
 from executive.protocol import Courier
 from executive.store import InformationStore, MapFragment, union_fragments
 from executive.transport import Transport
-from executive.vigil import Vigil, first_step, handover, hear, keep_watch
+from executive.vigil import Vigil, check_ins, checked_in, first_step, handover, hear, keep_watch
 from planner.cycle_plan import CyclePlan
 from planner.network import first_move
 from planner.problem import MASTER
@@ -142,8 +142,12 @@ class RobotRuntime:
                            lost_after=config.lost_after, now=clock())
         self.handover: Any = None
         """The message by which this robot, back after it was given up, hands the base station its label."""
+        self.unplanned: set[tuple[str, str]] = set()
+        """``(receiver, label)`` of this step's messages that are not the plan's (hand-over, check-in): not in ``sent``."""
         self.regroup = False
         """A teammate was lost this cycle: everybody drives home, the base replans without it."""
+        self.gave_up: int | None = None
+        """The cycle this robot gave up after a loss, until it follows a new plan (its reports say so)."""
         self.regroup_since: float | None = None
         self.reports: dict[str, tuple[str, int | None, bool, float]] = {}
         """Teammates' last position reports: location, step, idle (waiting for a plan), when received."""
@@ -214,6 +218,7 @@ class RobotRuntime:
         self.mission_over = self.schedule.final
         if not self.regroup:
             self.lost -= set(self.schedule.robots)  # the base station counts on them again
+            self.gave_up = None
         owes = self.robot in payload.get("deliver", [])
         self.handover = handover(self.schedule, self.robot, cyc.base_robot) if owes else None
 
@@ -333,6 +338,9 @@ class RobotRuntime:
         assert sch is not None and self.courier is not None
         m = sch.messages(self.k)
         extra = [self.handover] if self.handover is not None and self.handover.t == self.k else []
+        if self.k == sch.last:
+            extra += [c for c in check_ins(sch, sch.cycle.base_robot) if self.robot in (c.sender, c.receiver)]
+        self.unplanned = {(c.receiver, c.info) for c in extra if c.sender == self.robot}
         self.courier.begin(self.k, m.communications + extra, positions=m.positions, leaders=leaders(m.positions, m.named),
                            step=sch.global_step(self.k), abandon=True)
 
@@ -355,7 +363,7 @@ class RobotRuntime:
                 idle = self.schedule is None and not (self.home_walk is not None and self.home_walk.is_alive())
                 here = getattr(self.body, "last_known", None) or self.body.position()
                 self.transport.send(self.factory.position(here, self.global_step(), idle=idle, lost=sorted(self.lost),
-                                                          gave_up=self.cycle if self.regroup else None))
+                                                          gave_up=self.gave_up))
             except CavexError as exc:  # no radio for a moment; the next report will do
                 log.debug("%s: position report not sent: %s", self.robot, exc)
         keep_watch(self)
@@ -391,6 +399,7 @@ class RobotRuntime:
             if self.station is not None:
                 self.station.lose(robots, self.cycle, reason)
             if not self.regroup:
+                self.gave_up = self.cycle
                 self.regroup = True
                 self.regroup_since = time.monotonic()
                 self.event("regroup", cycle=self.cycle, k=self.k, reason=reason)
@@ -456,7 +465,10 @@ class RobotRuntime:
         assert self.station is not None and self.regroup_since is not None
         home, since = self.station.home, self.regroup_since
         missing = []
+        done = checked_in(self)  # they finished the last plan at home
         for r in self.station.team:
+            if r in done:
+                continue
             at, _step, idle, when = self.reports.get(r, ("", None, False, 0.0))
             if not (at == home and idle and when >= since):  # home, done with the cycle, and said so since the loss
                 missing.append(r)
@@ -557,6 +569,7 @@ class RobotRuntime:
                 "resent": self.resends(),
                 "lost": sorted(self.lost),
                 "regroup": self.regroup,
+                "gave_up": self.gave_up,
                 "home_location": self.home_location,
             }
 
@@ -587,6 +600,7 @@ class RobotRuntime:
             self.resent_before = int(data.get("resent", 0))
             self.lost = set(data.get("lost", []))
             self.regroup = bool(data.get("regroup", False))
+            self.gave_up = data.get("gave_up")
             self.regroup_since = time.monotonic() if self.regroup else None
             self.home_location = data.get("home_location")
             if self.station is not None and data.get("station") is not None:

@@ -42,6 +42,14 @@ it, and names it among those that owe the base station their data
 (``deliver``): at the first step at which it holds the plan and the plans put
 it in the base station's radio range, it hands its label over
 (:func:`handover`).
+
+The mission's last plan brings everyone home; at its last step each robot
+standing at home hands the base station its label (:func:`check_ins`), and
+the base station holds on until every one arrived. That is the base
+station's last expected contact: a robot that never comes home is judged by
+the same rule, before the base station ends the mission, and a survivor that
+gave the last plan up is planned home again (those that checked in are done:
+:func:`checked_in`).
 """
 
 from __future__ import annotations
@@ -60,7 +68,19 @@ from planner.schedule import CycleSchedule
 if TYPE_CHECKING:
     from executive.runtime import RobotRuntime
 
-__all__ = ["Verdict", "Vigil", "expectations", "first_step", "handover", "hear", "keep_watch", "plan_overdue"]
+__all__ = [
+    "Verdict",
+    "Vigil",
+    "check_ins",
+    "checked_in",
+    "finish",
+    "expectations",
+    "first_step",
+    "handover",
+    "hear",
+    "keep_watch",
+    "plan_overdue",
+]
 
 log = logging.getLogger("cavex.robot")
 
@@ -259,3 +279,45 @@ def handover(schedule: CycleSchedule, robot: str, base: str) -> Communication | 
         if a == b or (radio.has_edge(a, b) and radio.has_edge(b, a)):
             return Communication.model_validate({"t": k, "from": robot, "to": base, "info": robot})
     return None
+
+
+def check_ins(schedule: CycleSchedule, base: str) -> list[Communication]:
+    """The messages by which, at the last step of the mission's last plan, each robot at home hands ``base`` its label.
+
+    None before the last plan (``schedule.final``). The base station waits for
+    every one before it ends the mission, so the plan expects contact with
+    every robot once more; a robot the plan leaves elsewhere (stranded) has none.
+    """
+    if not schedule.final:
+        return []
+    k = schedule.last
+    home = schedule.position(base, k)
+    return [
+        Communication.model_validate({"t": k, "from": r, "to": base, "info": r})
+        for r in schedule.robots
+        if r != base and schedule.position(r, k) == home
+    ]
+
+
+def checked_in(rt: RobotRuntime) -> set[str]:
+    """The robots whose check-in (:func:`check_ins`) of the current last plan reached the base station ``rt``."""
+    sch = rt.schedule
+    if sch is None or rt.courier is None or not sch.final:
+        return set()
+    step = sch.global_step(sch.last)
+    return {c.sender for c in check_ins(sch, rt.robot) if rt.courier.ledger.arrived(step, c.sender, c.info)}
+
+
+def finish(rt: RobotRuntime) -> bool:
+    """The base station ``rt`` at the end of a last plan given up: whether nobody is left to plan home.
+
+    The robots that checked in are done (their processes end); the base
+    station plans the others home once more (:meth:`~executive.base_station.BaseStation.finish`).
+    """
+    station = rt.station
+    assert station is not None
+    done = checked_in(rt)
+    station.finish(done)
+    if done:
+        rt.event("checked_in", robots=sorted(done), cycle=rt.cycle)
+    return not station.team
