@@ -120,8 +120,7 @@ SILENT: list[Case] = [
          fields={"limits": {"max_wall_seconds": 300, "lost_after": 4}}),
     Case("silent then back", {"outages": [{"robot": "r2", "start": SILENT_FROM, "end": SILENT_FROM + 8}]},
          fields={"limits": {"max_wall_seconds": 300, "lost_after": 4}}),
-    Case("short lost_after", fields={"time_scale": 0.1, "limits": {"max_wall_seconds": 300, "lost_after": 0.5,
-                                                                   "grace_steps": 2, "grace_seconds": 0.5}}),
+    Case("short lost_after", fields={"time_scale": 0.1, "limits": {"max_wall_seconds": 300, "lost_after": 0.5}}),
 ]
 """Issue 13's cases (executive/vigil.py): r2's radio silent for good while its process runs on (its token
 stays declared); silent for twice ``lost_after`` and then back; and no fault at all with a ``lost_after``

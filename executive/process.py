@@ -141,7 +141,6 @@ def run_robot_process(
             lost_after=scenario.limits.lost_after,
             grace_steps=scenario.limits.grace_steps,
             grace_seconds=scenario.limits.grace_seconds,
-            plan_wait_steps=scenario.limits.plan_wait_steps,
         )
         runtime = ReportingRuntime(cfg, transport, robot_body, log_file=log_file)  # type: ignore[arg-type]
         runtime.report_messages()

@@ -40,7 +40,7 @@ from executive.phases import leaders
 from executive.protocol import Courier
 from executive.store import InformationStore, MapFragment, union_fragments
 from executive.transport import Transport
-from executive.vigil import Vigil, check_ins, checked_in, first_step, handover, hear, keep_watch
+from executive.vigil import Vigil, check_ins, checked_in, first_step, handover, hear, keep_watch, settled
 from planner.cycle_plan import CyclePlan
 from planner.network import first_move
 from planner.problem import MASTER
@@ -74,8 +74,6 @@ class RobotConfig:
     grace_steps: int = 10
     grace_seconds: float = 2.0
     """Silence while the plan expects contact that is not suspicious yet: this many plan steps and seconds."""
-    plan_wait_steps: int = 48
-    """Plan steps (beyond ``time_limit``) that the next cycle's plan may take to reach a robot waiting for it."""
     heartbeat_interval: float = 1.0
     """Seconds between position reports broadcast over the radio (heartbeats)."""
     quiet_heartbeat_interval: float = 3.0
@@ -146,6 +144,10 @@ class RobotRuntime:
         """``(receiver, label)`` of this step's messages that are not the plan's (hand-over, check-in): not in ``sent``."""
         self.regroup = False
         """A teammate was lost this cycle: everybody drives home, the base replans without it."""
+        self.planned_at: float | None = None
+        """Base station: when it made the current cycle's plan (on its clock)."""
+        self.regroup_at: tuple[float, int] | None = None
+        """When (on the runtime's clock) and at which cycle step this robot gave the cycle up."""
         self.gave_up: int | None = None
         """The cycle this robot gave up after a loss, until it follows a new plan (its reports say so)."""
         self.regroup_since: float | None = None
@@ -402,6 +404,7 @@ class RobotRuntime:
                 self.gave_up = self.cycle
                 self.regroup = True
                 self.regroup_since = time.monotonic()
+                self.regroup_at = (self.clock(), self.k)
                 self.event("regroup", cycle=self.cycle, k=self.k, reason=reason)
             if self.schedule is None and not self.is_base:
                 self.walk_home()
@@ -461,17 +464,11 @@ class RobotRuntime:
         return max(steps)
 
     def regrouped(self) -> bool:
-        """Base station: whether every survivor reported from home (or the wait timed out)."""
+        """Base station: whether every survivor waits for a plan where the base station knows (or the wait timed out)."""
         assert self.station is not None and self.regroup_since is not None
-        home, since = self.station.home, self.regroup_since
-        missing = []
-        done = checked_in(self)  # they finished the last plan at home
-        for r in self.station.team:
-            if r in done:
-                continue
-            at, _step, idle, when = self.reports.get(r, ("", None, False, 0.0))
-            if not (at == home and idle and when >= since):  # home, done with the cycle, and said so since the loss
-                missing.append(r)
+        since = self.regroup_since
+        done = checked_in(self) | set(settled(self))  # finished the last plan at home; stand where the base knows
+        missing = [r for r in self.station.team if r not in done]
         if not missing:
             return True
         if time.monotonic() - since > self.config.regroup_timeout:
@@ -650,6 +647,7 @@ class RobotRuntime:
         began = time.perf_counter()
         self.next_start = first_step(self, self.next_start)
         cyc = self.station.next_cycle()
+        self.planned_at = self.clock()
         final = self.station.over
         mapped, frontiers = self.station.known()
         self.event("planned", cycle=self.cycle, final=final, seconds=round(time.perf_counter() - began, 3),
@@ -672,7 +670,8 @@ class RobotRuntime:
                 received[label] = frag
         options: dict[str, Any] = {}
         if self.regroup:
-            options = {"positions": {r: self.station.home for r in self.station.team},
+            stay = settled(self)
+            options = {"positions": {r: stay.get(r, self.station.home) for r in self.station.team},
                        "length": self.regroup_end() - self.schedule.start}
         for d in self.station.absorb(self.schedule.cycle, received, **options):
             self.event("information", label=d.label, locations=len(received[d.label].locations), step=d.step)

@@ -46,9 +46,6 @@ class Limits(Strict):
     grace_steps: int = Field(default=10, ge=0)
     grace_seconds: float = Field(default=2.0, ge=0)
     """Silence while the plan expects contact that is not suspicious yet: this many plan steps plus seconds."""
-    plan_wait_steps: int = Field(default=48, ge=0)
-    """Plan steps, beyond the planner's time limit, that the next cycle's plan may take to reach a waiting robot;
-    after that (and the grace and ``lost_after``) it gives the cycle up and drives home."""
 
 
 class MissionSettings(Strict):

@@ -17,16 +17,19 @@ is expected by its partners from its rejoin step on, the base station expects
 each delivery at the step its relay brings it, a robot that is handed the
 plan expects its courier. Everything else is never suspicious, however long
 it lasts: a teammate out of range as planned, exploring, waiting for a plan,
-or walking home. A robot waiting for the next cycle's plan expects it from
-whoever relays it: within the planner's time limit plus ``plan_wait_steps``
-steps (:func:`plan_overdue`). The rule, written once by :class:`Vigil`:
+or walking home. A robot waiting for the next cycle's plan expects nobody
+either: the base station may plan cycles that do not reach it (it is parked
+out of range as planned), and it cannot tell that from a team that gave a
+cycle up. The rule, written once by :class:`Vigil`:
 
 * **suspect**: contact expected, and nothing heard from the teammate for the
   *grace* (``grace_steps`` plan steps plus ``grace_seconds``), counted from
   when the expectation began or from the last thing heard, whichever is later;
 * **lost**: the suspicion lasted ``lost_after`` seconds more without a sign of life;
-* a plan overdue by the grace and ``lost_after`` more: the robot gives the
-  cycle up (no teammate is named lost: it cannot tell whose radio failed);
+  once per cycle the loss is put off by the grace and ``lost_after`` more when
+  the plan has the teammate exchange with another silent one (it may be
+  waiting for that one: :meth:`Vigil.defer`), so that only the silent robot,
+  not the partners it holds up, is given up;
 * heard again, a suspect is cleared; a teammate given up that is heard again
   has **returned** (:func:`hear`).
 
@@ -34,8 +37,11 @@ Then (:meth:`~executive.runtime.RobotRuntime.lose`) the robot gives up the
 cycle, and says so in its position reports (``gave_up``, ``lost``): a
 teammate that hears it gives up the same cycle, and takes the loss over if the
 lost robot has been silent to it for ``lost_after`` seconds too (its own
-evidence wins). The base station plans the next cycle without the lost
-robots. One that returns is taken back by the base station once it reports
+evidence wins). The base station waits for the survivors it heard during
+the cycle to report from home, and plans the next cycle without the lost
+robots; a survivor it has not heard since it planned the cycle never got that
+plan and is planned where it was parked, one it has not heard since the loss
+where the plan ends (:func:`settled`). One that returns is taken back by the base station once it reports
 that it waits for a plan at a location on the base station's map
 (:meth:`~executive.base_station.BaseStation.rejoin`); the next plan carries
 it, and names it among those that owe the base station their data
@@ -79,7 +85,8 @@ __all__ = [
     "handover",
     "hear",
     "keep_watch",
-    "plan_overdue",
+    "partners",
+    "settled",
 ]
 
 log = logging.getLogger("cavex.robot")
@@ -121,8 +128,10 @@ class Vigil:
         """Teammates the plan expects contact with now, each since when."""
         self.suspects: dict[str, float] = {}
         """Suspect teammates, each since when."""
-        self.plan_since: float | None = None
-        """When this robot began to wait for the next cycle's plan (None: it holds one)."""
+        self.deferred: set[str] = set()
+        self.cycle: int | None = None
+        """The cycle whose plan :attr:`deferred` is about."""
+        """Teammates whose loss was put off once this cycle (:meth:`defer`)."""
 
     def heard(self, robot: str, now: float) -> None:
         """A sign of life of ``robot``: a message of its that the radio forwarded."""
@@ -142,6 +151,23 @@ class Vigil:
         """Since when an expected teammate has been silent: the later of the expectation's start and its last sign."""
         since = self.expected[robot]
         return max(since, self.heard_at.get(robot, since))
+
+    def defer(self, robot: str, now: float) -> bool:
+        """Put off the loss of ``robot`` once: it may be waiting for a teammate that is silent too.
+
+        It then stays suspect for the grace and ``lost_after`` more, the time
+        it needs to give that one up and come into range. False if it was put
+        off already (since the last :meth:`new_cycle`).
+        """
+        if robot in self.deferred:
+            return False
+        self.deferred.add(robot)
+        self.suspects[robot] = now + self.grace
+        return True
+
+    def new_cycle(self) -> None:
+        """A new cycle plan: every teammate may be put off once again."""
+        self.deferred.clear()
 
     def judge(self, now: float) -> Verdict:
         """Look at every expected teammate: who is suspect now, who is no longer, who is lost."""
@@ -182,33 +208,28 @@ def keep_watch(rt: RobotRuntime) -> None:
         rt.event("suspect", teammate=r, cycle=rt.cycle, k=rt.k, silent=round(now - v.quiet_since(r), 2))
     for r in verdict.cleared:
         rt.event("suspicion_cleared", teammate=r, cycle=rt.cycle, k=rt.k, heard=v.silence(r, now) < v.grace)
-    if verdict.lost:
-        rt.lose(set(verdict.lost), f"no sign of life over the radio for {v.grace + v.lost_after:g} s "
-                                   f"while the plan expected contact")
-    overdue = plan_overdue(rt, now)
-    if overdue is not None:
-        rt.lose(set(), overdue)
+    if rt.schedule is not None and v.cycle != rt.cycle:
+        v.cycle = rt.cycle
+        v.new_cycle()
+    silent = {*verdict.lost, *v.suspects, *rt.lost}
+    lost = [r for r in verdict.lost if not (partners(rt, r) & (silent - {r}) and v.defer(r, now))]
+    for r in sorted(set(verdict.lost) - set(lost)):
+        rt.event("suspect", teammate=r, cycle=rt.cycle, k=rt.k, silent=round(now - v.quiet_since(r), 2), deferred=True)
+    if lost:
+        rt.lose(set(lost), f"no sign of life over the radio for {v.grace + v.lost_after:g} s while the plan expected contact")
 
 
-def plan_overdue(rt: RobotRuntime, now: float) -> str | None:
-    """Why ``rt`` gives up waiting for the next cycle's plan (None: it holds one, or may still wait).
-
-    The plan is due within the planner's time limit plus ``plan_wait_steps``
-    steps (a relay may drive it out); after the grace and ``lost_after`` more,
-    whoever should have brought it is silent for good: the robot gives the
-    cycle up and drives home, where the base station hears it.
-    """
-    v, cfg = rt.vigil, rt.config
-    if rt.schedule is not None or rt.regroup or rt.is_base or rt.courier is None:
-        v.plan_since = None
-        return None
-    if v.plan_since is None:
-        v.plan_since = now
-    due = cfg.time_limit + cfg.plan_wait_steps * cfg.step_seconds
-    if now - v.plan_since < due + v.grace + v.lost_after:
-        return None
-    v.plan_since = None
-    return f"no plan for cycle {rt.cycle} within {due + v.grace + v.lost_after:.3g} s of waiting"
+def partners(rt: RobotRuntime, robot: str) -> set[str]:
+    """Whom ``robot`` exchanges messages with in ``rt``'s current cycle plan (whom it may be waiting for)."""
+    sch = rt.schedule
+    if sch is None:
+        return set()
+    out: set[str] = set()
+    for k in range(sch.last + 1):
+        for c in sch.messages(k).communications:
+            if robot in (c.sender, c.receiver):
+                out |= {c.sender, c.receiver}
+    return out - {robot}
 
 
 def hear(rt: RobotRuntime, msg: Message) -> None:
@@ -219,8 +240,10 @@ def hear(rt: RobotRuntime, msg: Message) -> None:
         _returned(rt, msg)
     if isinstance(msg, PositionMessage) and msg.gave_up is not None and msg.gave_up == rt.cycle:
         silent = {r for r in msg.lost if r != rt.robot and r not in rt.lost and rt.vigil.silence(r, now) >= rt.vigil.lost_after}
-        if silent or not rt.regroup:
+        if silent:
             rt.lose(silent, f"given up by {msg.sender}, and silent to {rt.robot} for over {rt.vigil.lost_after:g} s")
+        elif not rt.regroup:
+            rt.lose(set(), f"{msg.sender} gave cycle {msg.gave_up} up")
 
 
 def _returned(rt: RobotRuntime, msg: Message) -> None:
@@ -286,16 +309,19 @@ def check_ins(schedule: CycleSchedule, base: str) -> list[Communication]:
 
     None before the last plan (``schedule.final``). The base station waits for
     every one before it ends the mission, so the plan expects contact with
-    every robot once more; a robot the plan leaves elsewhere (stranded) has none.
+    every robot once more; a robot the plan leaves elsewhere (stranded), or
+    does not hand ``m``, has none.
     """
     if not schedule.final:
         return []
     k = schedule.last
     home = schedule.position(base, k)
+    pre = schedule.cycle.pre
+    held = holdings(pre.problem, pre.plan)[-1] if pre.plan is not None else {}
     return [
         Communication.model_validate({"t": k, "from": r, "to": base, "info": r})
         for r in schedule.robots
-        if r != base and schedule.position(r, k) == home
+        if r != base and schedule.position(r, k) == home and MASTER in held.get(r, ())
     ]
 
 
@@ -321,3 +347,37 @@ def finish(rt: RobotRuntime) -> bool:
     if done:
         rt.event("checked_in", robots=sorted(done), cycle=rt.cycle)
     return not station.team
+
+
+def settled(rt: RobotRuntime) -> dict[str, str]:
+    """Base station ``rt`` regrouping: the survivors it need not wait for, each where it stands.
+
+    One that reported, since the cycle was given up, that it waits for a plan
+    at a location of the base station's map waits there (a robot that gave
+    the cycle up reports once it is home). The plan reaches a robot over the radio; one the base station has not
+    heard since it made the cycle's plan never got it and waits where the last
+    cycle left it (parked). One heard during the cycle but not since the cycle
+    was given up, once the plan's remaining steps, the grace and
+    ``lost_after`` have passed, never heard of the loss (a robot that did
+    drives home, into range, or was stuck with the lost robot and gives it up
+    itself): it finished the plan out of range and waits at its end.
+    """
+    station, sch, v = rt.station, rt.schedule, rt.vigil
+    assert station is not None
+    out: dict[str, str] = {}
+    if rt.planned_at is None or sch is None:
+        return out
+    now = rt.clock()
+    gave_up_at, k = rt.regroup_at if rt.regroup_at is not None else (now, rt.k)
+    unaware = now - gave_up_at >= (sch.last - k) * rt.config.step_seconds + v.grace + v.lost_after
+    known = station.known()[0].ids
+    for r in station.team:
+        heard = v.heard_at.get(r, float("-inf"))
+        at, _step, idle, when = rt.reports.get(r, ("", None, False, float("-inf")))
+        if idle and rt.regroup_since is not None and when >= rt.regroup_since and at in known:  # reports: monotonic
+            out[r] = at
+        elif heard < rt.planned_at and r in station.positions:
+            out[r] = station.positions[r]
+        elif heard < gave_up_at and unaware and r in sch.robots:
+            out[r] = sch.position(r, sch.last)
+    return out

@@ -4,7 +4,8 @@ The base station plans it like any cycle and only it holds the plan (``m``)
 at first. A robot holding ``m`` drives home along a shortest path of the known
 map; a robot without ``m`` may not move until a holder is at its location or
 in radio range and hands ``m`` over (relay chains included), after which it
-drives home too. When nobody passes a waiting robot on the way home, the
+drives home too; one already home gets ``m`` as well, which tells it the
+mission is over. When nobody passes a waiting robot on the way home, the
 holder whose route grows least makes a detour to it (cheapest insertion) and
 the plan is worked out again; every detour reaches one more robot, so this
 ends. A robot that no holder can reach stays where it is: it is *stranded*.
@@ -93,7 +94,7 @@ def _simulate(
     todo = {r: list(routes.get(r, [])) for r in mobile}
     traj = {r: [v] for r, v in pos.items()}
     comms: list[Communication] = []
-    waiting = {r for r in mobile if r not in has and pos[r] != home}
+    waiting = {r for r in mobile if r not in has}  # one at home too: m tells it the mission is over
     t = 0
     while True:
         # hand m on, relay chains included, to every waiting robot in reach of a holder

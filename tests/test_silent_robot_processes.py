@@ -26,7 +26,9 @@ CAVEX = Path(sys.executable).with_name("cavex")
 LOST_AFTER = 4.0
 MAX_WALL = 150.0
 SILENT_FROM = 6.0
-"""Seconds of radio time after which r2 is silent (the issue's setup)."""
+"""Seconds of radio time after which r2 is silent for good (the issue's setup)."""
+BACK_FROM = 3.0
+"""Seconds of radio time at which r2 goes silent for twice ``lost_after`` (while it explores in cycle 2)."""
 TEAM = ("base", "r1", "r2", "r3")
 
 
@@ -42,8 +44,8 @@ def _run(tmp: Path, name: str, **extra: Any) -> tuple[subprocess.CompletedProces
     return r, MissionResult.model_validate_json(out.read_text()), logs
 
 
-def _silence(end: float) -> dict[str, Any]:
-    return {"seed": 3, "outages": [{"robot": "r2", "start": SILENT_FROM, "end": end}]}
+def _silence(start: float, end: float) -> dict[str, Any]:
+    return {"seed": 3, "outages": [{"robot": "r2", "start": start, "end": end}]}
 
 
 def _no_process_left(logs: Path) -> None:
@@ -52,7 +54,7 @@ def _no_process_left(logs: Path) -> None:
 
 
 def test_a_radio_silent_robot_is_given_up_and_the_others_complete_the_mission(tmp_path: Path) -> None:
-    r, result, logs = _run(tmp_path, "silent", faults=_silence(1e6))
+    r, result, logs = _run(tmp_path, "silent", faults=_silence(SILENT_FROM, 1e6))
     assert r.returncode == 0, r.stdout + r.stderr
     assert result.complete and result.locations_known_at_base == result.locations_total == 30
     assert result.wall_seconds < MAX_WALL / 2, "done well before max_wall_seconds"
@@ -75,22 +77,29 @@ def test_a_radio_silent_robot_is_given_up_and_the_others_complete_the_mission(tm
 
 
 def test_a_robot_silent_for_twice_lost_after_comes_back_and_nothing_is_lost(tmp_path: Path) -> None:
-    r, result, logs = _run(tmp_path, "back", faults=_silence(SILENT_FROM + 2 * LOST_AFTER))
+    # silent from cycle 2's exploration on, with a short grace: its partners give it up while it is silent
+    limits = {"max_wall_seconds": MAX_WALL, "lost_after": LOST_AFTER, "grace_steps": 2, "grace_seconds": 0.5}
+    r, result, logs = _run(tmp_path, "back", limits=limits, faults=_silence(BACK_FROM, BACK_FROM + 2 * LOST_AFTER))
     assert r.returncode == 0, r.stdout + r.stderr
     assert result.complete and result.robots_home and result.locations_known_at_base == 30
     assert result.lost_data == []
-    # somebody was given up for a while, and came back into the plans
-    kinds = {e["kind"] for robot in TEAM for e in events(logs / f"{robot}.jsonl")}
-    assert "lost" in kinds and "rejoined" in kinds
+    # r2 was given up for a while, came back, and the base station took it into a plan again (or sent it home)
+    base = events(logs / "base.jsonl")
+    lost = [e for robot in TEAM for e in events(logs / f"{robot}.jsonl") if e["kind"] == "lost" and e["teammate"] == "r2"]
+    rejoined = [e for e in base if e["kind"] == "rejoined" and e["teammate"] == "r2"]
+    assert lost and rejoined, "r2 was given up and taken back"
     summary = json.loads((logs / "base.summary.json").read_text())
     assert summary["lost"] == {}
-    assert set(TEAM) == {x["id"] for x in summary["cycles"][-1]["pre"]["problem"]["robots"]}
+    later = [c for c in summary["cycles"] if c["cycle"] > rejoined[0]["cycle"]]
+    r2_planned = any("r2" in {x["id"] for x in c["pre"]["problem"]["robots"]} for c in later)
+    home = json.loads((logs / "world.json").read_text())["base"]
+    assert r2_planned or json.loads((logs / "r2.summary.json").read_text())["at"] == home
     _no_process_left(logs)
 
 
 def test_exploring_out_of_range_longer_than_lost_after_is_not_suspicious(tmp_path: Path) -> None:
     lost_after = 0.5
-    limits = {"max_wall_seconds": MAX_WALL, "lost_after": lost_after, "grace_steps": 2, "grace_seconds": 0.5}
+    limits = {"max_wall_seconds": MAX_WALL, "lost_after": lost_after}  # the default grace: a partner some steps behind
     r, result, logs = _run(tmp_path, "calm", time_scale=0.1, limits=limits)
     assert r.returncode == 0, r.stdout + r.stderr
     # an exploration (out of everyone's range) lasted longer than lost_after: the rule had a chance to be wrong

@@ -53,3 +53,15 @@ def test_silence_counts_from_the_last_message_the_radio_forwarded() -> None:
     v.heard("r2", 5.0)  # an older copy arriving late does not turn the clock back
     assert v.silence("r2", 10.0) == 3.0
     assert v.silence("r9", 10.0) == float("inf")
+
+
+def test_a_loss_put_off_once_gives_the_grace_and_lost_after_again() -> None:
+    v = _vigil()
+    v.expect({"r2": 0.0})
+    assert v.judge(5.0).lost == ["r2"]
+    v.expect({"r2": 0.0})
+    assert v.defer("r2", 5.0) and not v.defer("r2", 5.0)
+    assert v.judge(9.9).lost == []  # suspect again from 7 s (the grace), lost 3 s later
+    assert v.judge(10.0).lost == ["r2"]
+    v.new_cycle()
+    assert v.defer("r2", 10.0)
