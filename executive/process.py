@@ -140,6 +140,8 @@ def run_robot_process(
             team=tuple(team),
             lost_after=scenario.limits.lost_after,
             grace_steps=scenario.limits.grace_steps,
+            plan_wait_cycles=scenario.limits.plan_wait_cycles,
+            plan_wait_steps=scenario.limits.plan_wait_steps,
             grace_seconds=scenario.limits.grace_seconds,
         )
         runtime = ReportingRuntime(cfg, transport, robot_body, log_file=log_file)  # type: ignore[arg-type]

@@ -71,6 +71,9 @@ class RobotConfig:
     """Every robot of the mission, this one included (whom to watch for signs of life)."""
     lost_after: float = 15.0
     """Seconds a teammate stays suspect (silent while the plan expects contact) before it counts as lost."""
+    plan_wait_cycles: int = 4
+    plan_wait_steps: int = 48
+    """A robot waiting for a plan drives home after this many cycles of the planner's time limit plus this many steps."""
     grace_steps: int = 10
     grace_seconds: float = 2.0
     """Silence while the plan expects contact that is not suspicious yet: this many plan steps and seconds."""
@@ -467,7 +470,7 @@ class RobotRuntime:
         """Base station: whether every survivor waits for a plan where the base station knows (or the wait timed out)."""
         assert self.station is not None and self.regroup_since is not None
         since = self.regroup_since
-        done = checked_in(self) | set(settled(self))  # finished the last plan at home; stand where the base knows
+        done = checked_in(self) | set(settled(self))  # finished the last plan at home; wait where the base knows
         missing = [r for r in self.station.team if r not in done]
         if not missing:
             return True

@@ -19,17 +19,18 @@ plan expects its courier. Everything else is never suspicious, however long
 it lasts: a teammate out of range as planned, exploring, waiting for a plan,
 or walking home. A robot waiting for the next cycle's plan expects nobody
 either: the base station may plan cycles that do not reach it (it is parked
-out of range as planned), and it cannot tell that from a team that gave a
-cycle up. The rule, written once by :class:`Vigil`:
+out of range as planned). Only after several cycles' worth of waiting does it
+drive home on its own (:func:`plan_overdue`), in case its relay is gone. The
+rule, written once by :class:`Vigil`:
 
 * **suspect**: contact expected, and nothing heard from the teammate for the
   *grace* (``grace_steps`` plan steps plus ``grace_seconds``), counted from
   when the expectation began or from the last thing heard, whichever is later;
 * **lost**: the suspicion lasted ``lost_after`` seconds more without a sign of life;
   once per cycle the loss is put off by the grace and ``lost_after`` more when
-  the plan has the teammate exchange with another silent one (it may be
-  waiting for that one: :meth:`Vigil.defer`), so that only the silent robot,
-  not the partners it holds up, is given up;
+  the plan has the teammate exchange with another one silent to this robot
+  for the grace too (it may be waiting for that one: :meth:`Vigil.defer`), so
+  that only the silent robot, not the partners it holds up, is given up;
 * heard again, a suspect is cleared; a teammate given up that is heard again
   has **returned** (:func:`hear`).
 
@@ -37,12 +38,10 @@ Then (:meth:`~executive.runtime.RobotRuntime.lose`) the robot gives up the
 cycle, and says so in its position reports (``gave_up``, ``lost``): a
 teammate that hears it gives up the same cycle, and takes the loss over if the
 lost robot has been silent to it for ``lost_after`` seconds too (its own
-evidence wins). The base station waits for the survivors it heard during
-the cycle to report from home, and plans the next cycle without the lost
-robots; a survivor it has not heard since it planned the cycle never got that
-plan and is planned where it was parked, one it has not heard since the loss
-where the plan ends (:func:`settled`). One that returns is taken back by the base station once it reports
-that it waits for a plan at a location on the base station's map
+evidence wins). The base station plans the next cycle without the lost
+robots once every survivor reports that it waits for a plan (:func:`settled`).
+One that returns is taken back by the base station once it reports that it
+waits for a plan at a location on the base station's map
 (:meth:`~executive.base_station.BaseStation.rejoin`); the next plan carries
 it, and names it among those that owe the base station their data
 (``deliver``): at the first step at which it holds the plan and the plans put
@@ -211,7 +210,7 @@ def keep_watch(rt: RobotRuntime) -> None:
     if rt.schedule is not None and v.cycle != rt.cycle:
         v.cycle = rt.cycle
         v.new_cycle()
-    silent = {*verdict.lost, *v.suspects, *rt.lost}
+    silent = {r for r in v.heard_at if v.silence(r, now) >= v.grace} | set(rt.lost)  # silent to me for the grace
     lost = [r for r in verdict.lost if not (partners(rt, r) & (silent - {r}) and v.defer(r, now))]
     for r in sorted(set(verdict.lost) - set(lost)):
         rt.event("suspect", teammate=r, cycle=rt.cycle, k=rt.k, silent=round(now - v.quiet_since(r), 2), deferred=True)

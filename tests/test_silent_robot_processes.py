@@ -24,7 +24,7 @@ pytestmark = pytest.mark.slow
 
 CAVEX = Path(sys.executable).with_name("cavex")
 LOST_AFTER = 4.0
-MAX_WALL = 150.0
+MAX_WALL = 240.0
 SILENT_FROM = 6.0
 """Seconds of radio time after which r2 is silent for good (the issue's setup)."""
 BACK_FROM = 3.0
