@@ -310,6 +310,21 @@ class RobotRuntime:
         self.event("move_started", to=to, step=self.global_step())
         self.drive(MoveJob(to=to, origin=origin, step=step), lambda: self.body.move(to, step))
 
+    def own_step(self) -> int:
+        """The step of a move the robot makes off the plan; such moves take one step each, after any planned one."""
+        with self.lock:
+            after_plan = self.global_step() + 1 if self.schedule is not None else self.next_start
+            step = self.walk_step = max(self.walk_step, after_plan)
+            self.walk_step += 1
+            self.next_start = max(self.next_start, self.walk_step)
+        return step
+
+    def start_own_move(self, to: str) -> None:
+        """Drive one move of the robot's own choosing, off the plan (a user's task, say, going home to recharge)."""
+        step = self.own_step()
+        self.event("move_started", to=to, step=step)
+        self.drive(MoveJob(to=to, origin=self.body.position(), step=step), lambda: self.body.move(to, step))
+
     def drive(self, job: MoveJob, move: Callable[[], None]) -> None:
         """Run ``move`` (one move) on a worker thread; it counts once made, and the host loop sees it done."""
 
@@ -465,7 +480,6 @@ class RobotRuntime:
         """Drive home while waiting for a plan (the safe behaviour of a robot that lost its team mate)."""
         if self.home_walk is not None and self.home_walk.is_alive():
             return
-        self.walk_step = max(self.walk_step, self.next_start)
 
         def walk() -> None:
             try:
@@ -473,11 +487,9 @@ class RobotRuntime:
                     hop = self.next_hop_home()
                     if hop is None:
                         return
-                    self.body.move(hop, self.walk_step)
+                    self.body.move(hop, self.own_step())
                     with self.lock:
                         self.moves += 1
-                        self.walk_step += 1
-                        self.next_start = max(self.next_start, self.walk_step)
                     self.event("walked_home", at=hop)
             except CavexError as exc:  # it stays where it is; the base station replans around it
                 log.error("%s could not drive home: %s", self.robot, exc)

@@ -396,7 +396,10 @@ def run_scenario(
                     raise ExecutiveError(f"the world process exited ({exc}); it said: " + " / ".join(said)) from None
         assert session is not None
         wait_for_world(session, mission, timeout=30.0)
-        manifest = describe(log_dir, mission, scenario.name, team, world.base, default_diagram(), endpoint)
+        sources = scenario.diagrams(base_dir)
+        shared = sources["base"] if isinstance(scenario.diagram, str) else default_diagram()
+        own = {rid: (Path(kept), sources[rid]) for rid, kept in diagrams.items()} if isinstance(diagrams, dict) else {}
+        manifest = describe(log_dir, mission, scenario.name, team, world.base, shared, endpoint, own=own)
         if world_up is not None:
             world_up(manifest)
         for rid in team:

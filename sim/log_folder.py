@@ -15,6 +15,7 @@ from __future__ import annotations
 import hashlib
 import shutil
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Final, Literal
 
@@ -58,6 +59,9 @@ class LogManifest(Strict):
     world: str = "world.json"
     scenario: str = "scenario.json"
     diagram: DiagramRef
+    """The diagram the robots run, or with per-robot diagrams, the one the others run."""
+    diagrams: dict[str, DiagramRef] = Field(default_factory=dict)
+    """Robots that run a diagram of their own (the scenario maps them), with its copy under ``diagrams/``."""
     started: float
     """Epoch seconds when the launcher wrote this manifest."""
     endpoint: str | None = None
@@ -70,14 +74,26 @@ def sha256_of(path: Path) -> str:
 
 
 def describe(
-    folder: Path, mission: str, name: str, team: list[str], base: str, diagram: Path, endpoint: str | None = None
+    folder: Path, mission: str, name: str, team: list[str], base: str, diagram: Path, endpoint: str | None = None,
+    own: Mapping[str, tuple[Path, Path]] | None = None,
 ) -> LogManifest:
-    """Copy the diagram into ``folder`` and write its manifest (the world and scenario are already there)."""
+    """Copy the diagram into ``folder`` and write its manifest (the world and scenario are already there).
+
+    ``own`` maps a robot that runs a diagram of its own to that diagram's copy
+    inside ``folder`` and its source.
+    """
     copy = folder / DIAGRAM_COPY
     shutil.copyfile(diagram, copy)
     manifest = LogManifest(
         mission=mission, name=name, team=list(team), base=base,
         diagram=DiagramRef(source=str(diagram.resolve()), sha256=sha256_of(copy)),
+        diagrams={
+            rid: DiagramRef(
+                file=kept.resolve().relative_to(folder.resolve()).as_posix(), source=str(source.resolve()),
+                sha256=sha256_of(kept),
+            )
+            for rid, (kept, source) in (own or {}).items()
+        },
         started=round(time.time(), 4), endpoint=endpoint,
     )
     write_json(folder / MANIFEST, manifest)
@@ -96,7 +112,8 @@ def read_manifest(folder: Path) -> LogManifest | None:
     if not path.exists():
         return None
     manifest = load_model(LogManifest, path)
-    copy = folder / manifest.diagram.file
-    if copy.exists() and sha256_of(copy) != manifest.diagram.sha256:
-        raise InvalidInput(str(copy), f"the diagram does not match the SHA-256 in {path} (was it edited?)")
+    for ref in [manifest.diagram, *manifest.diagrams.values()]:
+        copy = folder / ref.file
+        if copy.exists() and sha256_of(copy) != ref.sha256:
+            raise InvalidInput(str(copy), f"the diagram does not match the SHA-256 in {path} (was it edited?)")
     return manifest

@@ -102,6 +102,7 @@ OTHER_EXAMPLES: dict[str, Callable[[str, Path], None]] = {
     "radio-log": radio_log_example,
     "message": message_example,
     "fragment": model_example("executive.store:MapFragment"),
+    "logs": model_example("sim.log_folder:LogManifest"),
     "store": model_example("executive.store:StoreSnapshot"),
 }
 CHECKS = {**{name: model_example(target) for name, target in MODELS.items()}, **OTHER_EXAMPLES}
