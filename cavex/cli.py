@@ -638,7 +638,7 @@ def sim_cmd(
         raise typer.Exit(1)
 
 
-_EXECUTOR = typer.Option("local", "--executor", help="local (a process pool, -j N) or dask (pip install 'cavex[dask]').")
+_EXECUTOR = typer.Option("local", "--executor", help="local (a process pool, -j N) or dask (pip install 'cavex\\[dask]').")
 _SCHEDULER = typer.Option(None, "--scheduler", help="The Dask scheduler, tcp://HOST:8786 (with --executor dask).")
 _JOBS = typer.Option(1, "-j", "--jobs", min=1, help="Local worker processes.")
 

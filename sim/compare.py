@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 from sim.executors import KEY_COLUMNS, Job, Outcome, ResultsFile, TableRun, run_table
 from sim.metrics import coverage_at, parse_coverage
@@ -187,6 +188,7 @@ def draw_figures(rows: list[dict[str, str]], out: str | Path) -> list[Path]:
             ax.axhline(data_step_floor(rows), color="#555555", linestyle=":", linewidth=1.2,
                        label="floor: farthest location first seen")
         ax.set_xlabel("number of robots")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_ylabel(ylabel + ("; dashed: mean of the maximum" if column == "latency_mean" else ""))
         ax.set_ylim(bottom=0)
         ax.grid(alpha=0.3)

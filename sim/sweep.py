@@ -31,6 +31,7 @@ from typing import Any
 
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 from cavex.errors import FieldError, InvalidInput
 from planner.files import write_json
@@ -259,6 +260,7 @@ def fig7(rows: list[Row], path: str | Path) -> Path:
     ax.errorbar(counts, [m for m, _ in stats], yerr=[s for _, s in stats], color="black", marker="o",
                 markersize=4, capsize=3, linewidth=1.5, zorder=3, label="transitions per robot (mean, sd)")
     ax.set_xlabel("number of robots")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel("transitions per robot")
     ax.set_ylim(bottom=0)
     ax.grid(alpha=0.3)
@@ -300,6 +302,7 @@ def fig8(rows: list[Row], path: str | Path) -> Path:
         right.errorbar(counts, [m for m, _ in st], yerr=[s for _, s in st], color=colour, marker=marker,
                        markersize=4, capsize=3, linewidth=1.2, linestyle=style, label=label)
     ax.set_xlabel("number of robots")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel("mean transitions per robot and plan")
     right.set_ylabel("messages per plan (pre- + post-exploration)")
     ax.set_ylim(bottom=0)
@@ -332,6 +335,7 @@ def budget_figure(rows: list[Row], path: str | Path) -> Path:
         if p is not None:
             ax.axvline(p, color=colour, linestyle=":", linewidth=1)
     ax.set_xlabel("number of robots")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel("total exploration time (steps)")
     ax.set_ylim(bottom=0)
     ax.grid(alpha=0.3)
