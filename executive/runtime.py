@@ -147,10 +147,8 @@ class RobotRuntime:
         """``(receiver, label)`` of this step's messages that are not the plan's (hand-over, check-in): not in ``sent``."""
         self.regroup = False
         """A teammate was lost this cycle: everybody drives home, the base replans without it."""
-        self.planned_at: float | None = None
-        """Base station: when it made the current cycle's plan (on its clock)."""
-        self.regroup_at: tuple[float, int] | None = None
-        """When (on the runtime's clock) and at which cycle step this robot gave the cycle up."""
+        self.longest_planning = 0.0
+        """The longest planning (seconds) of the cycle plans this robot held: the pace of the mission's cycles."""
         self.gave_up: int | None = None
         """The cycle this robot gave up after a loss, until it follows a new plan (its reports say so)."""
         self.regroup_since: float | None = None
@@ -217,6 +215,7 @@ class RobotRuntime:
             self.regroup = False  # planned after the losses we know of: follow it
             self.regroup_since = None
         self.last_network = cyc.pre.problem.network
+        self.longest_planning = max(self.longest_planning, cyc.planning_seconds)
         self.home_location = next(r.start for r in cyc.pre.problem.robots if r.id == cyc.base_robot)
         self.cycle = cyc.cycle  # a robot the last plans could not reach joins at this cycle
         self.schedule = CycleSchedule(cyc, int(payload["start"]), bool(payload.get("final")))
@@ -422,7 +421,6 @@ class RobotRuntime:
                 self.gave_up = self.cycle
                 self.regroup = True
                 self.regroup_since = time.monotonic()
-                self.regroup_at = (self.clock(), self.k)
                 self.event("regroup", cycle=self.cycle, k=self.k, reason=reason)
             if self.schedule is None and not self.is_base:
                 self.walk_home()
@@ -485,6 +483,7 @@ class RobotRuntime:
         done = checked_in(self) | set(settled(self))  # finished the last plan at home; wait where the base knows
         missing = [r for r in self.station.team if r not in done]
         if not missing:
+            self.event("regrouped", cycle=self.cycle, team=list(self.station.team), waiting=settled(self))
             return True
         if time.monotonic() - since > self.config.regroup_timeout:
             self.event("regroup_timeout", missing=missing)
@@ -662,7 +661,6 @@ class RobotRuntime:
         began = time.perf_counter()
         self.next_start = first_step(self, self.next_start)
         cyc = self.station.next_cycle()
-        self.planned_at = self.clock()
         final = self.station.over
         mapped, frontiers = self.station.known()
         self.event("planned", cycle=self.cycle, final=final, seconds=round(time.perf_counter() - began, 3),

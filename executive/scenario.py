@@ -45,8 +45,9 @@ class Limits(Strict):
     """Seconds a robot stays suspect (silent while the plan expects contact with it) before the team gives it up."""
     plan_wait_cycles: int = Field(default=4, ge=1)
     plan_wait_steps: int = Field(default=48, ge=0)
-    """A robot waiting for the next cycle's plan drives home after ``plan_wait_cycles`` times (the planner's time
-    limit plus ``plan_wait_steps`` plan steps), the grace and ``lost_after``: a parked robot whose relay is gone."""
+    """A robot waiting for the next cycle's plan drives home after ``plan_wait_cycles`` times (twice the longest
+    planning it saw, at most the planner's time limit, plus ``plan_wait_steps`` plan steps), the grace and
+    ``lost_after``: a parked robot whose relay is gone."""
     grace_steps: int = Field(default=10, ge=0)
     grace_seconds: float = Field(default=2.0, ge=0)
     """Silence while the plan expects contact that is not suspicious yet: this many plan steps plus seconds."""

@@ -85,6 +85,7 @@ __all__ = [
     "hear",
     "keep_watch",
     "partners",
+    "plan_overdue",
     "settled",
 ]
 
@@ -127,6 +128,8 @@ class Vigil:
         """Teammates the plan expects contact with now, each since when."""
         self.suspects: dict[str, float] = {}
         """Suspect teammates, each since when."""
+        self.plan_since: float | None = None
+        """When this robot began to wait for the next cycle's plan (None: it holds one)."""
         self.deferred: set[str] = set()
         self.cycle: int | None = None
         """The cycle whose plan :attr:`deferred` is about."""
@@ -216,6 +219,9 @@ def keep_watch(rt: RobotRuntime) -> None:
         rt.event("suspect", teammate=r, cycle=rt.cycle, k=rt.k, silent=round(now - v.quiet_since(r), 2), deferred=True)
     if lost:
         rt.lose(set(lost), f"no sign of life over the radio for {v.grace + v.lost_after:g} s while the plan expected contact")
+    overdue = plan_overdue(rt, now)
+    if overdue is not None:
+        rt.lose(set(), overdue)
 
 
 def partners(rt: RobotRuntime, robot: str) -> set[str]:
@@ -229,6 +235,31 @@ def partners(rt: RobotRuntime, robot: str) -> set[str]:
             if robot in (c.sender, c.receiver):
                 out |= {c.sender, c.receiver}
     return out - {robot}
+
+
+def plan_overdue(rt: RobotRuntime, now: float) -> str | None:
+    """Why ``rt`` gives up waiting for the next cycle's plan (None: it holds one, or may still wait).
+
+    Waiting for a plan is never suspicious: the base station may plan cycles
+    without a parked robot. But a robot whose relay is gone would wait for
+    ever out of everyone's range; after ``plan_wait_cycles`` cycles' worth of
+    waiting (each twice the longest planning of the plans it held, at most
+    the planner's time limit, plus ``plan_wait_steps`` steps),
+    the grace and ``lost_after`` more, it drives home, where the base station
+    hears it. It names nobody lost: it cannot tell whose radio failed.
+    """
+    v, cfg = rt.vigil, rt.config
+    if rt.schedule is not None or rt.regroup or rt.is_base or rt.courier is None:
+        v.plan_since = None
+        return None
+    if v.plan_since is None:
+        v.plan_since = now
+    planning = min(cfg.time_limit, 2 * rt.longest_planning)  # what planning took so far, with a margin
+    due = cfg.plan_wait_cycles * (planning + cfg.plan_wait_steps * cfg.step_seconds) + v.grace + v.lost_after
+    if now - v.plan_since < due:
+        return None
+    v.plan_since = None
+    return f"no plan for cycle {rt.cycle} within {due:.3g} s of waiting"
 
 
 def hear(rt: RobotRuntime, msg: Message) -> None:
@@ -349,34 +380,22 @@ def finish(rt: RobotRuntime) -> bool:
 
 
 def settled(rt: RobotRuntime) -> dict[str, str]:
-    """Base station ``rt`` regrouping: the survivors it need not wait for, each where it stands.
+    """Base station ``rt`` regrouping: the survivors it need not wait for any more, each where it waits.
 
-    One that reported, since the cycle was given up, that it waits for a plan
-    at a location of the base station's map waits there (a robot that gave
-    the cycle up reports once it is home). The plan reaches a robot over the radio; one the base station has not
-    heard since it made the cycle's plan never got it and waits where the last
-    cycle left it (parked). One heard during the cycle but not since the cycle
-    was given up, once the plan's remaining steps, the grace and
-    ``lost_after`` have passed, never heard of the loss (a robot that did
-    drives home, into range, or was stuck with the lost robot and gives it up
-    itself): it finished the plan out of range and waits at its end.
+    Those that reported, since the cycle was given up, that they wait for a
+    plan at a location of the base station's map. A survivor that gave the
+    cycle up reports once it is home; one parked out of range, or waiting at
+    the end of the plan without having heard of the loss, drives home once
+    its plan is overdue (:func:`plan_overdue`).
     """
-    station, sch, v = rt.station, rt.schedule, rt.vigil
+    station = rt.station
     assert station is not None
     out: dict[str, str] = {}
-    if rt.planned_at is None or sch is None:
+    if rt.regroup_since is None:
         return out
-    now = rt.clock()
-    gave_up_at, k = rt.regroup_at if rt.regroup_at is not None else (now, rt.k)
-    unaware = now - gave_up_at >= (sch.last - k) * rt.config.step_seconds + v.grace + v.lost_after
     known = station.known()[0].ids
     for r in station.team:
-        heard = v.heard_at.get(r, float("-inf"))
         at, _step, idle, when = rt.reports.get(r, ("", None, False, float("-inf")))
-        if idle and rt.regroup_since is not None and when >= rt.regroup_since and at in known:  # reports: monotonic
+        if idle and when >= rt.regroup_since and at in known:  # reports are on the monotonic clock
             out[r] = at
-        elif heard < rt.planned_at and r in station.positions:
-            out[r] = station.positions[r]
-        elif heard < gave_up_at and unaware and r in sch.robots:
-            out[r] = sch.position(r, sch.last)
     return out
