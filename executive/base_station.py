@@ -278,6 +278,12 @@ class BaseStation:
                 self.positions.pop(r, None)
                 self.finished.append(r)
 
+    def wait_at(self, positions: Mapping[str, str]) -> None:
+        """Where teammates said they wait for a plan (one may have driven home on its own): the next plan starts there."""
+        for r, at in positions.items():
+            if r in self.team:
+                self.positions[r] = at
+
     def rejoin(self, robot: str, at: str) -> None:
         """A robot given up came back (heard again, waiting at ``at``): later cycles are planned with it again."""
         if robot in self.lost:

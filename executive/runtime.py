@@ -40,7 +40,7 @@ from executive.phases import leaders
 from executive.protocol import Courier
 from executive.store import InformationStore, MapFragment, union_fragments
 from executive.transport import Transport
-from executive.vigil import Vigil, check_ins, checked_in, first_step, handover, hear, keep_watch, settled
+from executive.vigil import Vigil, check_ins, checked_in, first_step, handover, hear, keep_watch, settled, waiting_since
 from planner.cycle_plan import CyclePlan
 from planner.network import first_move
 from planner.problem import MASTER
@@ -147,6 +147,8 @@ class RobotRuntime:
         """``(receiver, label)`` of this step's messages that are not the plan's (hand-over, check-in): not in ``sent``."""
         self.regroup = False
         """A teammate was lost this cycle: everybody drives home, the base replans without it."""
+        self.absorbed_at = float("-inf")
+        """Base station: when (monotonic) it absorbed the last cycle; later reports of robots waiting move them."""
         self.longest_planning = 0.0
         """The longest planning (seconds) of the cycle plans this robot held: the pace of the mission's cycles."""
         self.gave_up: int | None = None
@@ -418,7 +420,8 @@ class RobotRuntime:
             if self.station is not None:
                 self.station.lose(robots, self.cycle, reason)
             if not self.regroup:
-                self.gave_up = self.cycle
+                if self.schedule is not None:  # a robot that only gave up waiting for a plan gave no cycle up
+                    self.gave_up = self.cycle
                 self.regroup = True
                 self.regroup_since = time.monotonic()
                 self.event("regroup", cycle=self.cycle, k=self.k, reason=reason)
@@ -660,6 +663,7 @@ class RobotRuntime:
         assert self.station is not None
         began = time.perf_counter()
         self.next_start = first_step(self, self.next_start)
+        self.station.wait_at(waiting_since(self, self.absorbed_at))
         cyc = self.station.next_cycle()
         final = self.station.over
         mapped, frontiers = self.station.known()
@@ -686,5 +690,6 @@ class RobotRuntime:
             stay = settled(self)
             options = {"positions": {r: stay.get(r, self.station.home) for r in self.station.team},
                        "length": self.regroup_end() - self.schedule.start}
+        self.absorbed_at = time.monotonic()
         for d in self.station.absorb(self.schedule.cycle, received, **options):
             self.event("information", label=d.label, locations=len(received[d.label].locations), step=d.step)

@@ -87,6 +87,7 @@ __all__ = [
     "partners",
     "plan_overdue",
     "settled",
+    "waiting_since",
 ]
 
 log = logging.getLogger("cavex.robot")
@@ -379,23 +380,30 @@ def finish(rt: RobotRuntime) -> bool:
     return not station.team
 
 
+def waiting_since(rt: RobotRuntime, since: float) -> dict[str, str]:
+    """Base station ``rt``: the teammates that reported, at ``since`` (monotonic) or later, waiting for a plan, and where.
+
+    A robot that gave up waiting drove home on its own: the next plan starts
+    it where it says it waits.
+    """
+    station = rt.station
+    assert station is not None
+    known = station.known()[0].ids
+    out: dict[str, str] = {}
+    for r in station.team:
+        at, _step, idle, when = rt.reports.get(r, ("", None, False, float("-inf")))
+        if idle and when >= since and at in known:
+            out[r] = at
+    return out
+
+
 def settled(rt: RobotRuntime) -> dict[str, str]:
     """Base station ``rt`` regrouping: the survivors it need not wait for any more, each where it waits.
 
     Those that reported, since the cycle was given up, that they wait for a
-    plan at a location of the base station's map. A survivor that gave the
-    cycle up reports once it is home; one parked out of range, or waiting at
-    the end of the plan without having heard of the loss, drives home once
-    its plan is overdue (:func:`plan_overdue`).
+    plan at a location of the base station's map (:func:`waiting_since`). A
+    survivor that gave the cycle up reports once it is home; one parked out of
+    range, or waiting at the end of the plan without having heard of the loss,
+    drives home once its plan is overdue (:func:`plan_overdue`).
     """
-    station = rt.station
-    assert station is not None
-    out: dict[str, str] = {}
-    if rt.regroup_since is None:
-        return out
-    known = station.known()[0].ids
-    for r in station.team:
-        at, _step, idle, when = rt.reports.get(r, ("", None, False, float("-inf")))
-        if idle and when >= rt.regroup_since and at in known:  # reports are on the monotonic clock
-            out[r] = at
-    return out
+    return {} if rt.regroup_since is None else waiting_since(rt, rt.regroup_since)

@@ -45,11 +45,10 @@ def test_a_robot_killed_for_good_is_reported_and_the_others_complete_the_mission
     walked = {e["at"] for e in r2[last_plan:] if e["kind"] == "explored"}
     assert only and only <= walked | {a.frontier for a in _cycles(logs)[1].exploration if a.robot == "r2"}
 
-    # the team noticed by the plan (executive/vigil.py), nobody else was given up, cycle 2 was given up,
+    # the team noticed by the plan (executive/vigil.py): the base station gave up r2 and nobody else (a robot
+    # may give up a partner that left to regroup, but the base station hears that one), cycle 2 was given up,
     # and later plans leave r2 out
-    for robot in ("base", "r1", "r3", "r4"):
-        assert {e["teammate"] for e in events(logs / f"{robot}.jsonl") if e["kind"] == "lost"} <= {"r2"}, robot
-    assert any(e["kind"] == "lost" and e["teammate"] == "r2" for e in events(logs / "base.jsonl"))
+    assert {e["teammate"] for e in events(logs / "base.jsonl") if e["kind"] == "lost"} == {"r2"}
     gave_up = {e["robot"] for r in ("base", "r1", "r3", "r4") for e in events(logs / f"{r}.jsonl") if e["kind"] == "regroup"}
     assert "base" in gave_up and len(gave_up) >= 2
     later = [c for c in _cycles(logs) if c.cycle > 2]
