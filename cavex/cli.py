@@ -431,6 +431,7 @@ def _run_and_report(scn: Any, scenario_file: Path, base_dir: Optional[Path], log
     console.print(
         f"{result.world}: {result.locations_known_at_base}/{result.locations_total} locations at base, "
         f"complete={result.complete}, robots home={result.robots_home}, {result.cycles} cycles, {result.steps} steps, "
+        f"home at step {result.home_step}, "
         f"planning {result.planning_seconds_total:.1f} s, wall {result.wall_seconds:.1f} s; logs in {log_dir}",
         highlight=False,
     )
@@ -536,7 +537,8 @@ def sim_cmd(
     console.print(
         f"{result.world}: {result.robots} robot(s), {'complete' if result.complete else 'NOT complete'} "
         f"({result.locations_known_at_base}/{result.locations_total} locations at the base), "
-        f"{result.cycles} cycle(s), {result.steps} steps, robots home: {'yes' if result.robots_home else 'no'}; "
+        f"{result.cycles} cycle(s), data at the base at step {result.steps}, robots home: "
+        f"{f'yes at step {result.home_step}' if result.robots_home else 'no'}; "
         f"transitions per robot {min(t)}..{max(t)} (mean {sum(t) / len(t):.1f}); "
         f"planning {result.planning_seconds_total:.1f} s, wall {result.wall_seconds:.1f} s. {mission.reason}",
         highlight=False,

@@ -27,7 +27,9 @@ Clock. Mission steps count mobility steps from the start of the first plan;
 cycles follow each other without gaps (a cycle starts at the step the last
 one ended, planning takes no mission time). A fragment that brings the base
 something new is a :class:`Delivery` at the step its label reached the base
-in the plan; the mission's ``steps`` is the step of the last delivery.
+in the plan; the mission's ``steps`` is the step of the last delivery, its
+``home_step`` the step at which the homing plan has the last robot it can
+reach at home.
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ from planner.check import holdings
 from planner.cycle import CyclePlan, MissionState, Phase, StateFrontier, StateRobot, Timing, plan_cycle
 from planner.homing import homecoming
 from planner.network import Network, location_order
+from planner.plan import Plan
 
 __all__ = ["STALL_CYCLES", "BaseStation", "Delivery", "cycle_length", "plan_moves", "planning_map"]
 
@@ -103,6 +106,19 @@ def plan_moves(cyc: CyclePlan) -> int:
     )
 
 
+def _last_arrival(plan: Plan, home: str) -> int:
+    """Plan step from which every robot that ends at ``home`` stays there (0 if nobody moves home)."""
+    last = 0
+    for path in plan.trajectories.values():
+        if path[-1] != home:
+            continue
+        t = len(path) - 1
+        while t > 0 and path[t - 1] == home:
+            t -= 1
+        last = max(last, t)
+    return last
+
+
 def cycle_length(cyc: CyclePlan) -> int:
     """Steps a cycle lasts: to the end of post-exploration, or of its only plan."""
     return cyc.timing.post_end if cyc.post.plan is not None else cyc.timing.pre_end
@@ -161,6 +177,8 @@ class BaseStation:
         self.stranded: list[str] = []
         """Robots the homing plan cannot reach: they stay where they are."""
         self.deliveries: list[Delivery] = []
+        self.home_step = 0
+        """Mission step at which the last robot the homing plan brings home is there (0 before it ran)."""
         self.planning_seconds = 0.0
         self.clock = 0
         """Mission step at which the next cycle starts."""
@@ -304,6 +322,8 @@ class BaseStation:
             self.positions.update({r: at for r, at in positions.items() if r in self.positions})
         elif last is not None:
             self.positions.update({r: path[-1] for r, path in last.trajectories.items() if r in self.positions})
+        if cyc is self.homing:
+            self.home_step = self.clock + (_last_arrival(last, self.home) if length is None or last is None else length)
         self.clock += cycle_length(cyc) if length is None else length
         if cyc is not self.homing and not self.reason:
             learned = self._outlook() != before
@@ -351,6 +371,7 @@ class BaseStation:
             "stranded": self.stranded,
             "deliveries": [[d.label, d.cycle, d.step] for d in self.deliveries],
             "planning_seconds": self.planning_seconds,
+            "home_step": self.home_step,
             "clock": self.clock,
             "reason": self.reason,
             "stalled": self._stalled,
@@ -368,6 +389,7 @@ class BaseStation:
         self.deliveries = [Delivery(str(a), int(b), int(c)) for a, b, c in data.get("deliveries", [])]
         self.planning_seconds = float(data.get("planning_seconds", 0.0))
         self.clock = int(data.get("clock", 0))
+        self.home_step = int(data.get("home_step", 0))
         self.reason = str(data.get("reason", ""))
         self._stalled = int(data.get("stalled", 0))
         self.team = list(data.get("team", self.team))

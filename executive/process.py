@@ -50,6 +50,7 @@ def summary_of(runtime: RobotRuntime, completed: bool, error: str | None = None)
         out["known"] = sorted(net.ids)
         out["frontiers"] = frontiers
         out["steps"] = station.steps
+        out["home_step"] = station.home_step
         out["reason"] = station.reason
         out["stranded"] = station.stranded
         out["lost"] = {r: {"cycle": c, "reason": why, "delivered": station.received_from(r).model_dump(mode="json")}

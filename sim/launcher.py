@@ -116,6 +116,7 @@ def mission_result(
         complete=known == total and not base.get("frontiers", True) and all(survivors.get(r, {}).get("completed") for r in alive),
         robots_home=all(survivors.get(r, {}).get("at") == base_at for r in alive if r != "base"),
         steps=int(base.get("steps", 0)),
+        home_step=int(base.get("home_step", 0)),
         cycles=len(cycles),
         transitions={r: moves.get(r, 0) for r in sorted(scenario.team(), key=location_order) if r != "base"},
         plans=plan_summaries(cycles),

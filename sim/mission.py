@@ -35,8 +35,8 @@ explores, 0 otherwise); with clusters each robot follows its cluster's clock
 (:meth:`Mission._schedule`), so phases of different clusters overlap. Cycles
 follow each other without gaps, and planning takes no mission time.
 ``steps`` of the result is the step at which the last fragment with news
-reached the base station; the homecoming after it is not counted (it is in
-the event log). ``transitions`` counts every move of the executed trace,
+reached the base station; ``home_step`` the step at which the homecoming
+after it has the last robot home. ``transitions`` counts every move of the executed trace,
 homecoming included.
 
 Plans. ``plans[i]`` describes cycle ``i + 1``: ``horizon`` is the sum of the
@@ -120,6 +120,9 @@ class MissionResult(Strict):
     complete: bool
     robots_home: bool
     steps: int = Field(ge=0)
+    """Mission step at which the last fragment with news reached the base station."""
+    home_step: int = Field(default=0, ge=0)
+    """Mission step at which the last surviving robot the homing plan reaches is home."""
     cycles: int = Field(ge=0)
     transitions: dict[str, int]
     plans: list[PlanSummary] = Field(default_factory=list)
@@ -550,6 +553,7 @@ class Mission:
             complete=known == total and not frontiers,
             robots_home=all(self.pos[r] == self.world.base for r in self.team),
             steps=self.station.steps,
+            home_step=self.station.home_step,
             cycles=len(self.station.cycles),
             transitions={r: self.trace.moves(r) for r in self.team},
             plans=plan_summaries(self.station.cycles),

@@ -120,7 +120,7 @@ def test_homecoming_fetches_robots_without_the_plan() -> None:
     H = holdings(h.problem, h.plan)
     first = next(t for t in range(h.plan.horizon) if traj["r1"][t] != traj["r1"][t + 1])
     assert MASTER in H[first]["r1"] and MASTER not in H[0]["r1"]
-    assert "5" in traj["r2"]  # the detour
+    assert "4" in traj["r2"]  # the detour, to where r1 hears it
 
 
 def test_homecoming_without_a_mobile_master_leaves_robots_waiting() -> None:
