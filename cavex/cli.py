@@ -16,9 +16,10 @@ if __name__ == "cavex.cli" and (_status := run_fast()) is not None:
 
 import functools  # noqa: E402
 import json  # noqa: E402
+from collections.abc import Callable  # noqa: E402
 from enum import Enum  # noqa: E402
 from pathlib import Path  # noqa: E402
-from typing import Any, Callable, Optional  # noqa: E402
+from typing import Any, Optional  # noqa: E402
 
 import typer  # noqa: E402
 from rich.console import Console  # noqa: E402
@@ -59,6 +60,7 @@ class SchemaName(str, Enum):
     cycle = "cycle"
     scenario = "scenario"
     mission = "mission"
+    faults = "faults"
 
 
 class SolverName(str, Enum):
@@ -255,6 +257,7 @@ def world_cmd(
         None, "--state-dir",
         help="Keep the positions here (default: LOG_DIR/checkpoints); the same command carries on after a crash.",
     ),
+    events: bool = typer.Option(True, help="Publish each radio decision on cavex/<mission>/events/radio (cavex monitor)."),
 ) -> None:
     """Run the simulated world and its radio medium until Ctrl-C / SIGTERM.
 
@@ -291,7 +294,7 @@ def world_cmd(
         state = CheckpointFile(folder, "world", mission) if folder is not None else None
         service = WorldService(
             session, world, mission, time_scale=time_scale, faults=fault_model, log_dir=log_dir, robots=robot or (),
-            state=state,
+            state=state, publish_events=events,
         )
         try:
             where = f", radio log {service.log_path}" if service.log_path else ""
@@ -378,11 +381,14 @@ def robot(
     connect: list[str] = typer.Option(..., "--connect", help="Zenoh endpoint of the hub (repeatable)."),
     log_dir: Optional[Path] = typer.Option(None, help="Write the event log and summary here."),
     zenoh_file: Optional[Path] = typer.Option(None, "--zenoh-config", help="JSON5 Zenoh config to start from."),
-    diagram_file: Optional[Path] = typer.Option(None, "--diagram", help="A BPMN diagram to run instead of bpmn/robot.bpmn."),
+    diagram_file: Optional[Path] = typer.Option(
+        None, "--diagram", help="A BPMN diagram to run instead of the scenario's (default bpmn/robot.bpmn)."
+    ),
     key_file: Optional[Path] = typer.Option(None, help="The mission key (else $CAVEX_MISSION_KEY); messages are signed with it."),
     checkpoint_dir: Optional[Path] = typer.Option(
         None, help="Keep the checkpoint here (default: LOG_DIR/checkpoints); the same command resumes from it after a crash."
     ),
+    body: str = typer.Option("world", "--body", help="The robot's body: a cavex.bodies entry point or module:factory."),
 ) -> None:
     """Run one robot (or the base station) of a mission in this process."""
     from executive.process import run_robot_process
@@ -390,43 +396,59 @@ def robot(
     raise typer.Exit(
         run_robot_process(robot_id, str(scenario), mission, connect, str(log_dir) if log_dir else None,
                           str(zenoh_file) if zenoh_file else None, str(diagram_file) if diagram_file else None,
-                          str(key_file) if key_file else None, str(checkpoint_dir) if checkpoint_dir else None)
+                          str(key_file) if key_file else None, str(checkpoint_dir) if checkpoint_dir else None,
+                          body=body)
     )
 
 
 @app.command()
 @user_errors
 def diagram(
-    path: Optional[Path] = typer.Argument(None, help="A BPMN diagram (default: bpmn/robot.bpmn)."),
+    path: Optional[Path] = typer.Argument(None, help="A BPMN diagram (default: the scenario's, else bpmn/robot.bpmn)."),
+    scenario: Optional[Path] = typer.Option(None, "--scenario", help="Check the diagrams this scenario names."),
     plugins: bool = typer.Option(True, help="Also load operations from installed cavex.operations entry points."),
 ) -> None:
     """Check a robot diagram against the mission's operations and list its service tasks."""
-    from executive.engine import MISSION_OPERATIONS, RobotEngine
-    from executive.registry import Registry
-    from executive.operations import OPERATIONS
+    from executive.operations import check_diagram, mission_registry
+    from executive.scenario import load_mission
 
-    registry = Registry()
-    registry.update(OPERATIONS)
-    if plugins:
-        registry.load_entry_points()
-    engine = RobotEngine(registry, None, diagram=path, required=MISSION_OPERATIONS)
-    for spec in engine.service_tasks():
-        console.print(f"{spec.bpmn_id:28} {spec.bpmn_name or '':26} -> {spec.operation_name}", highlight=False)
-    console.print(f"ok: {engine.diagram}", highlight=False)
+    registry = mission_registry(plugins)
+    chosen: list[Path | None] = [path]
+    if path is None and scenario is not None:
+        scn, base_dir = load_mission(scenario)
+        named: list[Path | None] = list(sorted(set(scn.diagrams(base_dir).values())))
+        chosen = named or [None]
+        if len(scn.diagrams(base_dir)) < len(scn.team()):
+            chosen.append(None)  # robots the scenario does not name run the shipped diagram
+    for one in dict.fromkeys(chosen):
+        engine = check_diagram(one, registry)
+        for spec in engine.service_tasks():
+            console.print(f"{spec.bpmn_id:28} {spec.bpmn_name or '':26} -> {spec.operation_name}", highlight=False)
+        console.print(f"ok: {engine.diagram}", highlight=False)
 
 
-def _run_and_report(scn: Any, scenario_file: Path, base_dir: Optional[Path], log_dir: Path, json_out: Optional[Path]) -> Any:
+def _run_and_report(scn: Any, scenario_file: Path, base_dir: Optional[Path], log_dir: Path, json_out: Optional[Path],
+                    monitor: Any = None) -> Any:
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     from planner import write_json
     from sim.launcher import run_scenario
 
-    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[note]}"),
-                  TimeElapsedColumn(), console=err_console, transient=False) as bar:
-        task = bar.add_task(f"mission {scn.name}", total=None, note="starting processes")
-        result = run_scenario(scn, scenario_file, log_dir, base_dir,
-                              progress=lambda cycles, note: bar.update(task, note=note))
-        bar.update(task, note="done")
+    def world_up(m: Any) -> None:  # cavex run --monitor: the monitor subscribes before any robot starts
+        err_console.print(f"monitor: {monitor.start(m.mission, m.endpoint, log_dir)}", highlight=False)
+
+    try:
+        with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[note]}"),
+                      TimeElapsedColumn(), console=err_console, transient=False) as bar:
+            task = bar.add_task(f"mission {scn.name}", total=None, note="starting processes")
+            result = run_scenario(scn, scenario_file, log_dir, base_dir,
+                                  progress=lambda cycles, note: bar.update(task, note=note),
+                                  world_up=world_up if monitor is not None else None)
+            bar.update(task, note="done")
+    except BaseException:
+        if monitor is not None:
+            monitor.stop()
+        raise
     if json_out is not None:
         write_json(json_out, result)
     console.print(
@@ -436,6 +458,13 @@ def _run_and_report(scn: Any, scenario_file: Path, base_dir: Optional[Path], log
         f"planning {result.planning_seconds_total:.1f} s, wall {result.wall_seconds:.1f} s; logs in {log_dir}",
         highlight=False,
     )
+    if monitor is not None:
+        err_console.print(f"monitor: {monitor.url} shows the finished mission (or: cavex monitor {log_dir}); "
+                          "Ctrl-C to stop", highlight=False)
+        try:
+            _wait_for_signal()
+        finally:
+            monitor.stop()
     return result
 
 
@@ -445,13 +474,47 @@ def run(
     scenario: Path = typer.Argument(..., help="cavex-scenario/1 file (JSON, or YAML with PyYAML)."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Write the cavex-mission/1 result here."),
     log_dir: Optional[Path] = typer.Option(None, help="Folder for event logs (default: out/<scenario name>)."),
+    monitor: bool = typer.Option(False, "--monitor", help="Watch it in the browser (prints the URL); "
+                                 "after the mission the monitor replays it until Ctrl-C."),
+    monitor_port: Optional[int] = typer.Option(None, help="The monitor's port on 127.0.0.1 (default: a free one)."),
 ) -> None:
     """Run a mission as one OS process per robot, over Zenoh, through the simulated radio."""
     from sim.scenario import load_scenario
 
     scn, base_dir = load_scenario(scenario)
-    result = _run_and_report(scn, scenario, base_dir, log_dir or Path("out") / scn.name, json_out)
+    child = None
+    if monitor:
+        from monitor.command import MonitorChild
+
+        child = MonitorChild(port=monitor_port)
+    result = _run_and_report(scn, scenario, base_dir, log_dir or Path("out") / scn.name, json_out, child)
     raise typer.Exit(0 if result.complete else 1)
+
+
+@app.command("monitor")
+@user_errors
+def monitor_cmd(
+    log_dir: Optional[Path] = typer.Argument(None, help="A mission's log folder to replay (cavex run writes out/<name>)."),
+    mission: Optional[str] = typer.Option(None, "--mission", help="Follow this live mission (cavex/<mission>/...)."),
+    connect: Optional[list[str]] = typer.Option(None, "--connect", help="Zenoh endpoint of its router (repeatable)."),
+    port: Optional[int] = typer.Option(None, help="Port of the page (default 8470, or a free one when it is taken)."),
+    host: str = typer.Option("127.0.0.1", help="Address to serve on (default: this machine only)."),
+    world: Optional[Path] = typer.Option(None, help="Live: the world file, to show what is still unknown."),
+    diagram: Optional[Path] = typer.Option(None, help="Live: the diagram the robots run (default bpmn/robot.bpmn)."),
+    key_file: Optional[Path] = typer.Option(None, help="Live: the mission key (else $CAVEX_MISSION_KEY), to mark forgeries."),
+    zenoh_file: Optional[Path] = typer.Option(None, "--zenoh-config", help="JSON5 Zenoh config to start from."),
+    bpmn_js: Optional[Path] = typer.Option(None, help="bpmn-js's dist folder (default: $CAVEX_BPMN_JS or .tools)."),
+    exit_with_parent: bool = typer.Option(False, hidden=True),
+) -> None:
+    """Watch a mission in the browser: each robot's BPMN task, the cave map, the radio; replay or live.
+
+    With LOG_DIR it replays a finished mission from its folder; with --mission and --connect it follows a live one
+    as a read-only Zenoh subscriber (a LOG_DIR beside them adds the run's world, team and diagram).
+    """
+    from monitor.command import run_monitor
+
+    run_monitor(log_dir, mission, connect or [], host, port, world, diagram, key_file, zenoh_file, bpmn_js,
+                exit_with_parent, announce=lambda text: console.print(text, highlight=False, soft_wrap=True))
 
 
 @app.command()
@@ -475,19 +538,30 @@ def demo(
 @app.command("sim")
 @user_errors
 def sim_cmd(
-    world: Optional[str] = typer.Option(None, "--world", help="A cavex-world/1 file, or a built-in cave name like cave100 (N locations)."),
-    robots: Optional[int] = typer.Option(None, "--robots", min=1, help="Number of mobile robots (the base station comes on top)."),
+    world: Optional[str] = typer.Option(
+        None, "--world", help="A cavex-world/1 file, or a built-in cave name like cave100 (N locations)."
+    ),
+    robots: Optional[int] = typer.Option(
+        None, "--robots", min=1, help="Number of mobile robots (the base station comes on top)."
+    ),
     scenario: Optional[Path] = typer.Option(
-        None, "--scenario", help="Simulate this cavex-scenario/1 as `cavex run` would run it (instead of --world/--robots and the options below)."
+        None,
+        "--scenario",
+        help="Simulate this cavex-scenario/1 as `cavex run` would run it (instead of --world/--robots and the options below).",
     ),
     seed: int = typer.Option(1, "--seed", help="Seed of a built-in cave (reported in the result)."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Write the cavex-mission/1 result here."),
     gif: Optional[Path] = typer.Option(None, "--gif", help="Animate the mission into this GIF."),
     time_limit: float = typer.Option(10.0, "--time-limit", help="Seconds per solver call (the best plan found is kept)."),
     solver: SolverName = typer.Option(SolverName.highs, help="MILP solver."),
-    exploration_steps: int = typer.Option(10, "--exploration-steps", min=0, help="Each explorer's budget per cycle, out and back."),
+    exploration_steps: int = typer.Option(
+        10, "--exploration-steps", min=0, help="Each explorer's budget per cycle, out and back."
+    ),
     max_cycles: int = typer.Option(200, "--max-cycles", min=1, help="Give up after this many cycles."),
     events: Optional[Path] = typer.Option(None, "--events", help="Write the JSON-lines event log here."),
+    policy: str = typer.Option(
+        "cavex", "--policy", help="paper, cavex (planned cycles) or a baseline: sneakernet, relay-chain, rendezvous."
+    ),
 ) -> None:
     """Simulate an exploration mission in discrete time (exit 0 complete, 1 not complete)."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -509,6 +583,13 @@ def sim_cmd(
         raise InvalidInput("cavex sim", "give --scenario FILE, or both --world and --robots")
     else:
         w = world_for(world, seed)
+    from cavex.experiments_command import parse_policies
+    from sim.baselines import PLANNED
+
+    if parse_policies(policy)[0] not in PLANNED:
+        from cavex.experiments_command import sim_baseline
+
+        raise typer.Exit(sim_baseline(policy, w, scn.robots if scn is not None else robots, seed, json_out, console))  # type: ignore[arg-type]
     total = len(w.network.ids)
     with Progress(
         TextColumn("[bold]{task.description}"),
@@ -527,6 +608,7 @@ def sim_cmd(
         if scn is not None:
             mission = Mission.from_scenario(scn, w, record=events, progress=show)
         else:
+            assert robots is not None  # checked above: without a scenario, --world and --robots are both given
             mission = Mission(
                 w, robots, seed=seed, solver=solver.value, time_limit=time_limit, max_cycles=max_cycles,
                 exploration_steps=exploration_steps, record=events, progress=show,
@@ -558,53 +640,57 @@ def sim_cmd(
         raise typer.Exit(1)
 
 
+_EXECUTOR = typer.Option("local", "--executor", help="local (a process pool, -j N) or dask (pip install 'cavex[dask]').")
+_SCHEDULER = typer.Option(None, "--scheduler", help="The Dask scheduler, tcp://HOST:8786 (with --executor dask).")
+_JOBS = typer.Option(1, "-j", "--jobs", min=1, help="Local worker processes.")
+
+
 @app.command("sweep")
 @user_errors
 def sweep_cmd(
     world: str = typer.Option("cave100", "--world", help="A cavex-world/1 file, or a built-in cave name like cave100."),
     robots: str = typer.Option("1-20", "--robots", help="Team sizes: a range 1-20, a list 1,5,10, or both."),
-    seeds: str = typer.Option("1", "--seeds", help="Seeds: a range 1-5 or a list (one generated cave per seed)."),
+    seeds: str = typer.Option("1", "--seeds", help="Seeds: a range 1-10 or a list (one generated cave per seed)."),
     out: Path = typer.Option(..., "--out", help="Folder for results.csv, fig7.png, fig8.png and missions/."),
     time_limit: float = typer.Option(10.0, "--time-limit", help="Seconds per solver call."),
     solver: SolverName = typer.Option(SolverName.highs, help="MILP solver."),
-    exploration_steps: int = typer.Option(10, "--exploration-steps", min=0, help="Each explorer's budget per cycle."),
+    exploration_steps: str = typer.Option(
+        "10", "--exploration-steps", help="Each explorer's budget per cycle; a list 6,10,16 also draws budget.png."
+    ),
+    executor: str = _EXECUTOR,
+    scheduler: Optional[str] = _SCHEDULER,
+    jobs: int = _JOBS,
 ) -> None:
-    """Run the experiment of the paper's Figures 7 and 8 over team sizes and seeds."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+    """Run the experiment of the paper's Figures 7 and 8 over team sizes, seeds and exploration budgets."""
+    from cavex.experiments_command import sweep
 
-    from sim.sweep import parse_counts, run_sweep
+    raise typer.Exit(sweep(world, robots, seeds, out, budgets=exploration_steps, executor=executor, workers=jobs,
+                           scheduler=scheduler, time_limit=time_limit, solver=solver.value, console=console, err=err_console))
 
-    counts = parse_counts(robots, "--robots")
-    seed_list = parse_counts(seeds, "--seeds")
-    with Progress(
-        TextColumn("[bold]sweep"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("missions; last: {task.fields[last]}"),
-        TimeElapsedColumn(),
-        console=err_console,
-    ) as bar:
-        task = bar.add_task("sweep", total=len(counts) * len(seed_list), last="-")
 
-        def done(row: Any) -> None:
-            r = row.result
-            state = "complete" if r.complete else "NOT complete"
-            bar.update(task, advance=1, last=f"{row.robots} robot(s) seed {row.seed}: {state}, {r.steps} steps, "
-                       f"{r.planning_seconds_total:.1f} s planning")
+@app.command("compare")
+@user_errors
+def compare_cmd(
+    world: str = typer.Option("cave100", "--world", help="A cavex-world/1 file, or a built-in cave name like cave100."),
+    robots: str = typer.Option("2-20", "--robots", help="Team sizes: a range 2-20, a list 3,6,10, or both."),
+    seeds: str = typer.Option("1-10", "--seeds", help="Seeds: a range or a list (one generated cave per seed)."),
+    policies: str = typer.Option(
+        "paper,cavex,sneakernet,relay-chain,rendezvous", "--policies", help="Policies, comma-separated."
+    ),
+    out: Path = typer.Option(..., "--out", help="Folder for results.csv, coverage.png, data_step.png, latency.png, summary.md."),
+    exploration_steps: int = typer.Option(10, "--exploration-steps", min=0, help="The planned policies' exploration budget."),
+    time_limit: float = typer.Option(10.0, "--time-limit", help="Seconds per solver call."),
+    solver: SolverName = typer.Option(SolverName.highs, help="MILP solver."),
+    executor: str = _EXECUTOR,
+    scheduler: Optional[str] = _SCHEDULER,
+    jobs: int = _JOBS,
+) -> None:
+    """Compare policies, planned and plan-less, on the same worlds and metrics (exit 1 when a mission failed)."""
+    from cavex.experiments_command import compare
 
-        rows = run_sweep(
-            world, counts, seed_list, out, solver=solver.value, time_limit=time_limit,
-            exploration_steps=exploration_steps, done=done,
-        )
-    incomplete = [f"{r.robots}/s{r.seed}" for r in rows if not r.result.complete]
-    console.print(
-        f"{len(rows)} mission(s), {len(rows) - len(incomplete)} complete"
-        + (f" (not complete: {', '.join(incomplete)})" if incomplete else "")
-        + f"; planning {sum(r.result.planning_seconds_total for r in rows):.1f} s, "
-        f"wall {sum(r.result.wall_seconds for r in rows):.1f} s -> {out}/results.csv, fig7.png, fig8.png",
-        highlight=False,
-        soft_wrap=True,
-    )
+    raise typer.Exit(compare(world, robots, seeds, policies, out, executor=executor, workers=jobs, scheduler=scheduler,
+                             exploration_steps=exploration_steps, time_limit=time_limit, solver=solver.value,
+                             console=console, err=err_console))
 
 
 def main() -> None:
@@ -613,4 +699,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    main()

@@ -323,7 +323,10 @@ class BaseStation:
         elif last is not None:
             self.positions.update({r: path[-1] for r, path in last.trajectories.items() if r in self.positions})
         if cyc is self.homing:
-            self.home_step = self.clock + (_last_arrival(last, self.home) if length is None or last is None else length)
+            if length is not None:
+                self.home_step = self.clock + length
+            else:
+                self.home_step = self.clock + (_last_arrival(last, self.home) if last is not None else 0)
         self.clock += cycle_length(cyc) if length is None else length
         if cyc is not self.homing and not self.reason:
             learned = self._outlook() != before

@@ -1,7 +1,25 @@
-"""The robot diagram: where the shipped one is, and loading any diagram for the engine.
+"""The robot diagram: where the shipped one is, what makes a file unusable, and loading it for the engine.
 
+``bpmn/robot.bpmn`` is the file users open in a modeler, and package data of
+the ``bpmn`` package, so a wheel carries it as well as the repository does;
+:func:`default_diagram` finds it through :mod:`importlib.resources`.
 :func:`load_diagram` parses and XSD-validates a ``.bpmn`` file with the
 engine's task specs (:mod:`executive.spiff`) and returns the process to run.
+
+A diagram fails at load, with the file and the element named, when
+
+* it is not BPMN (:func:`parse_bpmn`): not well-formed XML, XML whose root is
+  not BPMN 2.0 ``definitions``, or BPMN without a process;
+* a SpiffWorkflow extension id equals a BPMN element id (SpiffWorkflow 3.2
+  then misreads the sequence flows);
+* it lacks a task the mission needs (:func:`check_mission_tasks`): a mission
+  drives its robots through :data:`MISSION_OPERATIONS`; the host completes
+  their pending tasks and the protocol counts on each (the base station plans,
+  the others wait for the plan, every robot communicates, moves and loops over
+  the steps, explores and stores), so a diagram without one of them cannot
+  finish a mission;
+* a service task names an operation nobody registered, or parameters the
+  handler does not take (checked by :class:`executive.engine.RobotEngine`).
 
 Data contract of ``bpmn/robot.bpmn``
 ------------------------------------
@@ -19,7 +37,11 @@ data item named after its error (``not_leader``, ``not_exploring``,
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import atexit
+import contextlib
+import functools
+import importlib.resources
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -27,10 +49,22 @@ from lxml import etree
 from SpiffWorkflow.exceptions import SpiffWorkflowException
 from SpiffWorkflow.spiff.parser import VALIDATOR
 
-from cavex.errors import ExecutiveError, InvalidInput
+from cavex.errors import ExecutiveError, FieldError, InvalidInput, MissingTask
 from executive.spiff import RobotParser
 
-__all__ = ["MISSION_PROCESS", "MISSION_OPERATIONS", "MISSION_ERRORS", "MISSION_DEFAULTS", "default_diagram", "load_diagram", "check_ids"]
+__all__ = [
+    "MISSION_PROCESS",
+    "MISSION_OPERATIONS",
+    "MISSION_ERRORS",
+    "MISSION_DEFAULTS",
+    "BPMN_NS",
+    "SPIFF_NS",
+    "default_diagram",
+    "parse_bpmn",
+    "service_operations",
+    "check_mission_tasks",
+    "load_diagram",
+]
 
 MISSION_PROCESS = "robot_mission"
 """Process id of the robot diagram."""
@@ -49,7 +83,7 @@ MISSION_OPERATIONS: frozenset[str] = frozenset(
         "store_information",
     }
 )
-"""The operations ``bpmn/robot.bpmn`` calls; pass as ``required=`` for a real mission."""
+"""The operations ``bpmn/robot.bpmn`` calls, each of which a mission needs; pass as ``required=`` for a real mission."""
 
 MISSION_ERRORS: Mapping[str, str] = {
     "is_leader": "NOT_LEADER",
@@ -67,33 +101,79 @@ MISSION_DEFAULTS: Mapping[str, Any] = {
 }
 """Initial data under whatever ``start(data)`` gives."""
 
-
-def default_diagram() -> Path:
-    """Path of the robot diagram ``bpmn/robot.bpmn`` shipped with cavex."""
-    here = Path(__file__).resolve().parent
-    for candidate in (here.parent / "bpmn" / "robot.bpmn", here / "bpmn" / "robot.bpmn"):
-        if candidate.is_file():
-            return candidate
-    raise ExecutiveError(f"the robot diagram bpmn/robot.bpmn was not found next to {here}")
-
-
-SPIFF_NS = "http://spiffworkflow.org/bpmn/schema/1.0/core"
 BPMN_NS = "http://www.omg.org/spec/BPMN/20100524/MODEL"
+"""The namespace of BPMN 2.0 model elements."""
+SPIFF_NS = "http://spiffworkflow.org/bpmn/schema/1.0/core"
+"""The namespace of SpiffWorkflow's extensions (service task operators and their parameters)."""
+
+_PACKAGE = "bpmn"
+_ROBOT = "robot.bpmn"
+_FILES = contextlib.ExitStack()  # keeps an extracted copy alive should the package ever be imported from a zip
+atexit.register(_FILES.close)
 
 
-def check_ids(path: Path, xml: bytes) -> None:
-    """Reject extension ids equal to element ids: SpiffWorkflow 3.2 then misreads sequence flows."""
+@functools.cache
+def default_diagram() -> Path:
+    """The robot diagram ``robot.bpmn`` shipped with cavex (package data of ``bpmn``), as a file."""
+    try:
+        resource = importlib.resources.files(_PACKAGE).joinpath(_ROBOT)
+    except ModuleNotFoundError as exc:
+        raise ExecutiveError(f"the robot diagram {_PACKAGE}/{_ROBOT} is not installed ({exc}); reinstall cavex") from exc
+    if not resource.is_file():
+        raise ExecutiveError(f"the robot diagram {_PACKAGE}/{_ROBOT} is missing from the installed cavex ({resource})")
+    return _FILES.enter_context(importlib.resources.as_file(resource))
+
+
+def _tag(element: Any) -> str:
+    qname = etree.QName(element)
+    return f"<{qname.localname}> in namespace {qname.namespace}" if qname.namespace else f"<{qname.localname}> (no namespace)"
+
+
+def parse_bpmn(source: str, xml: bytes) -> Any:
+    """The root element of a BPMN 2.0 document, or :class:`InvalidInput` naming ``source`` and what it is instead."""
     try:
         root = etree.fromstring(xml)
     except etree.XMLSyntaxError as exc:
-        raise InvalidInput(str(path), f"not well-formed XML: {exc}") from exc
+        raise InvalidInput(source, f"not well-formed XML, so not a BPMN diagram: {exc}") from exc
+    if not isinstance(root.tag, str) or root.tag != f"{{{BPMN_NS}}}definitions":
+        found = _tag(root) if isinstance(root.tag, str) else "not an element"
+        raise InvalidInput(
+            source, [FieldError(found, f"not a BPMN diagram: its root element must be <definitions> in namespace {BPMN_NS}")]
+        )
+    if root.find(f"{{{BPMN_NS}}}process") is None:
+        raise InvalidInput(source, [FieldError("<definitions>", "not a robot diagram: it holds no <process>")])
     element_ids = {e.get("id") for e in root.iter(f"{{{BPMN_NS}}}*") if e.get("id")}
     clashes = sorted({e.get("id") for e in root.iter(f"{{{SPIFF_NS}}}*") if e.get("id")} & element_ids)
     if clashes:
         raise InvalidInput(
-            str(path),
+            source,
             f"spiffworkflow operator/parameter ids equal BPMN element ids: {', '.join(clashes)}; rename one of each pair",
         )
+    return root
+
+
+def service_operations(root: Any) -> dict[str, str]:
+    """Operation -> the first service task that calls it (``Task_x (Name)``), from a parsed diagram."""
+    found: dict[str, str] = {}
+    for task in root.iter(f"{{{BPMN_NS}}}serviceTask"):
+        for operator in task.iter(f"{{{SPIFF_NS}}}serviceTaskOperator"):
+            name, label = operator.get("id"), task.get("name")
+            if name and name not in found:
+                found[name] = f"{task.get('id')} ({label})" if label else str(task.get("id"))
+    return found
+
+
+def check_mission_tasks(source: str, called: Iterable[str], needed: Iterable[str]) -> None:
+    """Raise :class:`MissingTask` unless the diagram's service tasks call every operation in ``needed``."""
+    needed = set(needed)
+    missing = needed - set(called)
+    if not missing:
+        return
+    try:
+        shipped = service_operations(etree.parse(str(default_diagram())).getroot())
+    except (ExecutiveError, OSError, etree.XMLSyntaxError):
+        shipped = {}
+    raise MissingTask(source, {op: shipped.get(op, "") for op in missing}, needed)
 
 
 def load_diagram(path: str | Path, process_id: str | None = None) -> tuple[Any, dict[str, Any]]:
@@ -112,7 +192,7 @@ def load_diagram(path: str | Path, process_id: str | None = None) -> tuple[Any, 
         xml = path.read_bytes()
     except OSError as exc:
         raise InvalidInput(str(path), f"cannot read the diagram: {exc.strerror or exc}") from exc
-    check_ids(path, xml)
+    parse_bpmn(str(path), xml)
     parser = RobotParser(validator=VALIDATOR)
     try:
         parser.add_bpmn_str(xml, filename=str(path))

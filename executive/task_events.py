@@ -1,8 +1,8 @@
 """What a running engine reports: one dict per task state change and workflow event.
 
 ``pump()`` returns, and ``on_event`` receives at once, one dict per thing that
-happened, ready for a JSON-lines log. Every dict has ``kind`` and ``time`` (UTC,
-ISO 8601); task events add ``task`` (task id), ``element`` (BPMN id), ``name``
+happened, ready for a JSON-lines log. Every dict has ``kind`` and ``time``
+(epoch seconds, like every other cavex log line: one clock); task events add ``task`` (task id), ``element`` (BPMN id), ``name``
 (BPMN name) and ``type`` (``ServiceTask``, ``ExclusiveGateway``, ...):
 
 =============  ===============================================================
@@ -22,7 +22,7 @@ ISO 8601); task events add ``task`` (task id), ``element`` (BPMN id), ``name``
 from __future__ import annotations
 
 from collections.abc import Callable
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from typing import Any
 from uuid import UUID
 
@@ -30,7 +30,17 @@ from SpiffWorkflow.bpmn.specs.mixins.events.intermediate_event import BoundaryEv
 from SpiffWorkflow.bpmn.specs.mixins.unstructured_join import UnstructuredJoin
 from SpiffWorkflow.util.task import TaskState
 
-__all__ = ["TaskObserver", "task_event", "final_event", "element_name", "type_name", "ERROR_MARK", "STARTED_STATES", "utc_now", "iso"]
+__all__ = [
+    "TaskObserver",
+    "task_event",
+    "final_event",
+    "element_name",
+    "type_name",
+    "ERROR_MARK",
+    "STARTED_STATES",
+    "utc_now",
+    "iso",
+]
 
 ERROR_MARK = "cavex_error"
 """Internal-data mark of a task that ended through a BPMN error (its code and message)."""
@@ -40,7 +50,7 @@ STARTED_STATES = TaskState.WAITING | TaskState.STARTED
 
 def utc_now() -> datetime:
     """Now, in UTC (timers and signal expiry are compared in it)."""
-    return datetime.now(timezone.utc)
+    return datetime.now(UTC)
 
 
 def iso(t: datetime) -> str:
@@ -99,7 +109,7 @@ class TaskObserver:
 
     def emit(self, event: dict[str, Any]) -> None:
         """Time-stamp ``event``, keep it for :meth:`drain` and hand it to ``on_event``."""
-        event["time"] = iso(utc_now())
+        event["time"] = round(utc_now().timestamp(), 4)  # epoch seconds, the one clock of every cavex log
         self.events.append(event)
         if self.on_event is not None:
             self.on_event(event)

@@ -74,7 +74,7 @@ class _Roads:
     """Fewest-move distances over the known map, one backward search per target, kept."""
 
     def __init__(self, network: Network) -> None:
-        self.succ = {v: sorted(network.mobility.successors(v), key=location_order) for v in network.ids}
+        self.succ: dict[str, list[str]] = {v: sorted(network.mobility.successors(v), key=location_order) for v in network.ids}
         self.pred = {v: list(network.mobility.predecessors(v)) for v in network.ids}
         self._to: dict[str, dict[str, int]] = {}
 
@@ -259,8 +259,8 @@ def homecoming(
     best: tuple[tuple[int, int], dict[str, list[str]], list[Communication]] | None = None
     for key in orders:
         traj, comms, _has = _play(team, _routes(team, key))
-        stranded = sum(1 for r in team.mobile if traj[r][-1] != home)
-        score = (stranded, len(next(iter(traj.values()))) - 1)
+        lost = sum(1 for r in team.mobile if traj[r][-1] != home)
+        score = (lost, len(next(iter(traj.values()))) - 1)
         if best is None or score < best[0]:
             best = (score, traj, comms)
     assert best is not None
