@@ -560,7 +560,9 @@ def sim_cmd(
     max_cycles: int = typer.Option(200, "--max-cycles", min=1, help="Give up after this many cycles."),
     events: Optional[Path] = typer.Option(None, "--events", help="Write the JSON-lines event log here."),
     policy: str = typer.Option(
-        "cavex", "--policy", help="paper, cavex (planned cycles) or a baseline: sneakernet, relay-chain, rendezvous."
+        "cavex", "--policy",
+        help="cavex (planned cycles, the budget grows with the frontiers' depth), paper (the paper's fixed budget) "
+        "or a baseline: sneakernet, relay-chain, rendezvous. With --scenario the scenario's policy field decides.",
     ),
 ) -> None:
     """Simulate an exploration mission in discrete time (exit 0 complete, 1 not complete)."""
@@ -586,7 +588,8 @@ def sim_cmd(
     from cavex.experiments_command import parse_policies
     from sim.baselines import PLANNED
 
-    if parse_policies(policy)[0] not in PLANNED:
+    policy = parse_policies(policy)[0]
+    if policy not in PLANNED:
         from cavex.experiments_command import sim_baseline
 
         raise typer.Exit(sim_baseline(policy, w, scn.robots if scn is not None else robots, seed, json_out, console))  # type: ignore[arg-type]
@@ -611,7 +614,7 @@ def sim_cmd(
             assert robots is not None  # checked above: without a scenario, --world and --robots are both given
             mission = Mission(
                 w, robots, seed=seed, solver=solver.value, time_limit=time_limit, max_cycles=max_cycles,
-                exploration_steps=exploration_steps, record=events, progress=show,
+                exploration_steps=exploration_steps, record=events, progress=show, **PLANNED[policy],
             )
         result = mission.run()
     if json_out is not None:
@@ -660,12 +663,16 @@ def sweep_cmd(
     executor: str = _EXECUTOR,
     scheduler: Optional[str] = _SCHEDULER,
     jobs: int = _JOBS,
+    policy: str = typer.Option(
+        "cavex", "--policy", help="Planned policy: cavex (budget grows with the frontiers' depth) or paper (fixed budget)."
+    ),
 ) -> None:
     """Run the experiment of the paper's Figures 7 and 8 over team sizes, seeds and exploration budgets."""
     from cavex.experiments_command import sweep
 
     raise typer.Exit(sweep(world, robots, seeds, out, budgets=exploration_steps, executor=executor, workers=jobs,
-                           scheduler=scheduler, time_limit=time_limit, solver=solver.value, console=console, err=err_console))
+                           scheduler=scheduler, time_limit=time_limit, solver=solver.value, console=console, err=err_console,
+                           policy=policy))
 
 
 @app.command("compare")

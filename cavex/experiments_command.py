@@ -97,7 +97,7 @@ def compare(
 
 def sweep(
     world: str, robots: str, seeds: str, out: Path, *, budgets: str, executor: str, workers: int,
-    scheduler: str | None, time_limit: float, solver: str, console: Console, err: Console,
+    scheduler: str | None, time_limit: float, solver: str, console: Console, err: Console, policy: str = "cavex",
 ) -> int:
     """``cavex sweep``: returns the exit status (1 when a job failed)."""
     from sim.executors import EXECUTORS, ResultsFile
@@ -106,10 +106,11 @@ def sweep(
     counts, seed_list = parse_counts(robots, "--robots"), parse_counts(seeds, "--seeds")
     budget_list = parse_counts(budgets, "--exploration-steps")
     _check_executor(executor, scheduler, EXECUTORS)
-    todo = len(ResultsFile(out / "results.csv", CSV_COLUMNS).todo(sweep_jobs(world, counts, seed_list, budget_list)))
+    jobs = sweep_jobs(world, counts, seed_list, budget_list, policy=policy)
+    todo = len(ResultsFile(out / "results.csv", CSV_COLUMNS).todo(jobs))
     with _Bar("sweep", todo, err) as bar:
         run = run_sweep(world, counts, seed_list, out, solver=solver, time_limit=time_limit, exploration_steps=budget_list,
-                        executor=executor, workers=workers, scheduler=scheduler, done=bar.done)
+                        executor=executor, workers=workers, scheduler=scheduler, done=bar.done, policy=policy)
     plateaus = []
     for b in budget_list:
         p = plateau([r for r in run.rows if int(r["exploration_steps"]) == b])

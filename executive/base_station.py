@@ -38,6 +38,7 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
 
+from executive.policy import Policy, exploration_budget, frontier_reward
 from executive.store import MapFragment, merge_fragments
 from planner.cycle import CyclePlan, MissionState, Phase, StateFrontier, StateRobot, Timing, plan_cycle
 from planner.homing import homecoming
@@ -45,7 +46,14 @@ from planner.network import Network, location_order
 from planner.plan import Plan
 from planner.schedule import CycleSchedule
 
-__all__ = ["STALL_CYCLES", "BaseStation", "Delivery", "cycle_length", "plan_moves", "planning_map"]
+__all__ = [
+    "STALL_CYCLES",
+    "BaseStation",
+    "Delivery",
+    "cycle_length",
+    "plan_moves",
+    "planning_map",
+]
 
 STALL_CYCLES = 3
 """Cycles in a row in which the base station learns nothing, after which the mission gives up."""
@@ -143,6 +151,8 @@ class BaseStation:
         Exploration cycles after which the robots are sent home.
     planner
         The cycle planner, called like :func:`planner.cycle.plan_cycle`.
+    policy
+        ``cavex`` or ``paper``: how each cycle's exploration budget is set (:mod:`executive.policy`).
     """
 
     def __init__(
@@ -158,8 +168,10 @@ class BaseStation:
         max_cycles: int = 50,
         clusters: Literal["auto", "off"] | int = "auto",
         planner: Callable[..., CyclePlan] = plan_cycle,
+        policy: Policy = "cavex",
     ) -> None:
         self.robot = robot
+        self.policy: Policy = policy
         self.team = sorted(team, key=location_order)
         self.home = home
         self.name = name
@@ -229,6 +241,8 @@ class BaseStation:
         net = planning_map(net, {self.home, *frontiers, *self.positions.values()})
         hops = net.hops
         reach = [d for r in self.team for f in frontiers if (d := hops[self.positions[r]].get(f)) is not None]
+        reward = frontier_reward(net, self.home, frontiers)
+        budget = exploration_budget(self.policy, self.exploration_steps, net, self.home, frontiers)
         return MissionState(
             name=self.name,
             cycle=self.cycle,
@@ -236,8 +250,8 @@ class BaseStation:
             base_robot=self.robot,
             robots=[StateRobot(id=self.robot, at=self.positions[self.robot], static=True, explorer=False)]
             + [StateRobot(id=r, at=self.positions[r]) for r in self.team],
-            frontiers=[StateFrontier(location=f) for f in frontiers],
-            exploration_steps=self.exploration_steps,
+            frontiers=[StateFrontier(location=f, reward=reward) for f in frontiers],
+            exploration_steps=budget,
             max_horizon=max(24, max(reach, default=1)),
         )
 

@@ -134,6 +134,7 @@ def run_robot_process(
             step_seconds=robot_body.step_seconds,
             resend_interval=scenario.resend_interval,
             exploration_steps=scenario.exploration_steps,
+            policy=scenario.policy,
             solver=scenario.planner.solver,
             time_limit=scenario.planner.time_limit,
             max_cycles=scenario.limits.max_cycles,

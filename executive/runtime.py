@@ -59,6 +59,8 @@ class RobotConfig:
     """Least duration of a plan step (the Action Timer)."""
     resend_interval: float = 0.2
     exploration_steps: int = 6
+    policy: Literal["cavex", "paper"] = "cavex"
+    """How the base station sets each cycle's exploration budget (:mod:`executive.policy`)."""
     solver: str = "highs"
     time_limit: float = 10.0
     max_cycles: int = 50
@@ -663,6 +665,7 @@ class RobotRuntime:
             self.body.position(),
             name=cfg.mission,
             exploration_steps=cfg.exploration_steps,
+            policy=cfg.policy,
             solver=cfg.solver,
             time_limit=cfg.time_limit,
             max_cycles=cfg.max_cycles,

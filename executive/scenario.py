@@ -52,6 +52,8 @@ class MissionSettings(Strict):
     name: str = "mission"
     robots: int = Field(default=4, ge=1, le=64)
     exploration_steps: int = Field(default=6, ge=0)
+    policy: Literal["cavex", "paper"] = "cavex"
+    """How the base station sets each cycle's exploration budget (:mod:`executive.policy`): cavex's or the paper's."""
     planner: PlannerSettings = PlannerSettings()
     limits: Limits = Limits()
     resend_interval: float = Field(default=0.2, gt=0)

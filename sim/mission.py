@@ -61,6 +61,7 @@ from pydantic import Field
 from cavex.errors import ExecutiveError, FieldError, InvalidInput, InvalidPlan, Violation
 from executive.base_station import BaseStation, plan_moves
 from executive.exploration import Exploration, WorldSensing, explore
+from executive.policy import POLICIES, Policy
 from executive.store import MapFragment, union_fragments
 from planner.check import holdings
 from planner.cycle import CyclePlan, check_cycle, plan_cycle
@@ -256,6 +257,9 @@ class Mission:
     planner
         The cycle planner, called like :func:`planner.cycle.plan_cycle`
         (``state, solver=, time_limit=, clusters=``): to compare planners.
+    policy
+        ``cavex`` (the default) or ``paper``: how each cycle's exploration
+        budget is set (:mod:`executive.policy`).
     """
 
     def __init__(
@@ -271,12 +275,15 @@ class Mission:
         record: str | Path | None = None,
         progress: Callable[[MissionProgress], None] | None = None,
         planner: Callable[..., CyclePlan] = plan_cycle,
+        policy: Policy = "cavex",
     ) -> None:
         errors = []
         if robots < 1:
             errors.append(("robots", f"a mission needs at least 1 robot (got {robots})"))
         if max_cycles < 1:
             errors.append(("max_cycles", f"must be >= 1 (got {max_cycles})"))
+        if policy not in POLICIES:
+            errors.append(("policy", f"expected one of {', '.join(POLICIES)}, got {policy!r}"))
         if exploration_steps < 0:
             errors.append(("exploration_steps", f"must be >= 0 (got {exploration_steps})"))
         if errors:
@@ -299,6 +306,7 @@ class Mission:
             max_cycles=max_cycles,
             clusters=clusters,
             planner=planner,
+            policy=policy,
         )
         self.pos: dict[str, str] = {r: world.base for r in [BASE_ROBOT, *self.team]}
         self.trace = MissionTrace(world=world, robots=[BASE_ROBOT, *self.team], positions={r: [world.base] for r in self.pos})
@@ -318,6 +326,7 @@ class Mission:
             max_cycles=scenario.limits.max_cycles,
             exploration_steps=scenario.exploration_steps,
             clusters=scenario.planner.clusters,
+            policy=scenario.policy,
             **options,
         )
 
@@ -544,6 +553,7 @@ def run_mission(
     progress: Callable[[MissionProgress], None] | None = None,
     record: str | Path | None = None,
     clusters: Literal["auto", "off"] | int = "auto",
+    policy: Policy = "cavex",
 ) -> MissionResult:
     """Simulate an exploration mission and return its result (see the module docstring).
 
@@ -561,4 +571,5 @@ def run_mission(
         clusters=clusters,
         record=record,
         progress=progress,
+        policy=policy,
     ).run()

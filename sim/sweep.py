@@ -27,12 +27,13 @@ import re
 import statistics
 from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from cavex.errors import FieldError, InvalidInput
+from executive.policy import POLICIES, Policy
 from planner.files import write_json
 from sim.executors import KEY_COLUMNS, Job, Outcome, ResultsFile, TableRun, run_table
 from sim.mission import Mission
@@ -44,6 +45,7 @@ __all__ = [
     "fig7",
     "fig8",
     "parse_counts",
+    "planned_policy",
     "plateau",
     "run_sweep",
     "save_figure",
@@ -83,7 +85,7 @@ def sweep_row(job: Job) -> tuple[dict[str, object], dict[str, object]]:
     """Run one sweep job (on a worker): its ``results.csv`` row, and the mission result for ``missions/``."""
     w = world_for(job.world, job.seed)
     mission = Mission(w, job.robots, seed=job.seed, solver=job.solver, time_limit=job.time_limit,
-                      exploration_steps=job.exploration_steps)
+                      exploration_steps=job.exploration_steps, policy=planned_policy(job.policy))
     r = mission.run()
     t = list(r.transitions.values())
     cycles = mission.trace.cycles
@@ -149,12 +151,26 @@ def world_for(spec: str, seed: int) -> World:
     return generate_cave(locations=int(m.group(1)), seed=seed, name=spec)
 
 
+def planned_policy(name: str) -> Policy:
+    """``name`` as a planned policy (:mod:`executive.policy`).
+
+    Raises
+    ------
+    InvalidInput
+        Naming ``--policy`` when ``name`` is not one.
+    """
+    if name not in POLICIES:
+        raise InvalidInput("--policy", [FieldError("", f"unknown planned policy {name!r}; choose from {', '.join(POLICIES)}")])
+    return cast(Policy, name)
+
+
 def sweep_jobs(world: str, robots: Iterable[int], seeds: Iterable[int], budgets: Iterable[int] = (10,), *,
-               solver: str = "highs", time_limit: float | None = 10.0) -> list[Job]:
-    """The sweep's jobs: budget, then team size, then seed."""
+               solver: str = "highs", time_limit: float | None = 10.0, policy: str = "cavex") -> list[Job]:
+    """The sweep's jobs under ``policy`` (``cavex`` or ``paper``): budget, then team size, then seed."""
+    planned_policy(policy)
     seeds = list(seeds)
     robots = list(robots)
-    return [Job("sweep", "paper", world, n, s, b, (), time_limit, solver) for b in budgets for n in robots for s in seeds]
+    return [Job("sweep", policy, world, n, s, b, (), time_limit, solver) for b in budgets for n in robots for s in seeds]
 
 
 def run_sweep(
@@ -171,16 +187,18 @@ def run_sweep(
     scheduler: str | None = None,
     client: Any = None,
     done: Callable[[Outcome], None] | None = None,
+    policy: str = "cavex",
 ) -> TableRun:
     """Run the sweep's missions not yet in ``out/results.csv``, then draw ``fig7.png``, ``fig8.png``.
 
     With several exploration budgets, ``budget.png`` compares them and
-    Figures 7 and 8 show the first budget. Each mission's result also goes to
+    Figures 7 and 8 show the first budget. ``policy`` is the planned policy
+    (``cavex``, the default, or ``paper``). Each mission's result also goes to
     ``out/missions/<world>-n<robots>-s<seed>[-b<budget>].json``.
     """
     out = Path(out)
     budgets = [exploration_steps] if isinstance(exploration_steps, int) else list(exploration_steps)
-    jobs = sweep_jobs(world, robots, seeds, budgets, solver=solver, time_limit=time_limit)
+    jobs = sweep_jobs(world, robots, seeds, budgets, solver=solver, time_limit=time_limit, policy=policy)
 
     def finished(o: Outcome) -> None:
         if o.ok and "mission" in o.extra:
@@ -239,7 +257,8 @@ def _title(rows: list[Row]) -> str:
     seeds = sorted({int(r["seed"]) for r in rows})
     span = f"{seeds[0]}-{seeds[-1]}" if len(seeds) > 2 else ", ".join(map(str, seeds))
     budgets = sorted({r["exploration_steps"] for r in rows})
-    return f"{', '.join(worlds)}; seeds {span}; budget {', '.join(budgets)}"
+    policies = sorted({r["policy"] for r in rows if r.get("policy")})
+    return f"{', '.join(worlds)}; {', '.join(policies) or 'cavex'} policy; seeds {span}; budget {', '.join(budgets)}"
 
 
 def _transitions(row: Row) -> list[float]:

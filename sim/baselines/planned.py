@@ -1,9 +1,9 @@
 """The planned policies, ``paper`` and ``cavex``, through the in-process simulator (:class:`sim.mission.Mission`).
 
-``paper`` is the paper's cycle: pre-exploration plan, Algorithm 1, post-exploration
-plan, one after the other per cluster. ``cavex`` is meant to be cavex's default
-policy of the mission-time issue; until that lands it is today's cycle, so
-both run the same missions. Their metrics are taken from the executed trace as
+``paper`` is the paper's cycle: pre-exploration plan, Algorithm 1 with a fixed
+budget, post-exploration plan, one after the other per cluster. ``cavex``, the
+default, is the same cycle with a budget that grows with the frontiers' depth
+(:mod:`executive.policy`). Their metrics are taken from the executed trace as
 for the baselines (:mod:`sim.metrics`).
 """
 
@@ -17,8 +17,8 @@ from sim.world import World
 
 __all__ = ["PLANNED", "run_planned"]
 
-PLANNED: dict[str, dict[str, Any]] = {"paper": {}, "cavex": {}}
-"""Each planned policy and the :class:`~sim.mission.Mission` options that make it (none differ yet)."""
+PLANNED: dict[str, dict[str, Any]] = {"paper": {"policy": "paper"}, "cavex": {"policy": "cavex"}}
+"""Each planned policy and the :class:`~sim.mission.Mission` options that make it."""
 
 
 def run_planned(
