@@ -336,13 +336,14 @@ class BaseStation:
             self.positions.update({r: at for r, at in positions.items() if r in self.positions})
         elif last is not None:
             self.positions.update({r: path[-1] for r, path in last.trajectories.items() if r in self.positions})
-        if cyc is self.homing:
+        homing = self.homing is not None and cyc.cycle == self.homing.cycle  # the runtime passes a copy of it
+        if homing:
             if length is not None:
                 self.home_step = self.clock + length
             else:
                 self.home_step = self.clock + (_last_arrival(last, self.home) if last is not None else 0)
         self.clock += cycle_length(cyc) if length is None else length
-        if cyc is not self.homing and not self.reason:
+        if not homing and not self.reason:
             learned = self._outlook() != before
             self._stalled = 0 if learned else self._stalled + 1
             _net, frontiers = self.known()

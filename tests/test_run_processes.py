@@ -21,7 +21,8 @@ CAVEX = Path(sys.executable).with_name("cavex")
 
 def _run(tmp: Path, name: str, **extra) -> tuple[subprocess.CompletedProcess, MissionResult | None]:
     scenario = {"format": "cavex-scenario/1", "name": name, "world": "cave20", "seed": 3, "robots": 3,
-                "time_scale": 0.02, "planner": {"time_limit": 30}, **extra}
+                "time_scale": 0.02, "planner": {"time_limit": 30}}
+    scenario.update(extra)
     f = tmp / f"{name}.json"
     f.write_text(json.dumps(scenario))
     out = tmp / f"{name}.result.json"
@@ -30,28 +31,48 @@ def _run(tmp: Path, name: str, **extra) -> tuple[subprocess.CompletedProcess, Mi
     return r, (MissionResult.model_validate_json(out.read_text()) if out.exists() else None)
 
 
-def test_mission_over_zenoh_gives_the_simulator_s_result(tmp_path: Path) -> None:
-    r, result = _run(tmp_path, "calm")
-    assert r.returncode == 0, r.stdout + r.stderr
-    assert result is not None and result.complete and result.robots_home
-    assert result.locations_known_at_base == result.locations_total == 20
-    # the same scenario in the discrete-time simulator: the same result, plan for plan
-    scenario, base_dir = load_scenario(tmp_path / "calm.json")
+def _same_as_the_simulator(tmp: Path, name: str, result: MissionResult) -> list[CyclePlan]:
+    """The scenario in the discrete-time simulator gives the processes' result, plan for plan; its cycles."""
+    scenario, base_dir = load_scenario(tmp / f"{name}.json")
     mission = Mission.from_scenario(scenario, resolve_world(scenario, base_dir))
     simulated = mission.run()
-    assert comparable(result) == comparable(simulated)
-    summary = json.loads((tmp_path / "calm" / "base.summary.json").read_text())
+    assert comparable(result) == comparable(simulated)  # plans, transitions, steps and home_step
+    assert result.home_step >= result.steps > 0
+    summary = json.loads((tmp / name / "base.summary.json").read_text())
     ran = [CyclePlan.model_validate(c) for c in summary["cycles"]]
+    assert len(ran) == len(mission.station.cycles)
     for a, b in zip(ran, mission.station.cycles, strict=True):
+        assert a.timing == b.timing and a.cluster_timing == b.cluster_timing
         for phase in ("pre", "post"):
             pa, pb = getattr(a, phase).plan, getattr(b, phase).plan
             assert (pa is None) == (pb is None)
             if pa is not None:
                 assert pa.trajectories == pb.trajectories and pa.communications == pb.communications
         assert a.exploration == b.exploration
+    return ran
+
+
+@pytest.mark.parametrize("policy", ["cavex", "paper"])
+def test_mission_over_zenoh_gives_the_simulator_s_result(tmp_path: Path, policy: str) -> None:
+    r, result = _run(tmp_path, "calm", policy=policy)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert result is not None and result.complete and result.robots_home
+    assert result.locations_known_at_base == result.locations_total == 20
+    ran = _same_as_the_simulator(tmp_path, "calm", result)
+    budgets = {a.steps for c in ran for a in c.exploration}  # the scenario's exploration_steps is 6
+    assert budgets == {6} if policy == "paper" else min(budgets) > 6
     # no process is left behind
     leftover = subprocess.run(["pgrep", "-f", "--", f"--log-dir {tmp_path}"], capture_output=True, text=True)
     assert leftover.stdout.strip() == ""
+
+
+def test_clustered_cycles_through_the_robot_runtime_give_the_simulator_s_result(tmp_path: Path) -> None:
+    r, result = _run(tmp_path, "clustered", world="cave100", seed=1, robots=10, time_scale=0.005,
+                     planner={"time_limit": 30, "clusters": 3})
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert result is not None and result.complete and result.robots_home
+    ran = _same_as_the_simulator(tmp_path, "clustered", result)
+    assert any(c.clusters > 1 for c in ran)
 
 
 def test_mission_survives_delays_and_loss(tmp_path: Path) -> None:
