@@ -38,7 +38,7 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from executive.policy import Policy, exploration_budget, frontier_reward
+from executive.policy import Policy, exploration_budget, frontier_decay, frontier_reward, shape_cycle
 from executive.store import MapFragment, merge_fragments
 from planner.cycle import CyclePlan, MissionState, Phase, StateFrontier, StateRobot, Timing, plan_cycle
 from planner.homing import homecoming
@@ -250,7 +250,7 @@ class BaseStation:
             base_robot=self.robot,
             robots=[StateRobot(id=self.robot, at=self.positions[self.robot], static=True, explorer=False)]
             + [StateRobot(id=r, at=self.positions[r]) for r in self.team],
-            frontiers=[StateFrontier(location=f, reward=reward) for f in frontiers],
+            frontiers=[StateFrontier(location=f, reward=reward, decay=frontier_decay(self.policy)) for f in frontiers],
             exploration_steps=budget,
             max_horizon=max(24, max(reach, default=1)),
         )
@@ -266,6 +266,7 @@ class BaseStation:
         if self.reason:
             return self._homing()
         cyc = self.planner(self.state(), solver=self.solver, time_limit=self.time_limit, clusters=self.clusters)
+        cyc = shape_cycle(self.policy, cyc)
         self.planning_seconds += cyc.planning_seconds
         self.cycles.append(cyc)
         return cyc

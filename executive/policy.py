@@ -11,7 +11,13 @@ so ``cavex run`` and ``cavex sim`` decide alike):
   makes that overhead dominate as the frontier moves away from the base, so
   the number of cycles, and the mission time, grows with the square of the
   cave's depth. With a budget that grows with the depth, each cycle explores
-  about as far again as the frontier already is.
+  about as far again as the frontier already is. And every robot the post
+  plan leaves idle away from home drives home within it
+  (:func:`planner.phases.home_when_done`), so the last cycle ends with the
+  team home instead of leaving the homing to fetch them. As robots then start
+  each cycle nearer home, a frontier's reward decays more slowly with each
+  further robot there (:func:`frontier_decay`), or deep frontiers would get
+  a single explorer each.
 
 Both policies price frontiers alike (:func:`frontier_reward`): a frontier is
 always worth the trip from the base, however deep the cave.
@@ -22,16 +28,21 @@ from __future__ import annotations
 from collections.abc import Iterable
 from typing import Literal, get_args
 
+from planner.cycle_plan import CyclePlan
 from planner.network import Network
 
 __all__ = [
+    "CAVEX_DECAY",
     "DEPTH_STEPS",
     "FRONTIER_MARGIN",
     "FRONTIER_REWARD",
+    "PAPER_DECAY",
     "POLICIES",
     "Policy",
     "exploration_budget",
+    "frontier_decay",
     "frontier_reward",
+    "shape_cycle",
 ]
 
 Policy = Literal["cavex", "paper"]
@@ -45,6 +56,12 @@ FRONTIER_REWARD = 100.0
 
 FRONTIER_MARGIN = 20.0
 """How much a frontier's reward exceeds the cost of reaching the farthest one from the base."""
+
+PAPER_DECAY = 0.4
+"""The paper's decay of a frontier's reward per robot already there (the k-th earns ``reward * decay**(k-1)``)."""
+
+CAVEX_DECAY = 0.6
+"""``cavex``'s decay: its robots start each cycle nearer home, so a deeper frontier needs a dearer second robot."""
 
 DEPTH_STEPS = 3
 """``cavex``: the budget's part that does not grow with depth, in multiples of ``exploration_steps``."""
@@ -77,6 +94,11 @@ def frontier_reward(network: Network, home: str, frontiers: Iterable[str]) -> fl
     return max(FRONTIER_REWARD, way + FRONTIER_MARGIN)
 
 
+def frontier_decay(policy: Policy) -> float:
+    """How a frontier's reward falls with each further robot there: :data:`PAPER_DECAY` or :data:`CAVEX_DECAY`."""
+    return PAPER_DECAY if policy == "paper" else CAVEX_DECAY
+
+
 def exploration_budget(policy: Policy, steps: int, network: Network, home: str, frontiers: Iterable[str]) -> int:
     """Each explorer's budget in the next cycle (out and back), under ``policy``.
 
@@ -87,3 +109,12 @@ def exploration_budget(policy: Policy, steps: int, network: Network, home: str, 
     if policy == "paper" or steps == 0:
         return steps
     return max(steps, int(_farthest(network, home, frontiers, None)) + DEPTH_STEPS * steps)
+
+
+def shape_cycle(policy: Policy, cyc: CyclePlan) -> CyclePlan:
+    """The planned cycle as ``policy`` runs it: ``cavex`` sends robots the post plan no longer needs home."""
+    if policy == "paper":
+        return cyc
+    from planner.phases import home_when_done  # networkx only where cycles are planned
+
+    return home_when_done(cyc)

@@ -6,7 +6,14 @@ import pytest
 
 from cavex.errors import InvalidInput
 from executive.base_station import BaseStation
-from executive.policy import DEPTH_STEPS, FRONTIER_MARGIN, FRONTIER_REWARD, exploration_budget, frontier_reward
+from executive.policy import (
+    DEPTH_STEPS,
+    FRONTIER_MARGIN,
+    FRONTIER_REWARD,
+    exploration_budget,
+    frontier_decay,
+    frontier_reward,
+)
 from executive.store import MapFragment
 from planner.cycle import MissionState, StateFrontier, StateRobot, plan_cycle
 from planner.network import CommunicationEdge, Location, MobilityEdge, Network
@@ -69,7 +76,8 @@ def test_the_base_station_prices_frontiers_and_sets_the_budget_by_its_policy() -
         station.sense(seen)
         state = station.state()
         assert state.exploration_steps == budget
-        assert [f.reward for f in state.frontiers] == [FRONTIER_REWARD]
+        assert [(f.reward, f.decay) for f in state.frontiers] == [(FRONTIER_REWARD, frontier_decay(policy))]  # type: ignore[arg-type]
+    assert frontier_decay("paper") == 0.4 < frontier_decay("cavex")
 
 
 def test_an_unknown_policy_is_named() -> None:
@@ -78,3 +86,39 @@ def test_an_unknown_policy_is_named() -> None:
         Mission(world, 1, policy="fast")  # type: ignore[arg-type]
     with pytest.raises(InvalidInput, match="--policy"):
         planned_policy("fast")
+
+
+def test_robots_the_post_plan_leaves_idle_drive_home_within_it() -> None:
+    from planner.check import check_plan
+    from planner.phases import home_when_done
+    from sim.cave import generate_cave
+
+    world = generate_cave(40, seed=2)
+    m = Mission(world, 4, seed=2, policy="paper", exploration_steps=6)
+    m.run()
+    hops = world.network.hops
+    moved = 0
+    for cyc in m.station.cycles:
+        done = home_when_done(cyc)
+        if cyc.post.plan is None:
+            assert done is cyc
+            continue
+        before, after = cyc.post.plan, done.post.plan
+        assert after is not None and check_plan(done.post.problem, after).valid
+        assert done.timing == cyc.timing and after.horizon == before.horizon
+        assert after.communications == before.communications  # the data reach the base as before
+        for r, path in after.trajectories.items():
+            assert hops[path[-1]][world.base] <= hops[before.trajectories[r][-1]][world.base]
+            moved += path != before.trajectories[r]
+    assert moved > 0
+
+
+def test_cavex_ends_its_last_cycle_with_the_team_home_sooner_than_the_paper() -> None:
+    from sim.cave import generate_cave
+
+    world = generate_cave(100, seed=1)
+    paper = Mission(world, 10, seed=1, policy="paper").run()
+    cavex = Mission(world, 10, seed=1).run()
+    assert paper.complete and cavex.complete and cavex.robots_home
+    assert cavex.home_step - cavex.steps < paper.home_step - paper.steps
+    assert cavex.home_step < paper.home_step and cavex.steps <= paper.steps
