@@ -5,7 +5,7 @@ so ``cavex run`` and ``cavex sim`` decide alike):
 
 * ``paper``: the paper's cycle. Every explorer's budget is the mission's
   ``exploration_steps`` in every cycle.
-* ``cavex`` (the default): the budget grows with the frontiers' depth,
+* ``cavex`` (the default): the budget grows with the farthest frontier's depth,
   :func:`exploration_budget`. A cycle pays about twice the frontiers' depth
   in pre- and post-exploration moves whatever it explores; a fixed budget
   makes that overhead dominate as the frontier moves away from the base, so
@@ -33,6 +33,7 @@ from planner.network import Network
 
 __all__ = [
     "CAVEX_DECAY",
+    "DEPTH_SHARE",
     "DEPTH_STEPS",
     "FRONTIER_MARGIN",
     "FRONTIER_REWARD",
@@ -62,6 +63,9 @@ PAPER_DECAY = 0.4
 
 CAVEX_DECAY = 0.6
 """``cavex``'s decay: its robots start each cycle nearer home, so a deeper frontier needs a dearer second robot."""
+
+DEPTH_SHARE = 0.75
+"""``cavex``: the budget's part that grows with depth, as a share of the farthest frontier's moves from the base."""
 
 DEPTH_STEPS = 3
 """``cavex``: the budget's part that does not grow with depth, in multiples of ``exploration_steps``."""
@@ -102,13 +106,17 @@ def frontier_decay(policy: Policy) -> float:
 def exploration_budget(policy: Policy, steps: int, network: Network, home: str, frontiers: Iterable[str]) -> int:
     """Each explorer's budget in the next cycle (out and back), under ``policy``.
 
-    ``paper``: ``steps``. ``cavex``: the moves from the base to the farthest
-    frontier plus ``DEPTH_STEPS * steps`` (``steps`` when that is more, which
-    only ``steps = 0`` makes it: no exploration).
+    ``paper``: ``steps``. ``cavex``: :data:`DEPTH_SHARE` of the moves from
+    the base to the farthest frontier plus ``DEPTH_STEPS * steps`` (``0`` for
+    ``steps = 0``: no exploration). The shares were picked on the bench
+    (``bench/mission.py``): among budgets ``a * depth + c`` with ``a`` from 0
+    to 2 and ``c`` from 10 to 50, ``0.75 * depth + 30`` gave the shortest
+    missions summed over cave100 with 4 and 10 robots, cave300 with 20 and
+    cave1000 with 50 (seeds 1-3).
     """
     if policy == "paper" or steps == 0:
         return steps
-    return max(steps, int(_farthest(network, home, frontiers, None)) + DEPTH_STEPS * steps)
+    return max(steps, int(DEPTH_SHARE * _farthest(network, home, frontiers, None)) + DEPTH_STEPS * steps)
 
 
 def shape_cycle(policy: Policy, cyc: CyclePlan) -> CyclePlan:

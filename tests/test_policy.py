@@ -7,6 +7,7 @@ import pytest
 from cavex.errors import InvalidInput
 from executive.base_station import BaseStation
 from executive.policy import (
+    DEPTH_SHARE,
     DEPTH_STEPS,
     FRONTIER_MARGIN,
     FRONTIER_REWARD,
@@ -33,8 +34,9 @@ def _line(n: int, cost: float = 1.0) -> Network:
 def test_the_paper_keeps_its_budget_and_cavex_grows_it_with_the_frontiers_depth() -> None:
     net = _line(40)
     assert exploration_budget("paper", 10, net, "0", ["30"]) == 10
-    assert exploration_budget("cavex", 10, net, "0", ["1"]) == 1 + DEPTH_STEPS * 10
-    assert exploration_budget("cavex", 10, net, "0", ["5", "30"]) == 30 + DEPTH_STEPS * 10
+    assert exploration_budget("cavex", 10, net, "0", ["1"]) == int(DEPTH_SHARE * 1) + DEPTH_STEPS * 10
+    assert exploration_budget("cavex", 10, net, "0", ["5", "36"]) == int(DEPTH_SHARE * 36) + DEPTH_STEPS * 10
+    assert exploration_budget("cavex", 10, net, "0", ["36"]) > exploration_budget("cavex", 10, net, "0", ["12"])
     assert exploration_budget("cavex", 0, net, "0", ["30"]) == 0  # no exploration stays none
     assert exploration_budget("cavex", 10, net, "0", []) == DEPTH_STEPS * 10
 
@@ -71,7 +73,7 @@ def test_the_base_station_prices_frontiers_and_sets_the_budget_by_its_policy() -
     seen = MapFragment(robot="base", locations=list(net.locations), mobility_edges=list(net.mobility_edges),
                        communication_edges=list(net.communication_edges), explored=[str(i) for i in range(11)],
                        frontiers=["11"])
-    for policy, budget in (("paper", 6), ("cavex", 11 + DEPTH_STEPS * 6)):
+    for policy, budget in (("paper", 6), ("cavex", int(DEPTH_SHARE * 11) + DEPTH_STEPS * 6)):
         station = BaseStation("base", ["r1"], "0", exploration_steps=6, policy=policy)  # type: ignore[arg-type]
         station.sense(seen)
         state = station.state()
