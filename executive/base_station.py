@@ -15,7 +15,9 @@ neighbours hide, and a dead-end tip stays a frontier until somebody looks.
 Planning state. Each cycle is planned on the map cut to what matters
 (:func:`planning_map`: fully explored dead ends nobody stands in are left
 out), with every robot where the last cycle left it and ``max_horizon`` at
-least the distance from any robot to any frontier.
+least the distance from any robot to any frontier. The policy
+(:mod:`executive.policy`, ``cavex`` or ``paper``) sets the exploration budget
+and the frontiers' rewards, and shapes the planned cycle before it is sent.
 
 Decisions. The next cycle is the homing plan (every robot drives home,
 :mod:`planner.homing`; only the base station holds it at first) once no
