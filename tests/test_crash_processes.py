@@ -45,6 +45,7 @@ def test_killed_robots_resume_and_the_mission_ends_as_without_crashes(tmp_path: 
     scenario = {
         "format": "cavex-scenario/1", "name": "crashy", "world": "cave20", "seed": 3, "robots": 3,
         "time_scale": 0.02, "planner": {"time_limit": 30}, "limits": {"max_wall_seconds": 240},
+        "policy": "paper",  # the crashes are timed on the paper's four cycles (cavex maps cave20 in two)
         "crashes": [
             {"robot": "base", "cycle": 2, "after": 0.3, "down": 0.5},  # while it plans or sends the plan
             {"robot": "r1", "cycle": 2, "on": "explored", "after": 0.0, "down": 0.3},  # while it explores

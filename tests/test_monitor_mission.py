@@ -41,8 +41,9 @@ ROBOTS = ("r1", "r2")
 def run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, MissionResult, dict[str, Any]]:
     """``cavex run --monitor`` of a small mission: its log folder, its result, and what the live monitor showed last."""
     tmp = tmp_path_factory.mktemp("monitor-mission")
+    # the paper's cycle: on cave8 its two cycles give r1 the moves to seek to that cavex's single cycle does not
     scenario = {"format": "cavex-scenario/1", "name": "monitored", "world": "cave8", "seed": 3, "robots": 2,
-                "time_scale": 0.05, "planner": {"time_limit": 30}}
+                "time_scale": 0.05, "planner": {"time_limit": 30}, "policy": "paper"}
     (tmp / "s.json").write_text(json.dumps(scenario))
     cmd = [sys.executable, "-m", "cavex", "run", str(tmp / "s.json"), "--json", str(tmp / "r.json"),
            "--log-dir", str(tmp / "logs"), "--monitor"]
