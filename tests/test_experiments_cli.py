@@ -93,3 +93,27 @@ def test_sim_with_a_baseline_policy_writes_its_metrics(tmp_path: Path) -> None:
     assert m["locations_known_at_base"] == m["locations_total"] and len(m["transitions"]) == 2
     bad = CliRunner().invoke(app, ["sim", "--world", "cave12", "--robots", "2", "--policy", "teleport"])
     assert bad.exit_code == 2 and "teleport" in bad.output
+
+
+def test_sim_and_sweep_run_the_policy_they_are_given(tmp_path: Path) -> None:
+    from sim.mission import Mission, MissionResult
+    from sim.sweep import sweep_jobs, sweep_row, world_for
+
+    results = {}
+    for policy in ("paper", "cavex"):
+        out = tmp_path / f"{policy}.json"
+        run = CliRunner().invoke(app, ["sim", "--world", "cave20", "--robots", "3", "--seed", "3", "--policy", policy,
+                                       "--exploration-steps", "6", "--json", str(out)])
+        assert run.exit_code == 0, run.output
+        results[policy] = MissionResult.model_validate_json(out.read_text())
+        expected = Mission(world_for("cave20", 3), 3, seed=3, exploration_steps=6, policy=policy).run()  # type: ignore[arg-type]
+        assert (results[policy].steps, results[policy].home_step, results[policy].cycles) == (
+            expected.steps, expected.home_step, expected.cycles)
+        job = sweep_jobs("cave20", [3], [3], [6], policy=policy)[0]
+        assert job.policy == policy
+        row, _ = sweep_row(job)
+        assert (row["steps"], row["home_step"]) == (expected.steps, expected.home_step)
+    assert results["cavex"].cycles < results["paper"].cycles  # cavex maps cave20 in fewer, longer cycles
+    bad = CliRunner().invoke(app, ["sweep", "--world", "cave20", "--robots", "1", "--out", str(tmp_path / "s"),
+                                   "--policy", "fast"])
+    assert bad.exit_code == 2 and "--policy" in bad.output

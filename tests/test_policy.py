@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from cavex.errors import InvalidInput
@@ -124,3 +126,19 @@ def test_cavex_ends_its_last_cycle_with_the_team_home_sooner_than_the_paper() ->
     assert paper.complete and cavex.complete and cavex.robots_home
     assert cavex.home_step - cavex.steps < paper.home_step - paper.steps
     assert cavex.home_step < paper.home_step and cavex.steps <= paper.steps
+
+
+def test_a_scenario_names_its_policy_and_a_bad_one_is_named(tmp_path: Path) -> None:
+    import json
+
+    from executive.scenario import load_mission
+
+    good = tmp_path / "good.json"
+    good.write_text(json.dumps({"format": "cavex-scenario/1", "robots": 2, "policy": "paper"}))
+    assert load_mission(good)[0].policy == "paper"
+    good.write_text(json.dumps({"format": "cavex-scenario/1", "robots": 2}))
+    assert load_mission(good)[0].policy == "cavex"
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"format": "cavex-scenario/1", "robots": 2, "policy": "fast"}))
+    with pytest.raises(InvalidInput, match="policy"):
+        load_mission(bad)
