@@ -41,6 +41,7 @@ from sim.world import World, load_world
 
 __all__ = [
     "CSV_COLUMNS",
+    "DEFAULT_BUDGET",
     "budget_figure",
     "fig7",
     "fig8",
@@ -148,6 +149,10 @@ def world_for(spec: str, seed: int) -> World:
     return generate_cave(locations=int(m.group(1)), seed=seed, name=spec)
 
 
+DEFAULT_BUDGET = 10
+"""Each explorer's exploration budget per cycle unless a sweep says otherwise."""
+
+
 def sweep_jobs(world: str, robots: Iterable[int], seeds: Iterable[int], budgets: Iterable[int] = (10,), *,
                solver: str = "highs", time_limit: float | None = 10.0) -> list[Job]:
     """The sweep's jobs: budget, then team size, then seed."""
@@ -163,7 +168,7 @@ def run_sweep(
     out: str | Path,
     solver: str = "highs",
     time_limit: float | None = 10.0,
-    exploration_steps: int | Iterable[int] = 10,
+    exploration_steps: int | Iterable[int] = DEFAULT_BUDGET,
     *,
     executor: str = "local",
     workers: int = 1,
@@ -174,7 +179,8 @@ def run_sweep(
     """Run the sweep's missions not yet in ``out/results.csv``, then draw ``fig7.png``, ``fig8.png``.
 
     With several exploration budgets, ``budget.png`` compares them and
-    Figures 7 and 8 show the first budget. Each mission's result also goes to
+    Figures 7 and 8 show the default budget (:data:`DEFAULT_BUDGET`) when it is
+    among them, else the smallest. Each mission's result also goes to
     ``out/missions/<world>-n<robots>-s<seed>[-b<budget>].json``.
     """
     out = Path(out)
@@ -191,7 +197,8 @@ def run_sweep(
     (out / "missions").mkdir(parents=True, exist_ok=True)
     run = run_table(jobs, ResultsFile(out / "results.csv", CSV_COLUMNS), executor=executor, workers=workers,
                     scheduler=scheduler, client=client, done=finished)
-    first = [r for r in run.rows if int(r["exploration_steps"]) == budgets[0]]
+    shown = DEFAULT_BUDGET if DEFAULT_BUDGET in budgets else min(budgets)
+    first = [r for r in run.rows if int(r["exploration_steps"]) == shown]
     if first:
         fig7(first, out / "fig7.png")
         fig8(first, out / "fig8.png")
@@ -237,8 +244,8 @@ def _title(rows: list[Row]) -> str:
     worlds = sorted({r["world"] for r in rows})
     seeds = sorted({int(r["seed"]) for r in rows})
     span = f"{seeds[0]}-{seeds[-1]}" if len(seeds) > 2 else ", ".join(map(str, seeds))
-    budgets = sorted({r["exploration_steps"] for r in rows})
-    return f"{', '.join(worlds)}; seeds {span}; budget {', '.join(budgets)}"
+    budgets = sorted({int(r["exploration_steps"]) for r in rows})
+    return f"{', '.join(worlds)}; seeds {span}; budget {', '.join(map(str, budgets))}"
 
 
 def _transitions(row: Row) -> list[float]:
