@@ -39,8 +39,10 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+# Run as ``python bench/monitor.py`` the script's folder comes first on sys.path, and this file would shadow the
+# ``monitor`` package: use the root instead.
+if sys.path and Path(sys.path[0] or ".").resolve() == Path(__file__).resolve().parent:
+    sys.path[0] = str(ROOT)
 
 from rich.console import Console
 from rich.progress import Progress

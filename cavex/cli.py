@@ -499,7 +499,9 @@ def monitor_cmd(
     port: Optional[int] = typer.Option(None, help="Port of the page (default 8470, or a free one when it is taken)."),
     host: str = typer.Option("127.0.0.1", help="Address to serve on (default: this machine only)."),
     world: Optional[Path] = typer.Option(None, help="Live: the world file, to show what is still unknown."),
-    diagram: Optional[Path] = typer.Option(None, help="Live: the diagram the robots run (default bpmn/robot.bpmn)."),
+    diagram: Optional[Path] = typer.Option(None, help="Live: one diagram every robot runs (default: the scenario's)."),
+    scenario: Optional[Path] = typer.Option(
+        None, "--scenario", help="Live: the mission's scenario, for its team, world and each robot's diagram."),
     key_file: Optional[Path] = typer.Option(None, help="Live: the mission key (else $CAVEX_MISSION_KEY), to mark forgeries."),
     zenoh_file: Optional[Path] = typer.Option(None, "--zenoh-config", help="JSON5 Zenoh config to start from."),
     bpmn_js: Optional[Path] = typer.Option(None, help="bpmn-js's dist folder (default: $CAVEX_BPMN_JS or .tools)."),
@@ -508,12 +510,13 @@ def monitor_cmd(
     """Watch a mission in the browser: each robot's BPMN task, the cave map, the radio; replay or live.
 
     With LOG_DIR it replays a finished mission from its folder; with --mission and --connect it follows a live one
-    as a read-only Zenoh subscriber (a LOG_DIR beside them adds the run's world, team and diagram).
+    as a read-only Zenoh subscriber (a LOG_DIR or --scenario beside them adds the run's world, team and diagrams).
     """
     from monitor.command import run_monitor
 
     run_monitor(log_dir, mission, connect or [], host, port, world, diagram, key_file, zenoh_file, bpmn_js,
-                exit_with_parent, announce=lambda text: console.print(text, highlight=False, soft_wrap=True))
+                exit_with_parent, announce=lambda text: console.print(text, highlight=False, soft_wrap=True),
+                scenario=scenario)
 
 
 @app.command()

@@ -27,10 +27,10 @@ from pathlib import Path
 from typing import Any
 
 from cavex.errors import CavexError, InvalidInput
-from monitor.logs import MissionModel, read_folder
+from monitor.logs import Diagram, MissionModel, read_folder
 from monitor.timeline import Timeline
 
-__all__ = ["DEFAULT_PORT", "MonitorChild", "follow", "replay", "run_monitor", "serve"]
+__all__ = ["DEFAULT_PORT", "MonitorChild", "follow", "live_model", "replay", "run_monitor", "serve"]
 
 DEFAULT_PORT = 8470
 """The port ``cavex monitor`` tries first (a free one is taken when it is busy)."""
@@ -42,42 +42,76 @@ def replay(folder: Path) -> Timeline:
     return Timeline(model, events)
 
 
-def _live_model(mission: str, log_dir: Path | None, world: Path | None, diagram: Path | None) -> MissionModel:
-    """The fixed part of a live mission: from its log folder's manifest when given, else from the options."""
-    from sim.log_folder import read_manifest, sha256_of
+def live_model(
+    mission: str, log_dir: Path | None, world: Path | None, diagram: Path | None, scenario: Path | None = None,
+) -> MissionModel:
+    """The fixed part of a live mission: from its log folder's manifest, else its scenario, else the options.
+
+    ``diagram`` is one diagram for every robot and overrides the others.
+    """
+    from sim.log_folder import read_manifest
 
     model = MissionModel(name=mission, team=[], mission=mission)
     manifest = read_manifest(log_dir) if log_dir is not None else None
     if log_dir is not None and manifest is None:
         raise InvalidInput(str(log_dir), "holds no manifest.json: give the folder cavex run writes (--log-dir)")
+    own: dict[str, Diagram] = {}
+    shared: Diagram | None = None
     if manifest is not None and log_dir is not None:
         if manifest.mission != mission:
             raise InvalidInput(str(log_dir / "manifest.json"),
                                f"is of mission {manifest.mission!r}, not {mission!r}")
         model.name, model.team, model.base = manifest.name, list(manifest.team), manifest.base
         world = world or log_dir / manifest.world
-        diagram = diagram or log_dir / manifest.diagram.file
+        shared = Diagram.read(log_dir / manifest.diagram.file, manifest.diagram.source)
+        own = {rid: Diagram.read(log_dir / ref.file, ref.source) for rid, ref in manifest.diagrams.items()}
         model.folder = log_dir
+    elif scenario is not None:
+        shared, own, found = _scenario_parts(scenario, world is None)
+        model.name, model.team = found["name"], found["team"]
+        if found["world"] is not None:
+            model.world = found["world"]
+            model.base = model.world.base
     if world is not None:
         from sim.world import load_world
 
         model.world = load_world(world)
         model.base = model.base or model.world.base
-    else:
+    elif model.world is None:
         model.notes.append("no world given: the map shows what the base station knows")
-    if diagram is None:
+    if diagram is not None:
+        shared, own = Diagram.read(diagram), {}
+    if shared is None:
         from executive.diagram import default_diagram
 
-        diagram = default_diagram()
-    model.diagram_xml = diagram.read_text(encoding="utf-8")
-    model.diagram_source = str(diagram)
-    model.diagram_sha256 = sha256_of(diagram)
+        shared = Diagram.read(default_diagram())
+    model.add_diagram(shared)
+    for rid, d in own.items():
+        model.add_diagram(d, [rid])
     return model
+
+
+def _scenario_parts(path: Path, want_world: bool) -> tuple[Diagram | None, dict[str, Diagram], dict[str, Any]]:
+    """What a scenario file tells a live monitor: the shared diagram, each robot's own, the name, team and world."""
+    from executive.diagram import default_diagram
+    from sim.scenario import load_scenario, resolve_world
+
+    scn, base_dir = load_scenario(path)
+    named = scn.diagrams(base_dir)
+    for rid, file in named.items():
+        if not file.is_file():
+            raise InvalidInput(str(path), f"diagram.{rid}: no diagram file {file}")
+    shared_file = named.get("base") if isinstance(scn.diagram, str) else None
+    shared = Diagram.read(shared_file or default_diagram())
+    own = {} if isinstance(scn.diagram, str) else {rid: Diagram.read(file) for rid, file in named.items()}
+    world = resolve_world(scn, base_dir) if want_world else None
+    return shared, own, {"name": scn.name, "team": scn.team(), "world": world}
 
 
 def follow(
     mission: str, connect: Sequence[str], log_dir: Path | None = None, world: Path | None = None,
     diagram: Path | None = None, key_file: Path | None = None, zenoh_file: Path | None = None,
+    scenario: Path | None = None,
 ) -> tuple[Timeline, Any]:
     """A timeline fed live from the mission's Zenoh keys, and the feed (close it when done)."""
     from executive.auth import MissionKey
@@ -86,7 +120,7 @@ def follow(
 
     check_id("cavex monitor", "--mission", mission)
     key = MissionKey.load(key_file)
-    timeline = Timeline(_live_model(mission, log_dir, world, diagram))
+    timeline = Timeline(live_model(mission, log_dir, world, diagram, scenario))
     return timeline, LiveFeed(timeline, mission, connect, key, zenoh_file)
 
 
@@ -140,7 +174,7 @@ def run_monitor(
     log_dir: Path | None, mission: str | None, connect: Sequence[str], host: str, port: int | None,
     world: Path | None = None, diagram: Path | None = None, key_file: Path | None = None,
     zenoh_file: Path | None = None, bpmn_js: Path | None = None, exit_with_parent: bool = False,
-    announce: Callable[[str], None] = print,
+    announce: Callable[[str], None] = print, scenario: Path | None = None,
 ) -> None:
     """The body of ``cavex monitor``: replay ``log_dir``, or follow ``mission`` at ``connect``."""
     if mission is None:
@@ -148,13 +182,15 @@ def run_monitor(
             raise InvalidInput("cavex monitor", "give a LOG_DIR to replay, or --mission M --connect EP to follow")
         if connect:
             raise InvalidInput("cavex monitor", "--connect follows a live mission: give --mission too")
+        if scenario is not None:
+            raise InvalidInput("cavex monitor", "--scenario is for a live mission (--mission): a log folder names its own")
         timeline = replay(log_dir)
         announce(f"replaying {len(timeline)} events ({timeline.duration:.1f} s) of {timeline.model.name}")
         serve(timeline, None, host, port, bpmn_js, lambda url: announce(f"monitor: {url}"), exit_with_parent)
         return
     if not connect:
         raise InvalidInput("cavex monitor", "--mission follows a live mission: give the router with --connect EP")
-    timeline, live = follow(mission, connect, log_dir, world, diagram, key_file, zenoh_file)
+    timeline, live = follow(mission, connect, log_dir, world, diagram, key_file, zenoh_file, scenario)
     try:
         checked = "checking signatures" if live.checks_signatures else "no mission key: signatures are not checked"
         announce(f"following mission {mission} at {', '.join(connect)} ({checked})")

@@ -20,6 +20,7 @@ from cavex.errors import InvalidInput
 from planner.network import location_order
 
 __all__ = [
+    "Diagram",
     "MissionModel",
     "event_time",
     "json_lines",
@@ -36,9 +37,26 @@ LAUNCHER = "launcher"
 """The source name of the launcher's kills and restarts (``launcher.jsonl``)."""
 
 
+@dataclass(frozen=True)
+class Diagram:
+    """One BPMN diagram some robots run: its id (its file's name, unique in the mission), text, origin and hash."""
+
+    id: str
+    xml: str
+    source: str
+    sha256: str
+
+    @classmethod
+    def read(cls, path: Path, source: str | None = None, id: str | None = None) -> Diagram:
+        """The diagram in ``path`` (``source``: where it came from, default ``path``; ``id`` default its name)."""
+        from sim.log_folder import sha256_of
+
+        return cls(id or Path(source or path).name, path.read_text(encoding="utf-8"), source or str(path), sha256_of(path))
+
+
 @dataclass
 class MissionModel:
-    """What stays fixed during a mission: who, where, which diagram (the monitor's model, stored once)."""
+    """What stays fixed during a mission: who, where, which diagrams (the monitor's model, stored once)."""
 
     name: str
     team: list[str]
@@ -46,12 +64,54 @@ class MissionModel:
     base: str | None = None
     world: Any = None
     """The ground truth (:class:`sim.world.World`), when known: the map then shows what is still unknown."""
-    diagram_xml: str = ""
-    diagram_source: str = ""
-    diagram_sha256: str = ""
+    diagrams: dict[str, Diagram] = field(default_factory=dict)
+    """Every diagram of the mission by id; the first is the one every robot not in :attr:`own` runs."""
+    own: dict[str, str] = field(default_factory=dict)
+    """Robot -> the id of the diagram of its own (a scenario's per-robot ``diagram``)."""
     folder: Path | None = None
     notes: list[str] = field(default_factory=list)
     """What the reader had to guess or skip (older folders, torn lines)."""
+
+    def add_diagram(self, diagram: Diagram, robots: Iterable[str] | None = None) -> Diagram:
+        """Add ``diagram`` as the one ``robots`` run (``None``: the one the others run); returns the one kept.
+
+        A diagram already held (same hash) is kept once; another one of the same
+        name gets its hash's head added to its id.
+        """
+        kept = next((d for d in self.diagrams.values() if d.sha256 == diagram.sha256), None)
+        if kept is None:
+            kept = diagram
+            if kept.id in self.diagrams:
+                stem, dot, ext = kept.id.rpartition(".")
+                kept = Diagram(f"{stem or ext}-{kept.sha256[:8]}{dot}{ext if stem else ''}", kept.xml, kept.source,
+                               kept.sha256)
+            if robots is None:
+                self.diagrams = {kept.id: kept, **self.diagrams}
+            else:
+                self.diagrams[kept.id] = kept
+        for rid in robots or ():
+            self.own[rid] = kept.id
+        return kept
+
+    @property
+    def shared(self) -> Diagram:
+        """The diagram the robots without one of their own run."""
+        if not self.diagrams:
+            from executive.diagram import default_diagram
+
+            self.add_diagram(Diagram.read(default_diagram()))
+        return next(iter(self.diagrams.values()))
+
+    def diagram_of(self, robot: str | None = None) -> Diagram:
+        """The diagram ``robot`` runs (``None``: the shared one)."""
+        shared = self.shared
+        own = self.own.get(robot) if robot is not None else None
+        return self.diagrams[own] if own is not None else shared
+
+    def robots_of(self, diagram: str) -> list[str]:
+        """The team's robots that run the diagram ``diagram`` (an id)."""
+        shared = self.shared.id
+        return [r for r in self.team if self.own.get(r, shared) == diagram]
 
 
 def event_time(value: Any) -> float | None:
@@ -152,20 +212,21 @@ def read_folder(folder: Path) -> tuple[MissionModel, list[dict[str, Any]]]:
 
 
 def _read_diagram(folder: Path, manifest: Any, model: MissionModel) -> None:
-    from sim.log_folder import sha256_of
+    """The diagrams the manifest names: the shared one, then each robot's own (``diagrams``)."""
+    from executive.diagram import default_diagram
 
     copy = folder / manifest.diagram.file if manifest is not None else None
     if copy is not None and copy.exists():
-        path, source = copy, manifest.diagram.source
+        model.add_diagram(Diagram.read(copy, manifest.diagram.source))
     else:
-        from executive.diagram import default_diagram
-
-        path = default_diagram()
-        source = str(path)
-        model.notes.append(f"the folder holds no diagram: showing {path}")
-    model.diagram_xml = path.read_text(encoding="utf-8")
-    model.diagram_source = source
-    model.diagram_sha256 = sha256_of(path)
+        model.add_diagram(Diagram.read(default_diagram()))
+        model.notes.append(f"the folder holds no diagram: showing {default_diagram()}")
+    for rid, ref in (manifest.diagrams if manifest is not None else {}).items():
+        own = folder / ref.file
+        if own.exists():
+            model.add_diagram(Diagram.read(own, ref.source), [rid])
+        else:
+            model.notes.append(f"{rid}'s diagram {ref.file} is not in the folder: showing it on the shared one")
 
 
 def team_of(events: Iterable[dict[str, Any]]) -> list[str]:

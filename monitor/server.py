@@ -9,8 +9,10 @@ route                                  what
                                        ``robot=``, ``kind=``, ``limit=`` filter the message log
 ``GET /api/stream``                    server-sent events: ``state`` (the newest state) whenever the
                                        mission moves on (live), at most every :data:`PUSH_EVERY` s
-``GET /api/diagram.bpmn``              the diagram the robots ran
-``GET /api/diagram.svg``               the same drawn by cavex from its DI (no bpmn-js needed)
+``GET /api/diagram.bpmn``              the diagram the robots ran; ``robot=R``: the one R ran,
+                                       ``diagram=ID``: one of ``/api/mission``'s ``diagrams``
+``GET /api/diagram.svg``               the same drawn by cavex from its DI (no bpmn-js needed),
+                                       with the same parameters
 ``GET /api/health``                    events held, live or not, whether the live feed is subscribed
 ``GET /vendor/bpmn-js/...``            bpmn-js's prebuilt bundles and styles, when the npm package
                                        is found (:func:`find_bpmn_js`)
@@ -36,6 +38,7 @@ from starlette.responses import FileResponse, JSONResponse, Response, StreamingR
 from starlette.routing import Mount, Route
 from starlette.staticfiles import StaticFiles
 
+from monitor.logs import Diagram
 from monitor.timeline import Timeline
 from monitor.view import mission_view, state_view
 
@@ -86,7 +89,23 @@ def _seconds(value: str | None) -> float | None:
 def create_app(timeline: Timeline, live: Any = None, bpmn_js: Path | None = None) -> Starlette:
     """The app serving ``timeline`` (a finished mission, or one a live feed ``live`` appends to)."""
 
-    diagram_svg_text: list[str] = []
+    drawn: dict[str, str] = {}  # diagram id -> its SVG
+
+    def chosen(request: Request) -> Diagram | JSONResponse:
+        """The diagram a request asks for (``robot=`` or ``diagram=``), or the error naming what is unknown."""
+        m, q = timeline.model, request.query_params
+        robot, wanted = q.get("robot") or None, q.get("diagram") or None
+        if robot is not None and wanted is not None:
+            return _error(400, "give robot= or diagram=, not both")
+        if robot is not None:
+            if robot not in m.team and robot not in m.own:
+                return _error(404, f"robot={robot!r} is not in the team ({', '.join(m.team) or 'none known'})")
+            return m.diagram_of(robot)
+        if wanted is not None:
+            if wanted not in m.diagrams:
+                return _error(404, f"diagram={wanted!r} is not one of this mission's: {', '.join(m.diagrams)}")
+            return m.diagrams[wanted]
+        return m.shared
 
     async def page(_request: Request) -> Response:
         return FileResponse(STATIC / "index.html", media_type="text/html")
@@ -107,15 +126,21 @@ def create_app(timeline: Timeline, live: Any = None, bpmn_js: Path | None = None
         view["live"] = live is not None
         return JSONResponse(view)
 
-    async def diagram_bpmn(_request: Request) -> Response:
-        return Response(timeline.model.diagram_xml, media_type="application/xml")
+    async def diagram_bpmn(request: Request) -> Response:
+        d = chosen(request)
+        if isinstance(d, JSONResponse):
+            return d
+        return Response(d.xml, media_type="application/xml")
 
-    async def diagram_svg(_request: Request) -> Response:
-        if not diagram_svg_text:
+    async def diagram_svg(request: Request) -> Response:
+        d = chosen(request)
+        if isinstance(d, JSONResponse):
+            return d
+        if d.id not in drawn:
             from monitor.diagram import diagram_svg as draw
 
-            diagram_svg_text.append(draw(timeline.model.diagram_xml, timeline.model.diagram_source or "diagram"))
-        return Response(diagram_svg_text[0], media_type="image/svg+xml")
+            drawn[d.id] = draw(d.xml, d.source or d.id)
+        return Response(drawn[d.id], media_type="image/svg+xml")
 
     async def health(_request: Request) -> Response:
         return JSONResponse({

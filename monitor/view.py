@@ -110,7 +110,13 @@ def state_view(
 
 
 def mission_view(timeline: Timeline, live: bool, bpmn_js: bool) -> dict[str, Any]:
-    """What stays fixed: the team, the world's map, the diagram's origin, and whether bpmn-js is served."""
+    """What stays fixed: the team, the world's map, the diagrams and who runs which, whether bpmn-js is served.
+
+    ``diagram`` is the one every robot without its own runs; ``diagrams``
+    lists every diagram (the shared one first) with the robots that run it,
+    and ``robot_diagrams`` gives each robot's diagram id (the ``diagram=`` of
+    ``/api/diagram.bpmn``).
+    """
     m = timeline.model
     world = None
     if m.world is not None:
@@ -128,7 +134,10 @@ def mission_view(timeline: Timeline, live: bool, bpmn_js: bool) -> dict[str, Any
         "team": m.team,
         "base": m.base,
         "world": world,
-        "diagram": {"source": m.diagram_source, "sha256": m.diagram_sha256},
+        "diagram": {"id": m.shared.id, "source": m.shared.source, "sha256": m.shared.sha256},
+        "diagrams": [{"id": d.id, "source": d.source, "sha256": d.sha256, "robots": m.robots_of(d.id)}
+                     for d in m.diagrams.values()],
+        "robot_diagrams": {r: m.diagram_of(r).id for r in m.team},
         "live": live,
         "bpmn_js": bpmn_js,
         "t0": timeline.t0,

@@ -3,17 +3,19 @@
 ``tests/data/spec`` holds the example problems and plans of the format
 reference (``docs/formats.md``): ``fork-pre`` and ``fork-post`` with an optimal
 plan each, and ``invalid/ruleN-*.plan.json``, plans for ``fork-pre`` that break
-rule N.
+rule N. ``tests/data/monitor-battery`` is the log folder of a recorded mission
+in which r1 runs the battery example's diagram (its README says how it was made).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["DATA", "SPEC_EXAMPLES", "INVALID_PLANS", "spec_example"]
+__all__ = ["DATA", "INVALID_PLANS", "MONITOR_BATTERY", "SPEC_EXAMPLES", "spec_example"]
 
 DATA = Path(__file__).resolve().parent / "data"
 SPEC_EXAMPLES = DATA / "spec"
+MONITOR_BATTERY = DATA / "monitor-battery"
 INVALID_PLANS = sorted((SPEC_EXAMPLES / "invalid").glob("rule*.plan.json"))
 
 

@@ -26,7 +26,7 @@ from executive.keys import MissionKeys
 from executive.messages import MessageFactory, encode
 from monitor.diagram import diagram_svg, read_di
 from monitor.live import LiveFeed
-from monitor.logs import MissionModel, normalize, read_folder
+from monitor.logs import Diagram, MissionModel, normalize, read_folder
 from monitor.reducer import apply, fold
 from monitor.server import ServerThread, create_app
 from monitor.timeline import Timeline
@@ -45,7 +45,9 @@ def ev(robot: str, kind: str, t: float, **fields: object) -> dict:
 
 
 def model(team: tuple[str, ...] = ("base", "r1")) -> MissionModel:
-    return MissionModel(name="m", team=list(team), base="0", diagram_xml=default_diagram().read_text())
+    m = MissionModel(name="m", team=list(team), base="0")
+    m.add_diagram(Diagram.read(default_diagram()))
+    return m
 
 
 # ------------------------------------------------------------------ the reducer's rules
@@ -268,3 +270,84 @@ def test_the_live_feed_takes_the_robots_lines_and_marks_forged_messages(hub: str
     assert (m["kind"], m["reason"], m["sender"], m["receiver"]) == ("forged", "bad_signature", "base", "r1")
     shown = json.dumps(state)
     assert secret.hex() not in shown and base64.b64encode(secret).decode() not in shown  # the key stays here
+
+
+# ------------------------------------------------------------------ robots with diagrams of their own
+BATTERY = Path(__file__).resolve().parent.parent / "examples" / "battery"
+
+
+def battery_folder(tmp_path: Path) -> Path:
+    """A log folder as ``cavex run`` writes it for examples/battery: r1 runs robot-battery.bpmn, the others robot.bpmn."""
+    from sim.log_folder import describe
+
+    folder = tmp_path / "logs"
+    (folder / "diagrams").mkdir(parents=True)
+    kept = folder / "diagrams" / "robot-battery.bpmn"
+    kept.write_bytes((BATTERY / "robot-battery.bpmn").read_bytes())
+    describe(folder, "battery-1", "battery", ["base", "r1", "r2"], "0", default_diagram(),
+             own={"r1": (kept, BATTERY / "robot-battery.bpmn")})
+    for rid, element in (("base", "Task_communicate"), ("r1", "Task_battery_check"), ("r2", "Task_transition")):
+        (folder / f"{rid}.jsonl").write_text(json.dumps(task(rid, "started", f"{rid}-t", element, 1)) + "\n")
+    return folder
+
+
+def test_each_robot_is_shown_on_the_diagram_it_runs(tmp_path: Path) -> None:
+    m, events = read_folder(battery_folder(tmp_path))
+    assert list(m.diagrams) == ["robot.bpmn", "robot-battery.bpmn"] and m.own == {"r1": "robot-battery.bpmn"}
+    assert m.diagram_of("r1").xml == (BATTERY / "robot-battery.bpmn").read_text()
+    assert m.diagram_of("r2") is m.diagram_of("base") is m.shared and m.shared.xml == default_diagram().read_text()
+    assert m.robots_of("robot.bpmn") == ["base", "r2"] and m.robots_of("robot-battery.bpmn") == ["r1"]
+    assert not [n for n in m.notes if "diagram" in n]
+    with TestClient(create_app(Timeline(m, events))) as c:
+        v = c.get("/api/mission").json()
+        assert v["diagram"]["id"] == "robot.bpmn"
+        assert [(d["id"], d["robots"]) for d in v["diagrams"]] == [("robot.bpmn", ["base", "r2"]),
+                                                                   ("robot-battery.bpmn", ["r1"])]
+        assert v["robot_diagrams"] == {"base": "robot.bpmn", "r1": "robot-battery.bpmn", "r2": "robot.bpmn"}
+        assert v["diagrams"][1]["sha256"] == m.diagram_of("r1").sha256
+        assert c.get("/api/diagram.bpmn", params={"robot": "r1"}).text == m.diagram_of("r1").xml
+        assert c.get("/api/diagram.bpmn", params={"diagram": "robot-battery.bpmn"}).text == m.diagram_of("r1").xml
+        assert c.get("/api/diagram.bpmn", params={"robot": "r2"}).text == c.get("/api/diagram.bpmn").text == m.shared.xml
+        svg = c.get("/api/diagram.svg", params={"robot": "r1"})
+        assert svg.headers["content-type"].startswith("image/svg+xml") and 'data-element-id="Task_battery_check"' in svg.text
+        assert "Task_battery_check" not in c.get("/api/diagram.svg").text
+        r = c.get("/api/diagram.svg", params={"robot": "r9"})
+        assert r.status_code == 404 and "r9" in r.json()["error"] and "base, r1, r2" in r.json()["error"]
+        r = c.get("/api/diagram.bpmn", params={"diagram": "nope.bpmn"})
+        assert r.status_code == 404 and "nope.bpmn" in r.json()["error"] and "robot-battery.bpmn" in r.json()["error"]
+        assert c.get("/api/diagram.bpmn", params={"robot": "r1", "diagram": "robot.bpmn"}).status_code == 400
+        s = c.get("/api/state").json()
+        assert s["robots"]["r1"]["active"] == ["Task_battery_check"] and s["robots"]["r2"]["active"] == ["Task_transition"]
+
+
+def test_a_diagram_given_twice_is_kept_once_and_two_of_one_name_apart(tmp_path: Path) -> None:
+    m = model(("base", "r1", "r2", "r3"))
+    again = m.add_diagram(Diagram.read(default_diagram()), ["r1"])
+    assert again is m.shared and len(m.diagrams) == 1 and m.robots_of("robot.bpmn") == ["base", "r1", "r2", "r3"]
+    other = tmp_path / "robot.bpmn"
+    other.write_text(default_diagram().read_text() + "<!-- edited -->\n")
+    kept = m.add_diagram(Diagram.read(other), ["r2"])
+    assert kept.id == f"robot-{kept.sha256[:8]}.bpmn" and m.diagram_of("r2") is kept
+    assert m.robots_of(kept.id) == ["r2"] and m.robots_of("robot.bpmn") == ["base", "r1", "r3"]
+
+
+def test_a_live_monitor_takes_the_diagrams_from_the_scenario_or_the_log_folder(tmp_path: Path) -> None:
+    from monitor.command import live_model
+
+    m = live_model("battery-1", None, None, None, BATTERY / "scenario.json")
+    assert m.team == ["base", "r1", "r2"] and m.name == "battery" and m.world is not None and m.base == m.world.base
+    assert m.own == {"r1": "robot-battery.bpmn"} and m.diagram_of("r1").source == str(BATTERY / "robot-battery.bpmn")
+    assert m.shared.xml == default_diagram().read_text()
+    one = live_model("battery-1", None, None, default_diagram(), BATTERY / "scenario.json")  # --diagram: one for all
+    assert one.own == {} and list(one.diagrams) == ["robot.bpmn"]
+    folder = battery_folder(tmp_path)
+    from planner.files import write_json
+    from sim.scenario import load_scenario, resolve_world
+
+    write_json(folder / "world.json", resolve_world(*load_scenario(BATTERY / "scenario.json")))
+    from_folder = live_model("battery-1", folder, None, None)
+    assert from_folder.own == m.own and from_folder.diagram_of("r1").xml == m.diagram_of("r1").xml
+    broken = tmp_path / "s.json"
+    broken.write_text(json.dumps({"format": "cavex-scenario/1", "robots": 2, "diagram": {"r2": "missing.bpmn"}}))
+    with pytest.raises(InvalidInput, match=r"diagram\.r2.*missing\.bpmn"):
+        live_model("m-1", None, None, None, broken)

@@ -22,13 +22,13 @@ with warnings.catch_warnings():  # newer Starlette asks for httpx2 over httpx; e
     warnings.simplefilter("ignore", DeprecationWarning)
     from starlette.testclient import TestClient
 
-from mission_logs import events
-from monitor.browser import Browser, find_chromium
+from mission_logs import events, own_log
+from monitor.browser import Browser
 from monitor.command import replay
-from monitor.reducer import is_activity
-from monitor.server import ServerThread, create_app, find_bpmn_js
+from monitor.server import ServerThread, create_app
 from monitor.timeline import Timeline
 from monitor.view import state_view
+from monitor_page import PAGE_STATE, bpmn_js_or_skip, chromium_or_skip
 from sim.mission import MissionResult
 
 pytestmark = pytest.mark.slow
@@ -77,23 +77,6 @@ def timeline(mission: tuple[Path, MissionResult]) -> Timeline:
     return replay(mission[0])
 
 
-def own_log(folder: Path, robot: str, until: float) -> tuple[set[str], str | None]:
-    """What a robot's own log says at epoch time ``until``: the elements it is in, the last location it reached."""
-    began: dict[str, dict[str, Any]] = {}  # task id -> its started event, while it has not ended
-    where = None
-    for e in events(folder / f"{robot}.jsonl"):
-        if e["time"] > until:
-            break
-        if e["kind"] == "task" and e["task_event"] == "started":
-            began[e["task"]] = e
-        elif e["kind"] == "task" and e["task_event"] in ("finished", "cancelled", "error"):
-            began.pop(e["task"], None)  # ("pending": a handler is still at work, the task runs on)
-        elif e["kind"] in ("move_finished", "explored", "walked_home"):
-            where = e["at"]
-    active = {e["element"] for e in began.values() if is_activity(e["type"])}
-    return active, where
-
-
 def seek_times(folder: Path, t0: float) -> list[float]:
     """Seconds from the first event at which r1 is on its way: just after some of its moves begin."""
     starts = [e["time"] for e in events(folder / "r1.jsonl") if e["kind"] == "move_started"]
@@ -106,7 +89,8 @@ def test_the_state_at_a_time_is_what_each_robot_s_log_says(mission: tuple[Path, 
     folder, _ = mission
     assert timeline.model.team == ["base", *ROBOTS] and timeline.model.world is not None and timeline.model.notes == []
     assert timeline.model.name == "monitored" and timeline.model.mission
-    assert timeline.model.diagram_sha256 and "Task_" in timeline.model.diagram_xml
+    shared = timeline.model.shared
+    assert shared.sha256 and "Task_" in shared.xml and shared.id == "robot.bpmn" and timeline.model.own == {}
     t0 = timeline.t0
     assert t0 is not None
     busy = 0
@@ -162,7 +146,7 @@ def test_the_endpoints_on_a_real_mission(mission: tuple[Path, MissionResult], ti
     with TestClient(create_app(timeline)) as c:
         m = c.get("/api/mission").json()
         assert m["team"] == ["base", *ROBOTS] and len(m["world"]["locations"]) == 8 and m["events"] == len(timeline)
-        assert c.get("/api/diagram.bpmn").text == timeline.model.diagram_xml
+        assert c.get("/api/diagram.bpmn").text == timeline.model.shared.xml
         s = c.get("/api/state", params={"t": t}).json()
         assert s["t0"] == t0 and s["t"] == t
         for rid in ROBOTS:
@@ -176,29 +160,7 @@ def test_the_endpoints_on_a_real_mission(mission: tuple[Path, MissionResult], ti
 # ------------------------------------------------------------------ the page, in a real browser
 @pytest.fixture(scope="module")
 def chromium() -> str:
-    exe = find_chromium()
-    if exe is None:
-        reason = "no Chromium on this machine (Debian: apt-get install chromium; .ci/run installs it as root)"
-        print(f"SKIP: {reason}", flush=True)
-        pytest.skip(reason)
-    return exe
-
-
-PAGE_STATE = """(() => {
-  const badges = [...document.querySelectorAll('#diagram .robot-badge')].map(b => [b.dataset.robot, b.dataset.element]);
-  const marked = [...document.querySelectorAll('#diagram .cavex-active')].map(g => g.dataset.elementId);
-  const robots = {};
-  for (const g of document.querySelectorAll('#map .map-robot')) {
-    const c = g.querySelector('circle');
-    const home = document.querySelector(`#map .map-location[data-location="${g.dataset.location}"]`);
-    robots[g.dataset.robot] = {location: g.dataset.location, x: +c.getAttribute('cx'), y: +c.getAttribute('cy'),
-                               hx: +home.getAttribute('cx'), hy: +home.getAttribute('cy'), r: +home.getAttribute('r')};
-  }
-  const known = [...document.querySelectorAll('#map .map-location.known')].map(c => c.dataset.location);
-  const rows = [...document.querySelectorAll('#robots tbody tr')].map(tr => tr.dataset.robot);
-  return {badges, marked, robots, known, rows, t: document.body.dataset.renderedT,
-          renderer: document.body.dataset.renderer};
-})()"""
+    return chromium_or_skip()
 
 
 @pytest.mark.parametrize("renderer", ["bpmn-js", "svg"])
@@ -206,11 +168,7 @@ def test_the_page_shows_each_robot_where_the_logs_say(
     mission: tuple[Path, MissionResult], timeline: Timeline, chromium: str, renderer: str
 ) -> None:
     folder, _ = mission
-    bpmn_js = find_bpmn_js()
-    if renderer == "bpmn-js" and bpmn_js is None:
-        reason = "bpmn-js is not installed in .tools (python3 tasks.py test installs it with npm)"
-        print(f"SKIP: {reason}", flush=True)
-        pytest.skip(reason)
+    bpmn_js = bpmn_js_or_skip() if renderer == "bpmn-js" else None
     t0 = timeline.t0
     assert t0 is not None
     t = seek_times(folder, t0)[1]

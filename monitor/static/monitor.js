@@ -37,24 +37,61 @@ function loadScript(src) {
 }
 
 // ------------------------------------------------------------------ the diagram
-async function setUpDiagram() {
+// A scenario may give robots diagrams of their own: the page shows one diagram at a time (the one the chosen
+// robot runs), with the markers and badges of the robots that run it.
+function diagramOf(robot) {
+  return ui.mission.robot_diagrams[robot] ?? ui.mission.diagram.id;
+}
+
+async function showDiagram(id) {
+  if (ui.diagramId === id) return;
+  ui.diagramId = id;
   const box = $('diagram');
-  const xml = await (await fetch('/api/diagram.bpmn')).text();
+  const q = `diagram=${encodeURIComponent(id)}`;
+  ui.marked = new Set();
   if (ui.renderer === 'bpmn-js') {
-    for (const css of ['diagram-js.css', 'bpmn-js.css', 'bpmn-font/css/bpmn.css']) {
-      el('link', { rel: 'stylesheet', href: `/vendor/bpmn-js/assets/${css}` }, document.head);
+    if (!ui.viewer) {
+      for (const css of ['diagram-js.css', 'bpmn-js.css', 'bpmn-font/css/bpmn.css']) {
+        el('link', { rel: 'stylesheet', href: `/vendor/bpmn-js/assets/${css}` }, document.head);
+      }
+      await loadScript('/vendor/bpmn-js/bpmn-navigated-viewer.production.min.js');
+      ui.viewer = new window.BpmnJS({ container: box });
     }
-    await loadScript('/vendor/bpmn-js/bpmn-navigated-viewer.production.min.js');
-    ui.viewer = new window.BpmnJS({ container: box });
+    const xml = await (await fetch(`/api/diagram.bpmn?${q}`)).text();
+    if (ui.diagramId !== id) return;  // another was chosen meanwhile
     await ui.viewer.importXML(xml);
     ui.viewer.get('canvas').zoom('fit-viewport');
     $('renderer').textContent = 'bpmn-js';
   } else {
-    box.innerHTML = await (await fetch('/api/diagram.svg')).text();
+    const svg = await (await fetch(`/api/diagram.svg?${q}`)).text();
+    if (ui.diagramId !== id) return;
+    box.innerHTML = svg;
     el('div', { class: 'cavex-overlays' }, box);
     $('renderer').textContent = 'drawn by cavex from the diagram\'s DI';
   }
+  const runs = ui.mission.diagrams.find((d) => d.id === id);
+  $('diagram-name').textContent = `${id}${runs ? ` · run by ${runs.robots.join(', ')}` : ''}`;
   document.body.dataset.renderer = ui.renderer;
+  document.body.dataset.diagram = id;
+  if (ui.view) markDiagram(ui.view);
+}
+
+function setUpDiagramChoice(wanted) {
+  const choice = $('diagram-robot');
+  for (const r of ui.mission.team) el('option', { value: r }, choice).textContent = `${r} · ${diagramOf(r)}`;
+  $('diagram-choice').hidden = ui.mission.diagrams.length < 2;
+  document.body.dataset.diagrams = String(ui.mission.diagrams.length);
+  const first = ui.mission.diagrams[0].robots[0];
+  choice.value = ui.mission.team.includes(wanted) ? wanted : (first ?? ui.mission.team[0] ?? '');
+  choice.onchange = () => showDiagram(diagramOf(choice.value));
+  return showDiagram(choice.value ? diagramOf(choice.value) : ui.mission.diagram.id);
+}
+
+function chooseRobotDiagram(robot) {
+  const choice = $('diagram-robot');
+  if ($('diagram-choice').hidden || !ui.mission.team.includes(robot)) return;
+  choice.value = robot;
+  showDiagram(diagramOf(robot));
 }
 
 function badges(element, robots) {
@@ -68,8 +105,9 @@ function badges(element, robots) {
 }
 
 function markDiagram(view) {
-  const where = new Map();  // element id -> robots in it
+  const where = new Map();  // element id -> robots in it, of the robots that run the diagram shown
   for (const [rid, r] of Object.entries(view.robots)) {
+    if (diagramOf(rid) !== ui.diagramId) continue;
     for (const e of r.active) {
       if (!where.has(e)) where.set(e, []);
       where.get(e).push(rid);
@@ -207,7 +245,8 @@ function drawTables(view) {
   const body = $('robots').tBodies[0];
   body.replaceChildren();
   for (const [rid, r] of Object.entries(view.robots)) {
-    const tr = el('tr', { 'data-robot': rid }, body);
+    const tr = el('tr', { 'data-robot': rid, 'data-diagram': diagramOf(rid), title: `runs ${diagramOf(rid)}` }, body);
+    tr.onclick = () => chooseRobotDiagram(rid);
     const name = el('td', {}, tr);
     el('span', { class: 'swatch' }, name).style.background = ui.colors[rid];
     name.append(rid);
@@ -326,7 +365,7 @@ async function main() {
   ui.renderer = wanted === 'svg' || !ui.mission.bpmn_js ? 'svg' : 'bpmn-js';
   ui.speed = Number(params.get('speed') || 1);
   $('speed').value = String(ui.speed);
-  await setUpDiagram();
+  await setUpDiagramChoice(params.get('diagram'));
   setUpMap();
   $('play').onclick = () => setPlaying(!ui.playing);
   $('speed').onchange = () => { ui.speed = Number($('speed').value); };
