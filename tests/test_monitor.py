@@ -351,3 +351,7 @@ def test_a_live_monitor_takes_the_diagrams_from_the_scenario_or_the_log_folder(t
     broken.write_text(json.dumps({"format": "cavex-scenario/1", "robots": 2, "diagram": {"r2": "missing.bpmn"}}))
     with pytest.raises(InvalidInput, match=r"diagram\.r2.*missing\.bpmn"):
         live_model("m-1", None, None, None, broken)
+    from monitor.command import run_monitor
+
+    with pytest.raises(InvalidInput, match="--scenario is for a live mission"):
+        run_monitor(folder, None, [], "127.0.0.1", None, scenario=BATTERY / "scenario.json")
