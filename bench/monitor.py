@@ -10,7 +10,9 @@ Four figures, on the real stack (one OS process per robot, Zenoh on
    (median, p99; target under 200 ms). The server pushes at most every
    ``PUSH_EVERY`` s, which bounds the wait of an event that arrives just after a push.
 2. **Monitor CPU** while it follows that mission: its process's CPU seconds
-   over the mission's wall seconds (share of one core).
+   over the wall seconds while events flow (share of one core), from the
+   monitor's start to the last event it took in (sampled every
+   :data:`SAMPLE_EVERY` s), so a mission's quiet tail does not dilute it.
 3. **Seeking in a 100,000-event replay** (target under 300 ms): the mission's
    own log, repeated later in time until it holds 100,000 events, served by
    ``cavex monitor LOG_DIR``; ``GET /api/state?t=`` at random times over HTTP,
@@ -58,6 +60,47 @@ __all__ = ["main"]
 
 console = Console()
 TICK = os.sysconf("SC_CLK_TCK")
+SAMPLE_EVERY = 0.5
+"""Seconds between two samples of the monitor's CPU time and event count."""
+WALL_LIMIT = 300.0
+"""The live mission's ``max_wall_seconds``: a mission that stalls ends there instead of after the default 900 s."""
+
+
+class Sampler:
+    """Samples a monitor's CPU seconds and the events it holds, on a thread, until stopped."""
+
+    def __init__(self, pid: int, url: str) -> None:
+        import threading
+
+        self.pid, self.url = pid, url
+        self.samples: list[tuple[float, float, int]] = []
+        """(monotonic seconds, CPU seconds, events held)."""
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _events(self) -> int:
+        try:
+            with urllib.request.urlopen(f"{self.url}api/health", timeout=2) as r:
+                return int(json.loads(r.read())["events"])
+        except OSError:
+            return self.samples[-1][2] if self.samples else 0
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self.samples.append((time.monotonic(), cpu_seconds(self.pid), self._events()))
+            self._stop.wait(SAMPLE_EVERY)
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(5)
+        self.samples.append((time.monotonic(), cpu_seconds(self.pid), self._events()))
+
+    def while_busy(self) -> tuple[float, float]:
+        """CPU seconds and wall seconds from the first sample to the first one holding every event."""
+        first, last = self.samples[0], self.samples[-1]
+        busy = next(s for s in self.samples if s[2] == last[2])
+        return busy[1] - first[1], max(busy[0] - first[0], 1e-9)
 
 
 def cpu_seconds(pid: int) -> float:
@@ -85,7 +128,8 @@ def live(work: Path, robots: int, world: str, chromium: str) -> dict[str, Any]:
     from sim.scenario import load_scenario
 
     scenario = {"format": "cavex-scenario/1", "name": f"monitor{robots}", "world": world, "seed": 2,
-                "robots": robots, "time_scale": 0.1, "planner": {"time_limit": 10}}
+                "robots": robots, "time_scale": 0.1, "planner": {"time_limit": 10},
+                "limits": {"max_wall_seconds": WALL_LIMIT}}
     f = work / "scenario.json"
     f.write_text(json.dumps(scenario))
     scn, base_dir = load_scenario(f)
@@ -99,7 +143,7 @@ def live(work: Path, robots: int, world: str, chromium: str) -> dict[str, Any]:
         b = Browser(1600, 1000, chromium)
         b.open(url)
         b.wait_for("document.body.dataset.ready === 'true'", 60, "the monitor page ready")
-        state.update(browser=b, pid=child.proc.pid, cpu0=cpu_seconds(child.proc.pid), t0=time.monotonic())
+        state.update(browser=b, pid=child.proc.pid, t0=time.monotonic(), sampler=Sampler(child.proc.pid, url))
 
     try:
         with Progress(console=console, transient=True) as bar:
@@ -107,24 +151,29 @@ def live(work: Path, robots: int, world: str, chromium: str) -> dict[str, Any]:
             result = run_scenario(scn, f, logs, base_dir, progress=lambda c, note: bar.update(task, description=note),
                                   world_up=world_up)
         wall = time.monotonic() - state["t0"]
-        cpu = cpu_seconds(state["pid"]) - state["cpu0"]
+        time.sleep(0.5)  # the last pushes reach the page
+        sampler: Sampler = state["sampler"]
+        sampler.stop()
+        cpu, busy = sampler.while_busy()
         rss, peak = memory_mb(state["pid"])
         b: Browser = state["browser"]
-        time.sleep(0.5)  # the last pushes reach the page
         latencies = [x * 1000 for x in b.evaluate("window.cavexMonitor.latencies")]
         shown = b.evaluate("document.body.dataset.events")
         with urllib.request.urlopen(f"{child.url}api/health", timeout=5) as r:
             events = int(json.loads(r.read())["events"])
     finally:
+        if "sampler" in state:
+            state["sampler"].stop()
         if "browser" in state:
             state["browser"].close()
         child.stop()
     return {
-        "robots": robots, "world": world, "complete": result.complete, "mission_wall_s": round(wall, 2),
+        "robots": robots, "world": world, "complete": result.complete, "robots_home": result.robots_home,
+        "mission_wall_s": round(wall, 2), "busy_wall_s": round(busy, 2),
         "events": events, "events_on_page": int(shown or 0), "pushes": len(latencies),
         "latency_ms_median": round(statistics.median(latencies), 1), "latency_ms_p99": round(pct(latencies, 0.99), 1),
         "latency_ms_max": round(max(latencies), 1), "push_every_ms": PUSH_EVERY * 1000,
-        "monitor_cpu_s": round(cpu, 2), "monitor_cpu_share": round(cpu / wall, 3),
+        "monitor_cpu_s": round(cpu, 2), "monitor_cpu_share": round(cpu / busy, 3),
         "monitor_rss_mb": round(rss, 1), "monitor_peak_mb": round(peak, 1), "log_dir": str(logs),
     }
 
@@ -243,7 +292,8 @@ def table(out: dict[str, Any]) -> Table:
                   f"median {lv['latency_ms_median']} ms, p99 {lv['latency_ms_p99']} ms, max {lv['latency_ms_max']} ms",
                   f"< 200 ms; pushes every ≤ {lv['push_every_ms']:g} ms")
         t.add_row("monitor CPU while following", f"{lv['monitor_cpu_share'] * 100:.1f} % of a core "
-                  f"({lv['monitor_cpu_s']} s over {lv['mission_wall_s']} s, {lv['events']} events)", "")
+                  f"({lv['monitor_cpu_s']} s over the {lv['busy_wall_s']} s events flowed, {lv['events']} events)",
+                  f"mission {lv['mission_wall_s']} s, complete: {lv['complete']}")
         t.add_row("live monitor memory", f"{lv['monitor_rss_mb']} MB (peak {lv['monitor_peak_mb']} MB)", "")
     t.add_row(f"seek, {rp['events']:,} events, HTTP", f"median {rp['http_ms_median']} ms, p99 {rp['http_ms_p99']} ms, "
               f"max {rp['http_ms_max']} ms", f"< 300 ms; fold alone median {rp['fold_ms_median']} ms, "
