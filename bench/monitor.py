@@ -6,9 +6,11 @@ Four figures, on the real stack (one OS process per robot, Zenoh on
 1. **Event-to-page latency** while following a live 20-robot mission: a robot
    logs an event (its epoch time is in the line), the line goes over Zenoh to
    the monitor, into its timeline, out on the server-sent event stream, and the
-   page draws it; the page then records ``now - newest event time``
-   (median, p99; target under 200 ms). The server pushes at most every
-   ``PUSH_EVERY`` s, which bounds the wait of an event that arrives just after a push.
+   page draws it. The page records each drawing: when, and the newest event it
+   holds. An event's latency is the time from the event to the first drawing
+   that holds it, for every event of the mission's logs (median, p99; target
+   under 200 ms). The server pushes at most every ``PUSH_EVERY`` s, which an
+   event that arrives just after a push waits for.
 2. **Monitor CPU** while it follows that mission: its process's CPU seconds
    over the wall seconds while events flow (share of one core), from the
    monitor's start to the last event it took in (sampled every
@@ -157,7 +159,7 @@ def live(work: Path, robots: int, world: str, chromium: str) -> dict[str, Any]:
         cpu, busy = sampler.while_busy()
         rss, peak = memory_mb(state["pid"])
         b: Browser = state["browser"]
-        latencies = [x * 1000 for x in b.evaluate("window.cavexMonitor.latencies")]
+        draws = [(float(w), float(n)) for w, n in b.evaluate("window.cavexMonitor.draws")]
         shown = b.evaluate("document.body.dataset.events")
         with urllib.request.urlopen(f"{child.url}api/health", timeout=5) as r:
             events = int(json.loads(r.read())["events"])
@@ -170,11 +172,44 @@ def live(work: Path, robots: int, world: str, chromium: str) -> dict[str, Any]:
     return {
         "robots": robots, "world": world, "complete": result.complete, "robots_home": result.robots_home,
         "mission_wall_s": round(wall, 2), "busy_wall_s": round(busy, 2),
-        "events": events, "events_on_page": int(shown or 0), "pushes": len(latencies),
-        "latency_ms_median": round(statistics.median(latencies), 1), "latency_ms_p99": round(pct(latencies, 0.99), 1),
-        "latency_ms_max": round(max(latencies), 1), "push_every_ms": PUSH_EVERY * 1000,
+        "events": events, "events_on_page": int(shown or 0), "draws": len(draws),
+        **event_latencies(logs, draws), "push_every_ms": PUSH_EVERY * 1000,
         "monitor_cpu_s": round(cpu, 2), "monitor_cpu_share": round(cpu / busy, 3),
         "monitor_rss_mb": round(rss, 1), "monitor_peak_mb": round(peak, 1), "log_dir": str(logs),
+    }
+
+
+def event_latencies(logs: Path, draws: list[tuple[float, float]]) -> dict[str, Any]:
+    """Per event of the mission's logs: the time until the page first drew a state holding it (ms).
+
+    ``draws`` are the page's drawings: (when, the newest event time it holds).
+    Only events up to the last drawing count (the rest are reported as not drawn).
+    """
+    import bisect
+
+    _, events = read_folder(logs)
+    draws = sorted(draws)
+    newest = [n for _, n in draws]
+    best = [0.0] * len(newest)  # the newest event held by any drawing up to i (drawings hold every earlier event)
+    top = float("-inf")
+    for i, n in enumerate(newest):
+        top = max(top, n)
+        best[i] = top
+    out: list[float] = []
+    missed = 0
+    for e in events:
+        if e.get("source") == "launcher":  # written to its file only, not published on Zenoh
+            continue
+        i = bisect.bisect_left(best, e["time"])
+        if i == len(best):
+            missed += 1
+            continue
+        out.append(max(0.0, draws[i][0] - e["time"]) * 1000)
+    per_draw = [(w - n) * 1000 for w, n in draws]
+    return {
+        "latency_ms_median": round(statistics.median(out), 1), "latency_ms_p99": round(pct(out, 0.99), 1),
+        "latency_ms_max": round(max(out), 1), "events_not_drawn": missed,
+        "newest_ms_median": round(statistics.median(per_draw), 1), "newest_ms_p99": round(pct(per_draw, 0.99), 1),
     }
 
 
@@ -283,14 +318,17 @@ def replay(folder: Path, seeks: int, chromium: str | None) -> dict[str, Any]:
 
 def table(out: dict[str, Any]) -> Table:
     """The figures as a rich table."""
-    t = Table(title="cavex monitor")
+    m = out["machine"]
+    t = Table(title=f"cavex monitor ({m['cpus']} CPUs, load {m['load']:.1f} before, {m.get('load_after', 0):.1f} after)")
     for c in ("what", "measured", "target / bound"):
         t.add_column(c)
     lv, rp = out.get("live"), out["replay"]
     if lv:
-        t.add_row(f"event → page, live {lv['robots']} robots ({lv['pushes']} pushes)",
+        t.add_row(f"event → page, live {lv['robots']} robots (every event, {lv['draws']} drawings)",
                   f"median {lv['latency_ms_median']} ms, p99 {lv['latency_ms_p99']} ms, max {lv['latency_ms_max']} ms",
-                  f"< 200 ms; pushes every ≤ {lv['push_every_ms']:g} ms")
+                  f"< 200 ms; pushes every ≥ {lv['push_every_ms']:g} ms")
+        t.add_row("newest event of each drawing → page", f"median {lv['newest_ms_median']} ms, "
+                  f"p99 {lv['newest_ms_p99']} ms", "")
         t.add_row("monitor CPU while following", f"{lv['monitor_cpu_share'] * 100:.1f} % of a core "
                   f"({lv['monitor_cpu_s']} s over the {lv['busy_wall_s']} s events flowed, {lv['events']} events)",
                   f"mission {lv['mission_wall_s']} s, complete: {lv['complete']}")
@@ -316,6 +354,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeks", type=int, default=100)
     parser.add_argument("--replay-only", type=Path, default=None, help="skip the live mission: replay this log folder")
     parser.add_argument("--json", type=Path, default=Path("bench/results/monitor.json"))
+    parser.add_argument("--keep", action="store_true", help="keep the work folder (the live mission's logs)")
     args = parser.parse_args(argv)
     chromium = find_chromium()
     if chromium is None:
@@ -339,7 +378,11 @@ def main(argv: list[str] | None = None) -> int:
         with console.status("seeking in the replay"):
             out["replay"] = replay(work / "replay", args.seeks, chromium)
     finally:
-        shutil.rmtree(work, ignore_errors=True)
+        if args.keep:
+            console.print(f"kept {work}", highlight=False)
+        else:
+            shutil.rmtree(work, ignore_errors=True)
+    out["machine"]["load_after"] = os.getloadavg()[0]
     console.print(table(out))
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(out, indent=1) + "\n")

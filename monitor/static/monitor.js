@@ -11,7 +11,7 @@ const $ = (id) => document.getElementById(id);
 const ui = {
   mission: null, renderer: 'svg', viewer: null, t: 0, duration: 0, playing: false, speed: 1,
   follow: false, source: null, pending: false, view: null, colors: {}, marked: new Set(), mapScale: 1,
-  latencies: [],
+  draws: [], latest: null, drawing: false,
 };
 window.cavexMonitor = ui;  // for the browser test and the benchmark
 
@@ -326,11 +326,21 @@ function follow(on) {
   if (!on) return;
   setPlaying(false);
   ui.source = new EventSource(`/api/stream?${filters()}`);
+  // Only the newest state is drawn: when states arrive faster than the page draws them (a burst, a busy
+  // machine), the ones in between are skipped instead of queueing up behind each other.
   ui.source.addEventListener('state', (msg) => {
-    const view = JSON.parse(msg.data);
-    render(view);
-    // event-to-page latency of the newest event, once drawn (bench/monitor.py reads these)
-    if (view.newest) ui.latencies.push(Date.now() / 1000 - view.newest);
+    ui.latest = msg.data;
+    if (ui.drawing) return;
+    ui.drawing = true;
+    setTimeout(() => {
+      ui.drawing = false;
+      if (!ui.follow || ui.latest === null) return;
+      const view = JSON.parse(ui.latest);
+      ui.latest = null;
+      render(view);
+      // when it was drawn and the newest event it holds (bench/monitor.py reads these for the latency)
+      if (view.newest) ui.draws.push([Date.now() / 1000, view.newest]);
+    }, 0);
   });
 }
 
