@@ -102,3 +102,23 @@ def test_the_page_shows_each_robot_on_the_diagram_it_runs(timeline: Timeline, re
         assert "r1" not in {r for r, _ in page["badges"]}
         assert page["robots"]["r1"]["location"] == (logs["r1"][1] or "0")  # the map shows every robot
         assert b.console_errors() == []
+
+
+def test_the_message_log_follows_the_slider_forth_and_back(timeline: Timeline) -> None:
+    """The page adds only the new rows while time moves on; whatever the way, it shows the latest messages."""
+    chromium = chromium_or_skip()
+    t = going_home()
+    with ServerThread(create_app(timeline)) as srv, Browser(1200, 800, chromium) as b, TestClient(create_app(timeline)) as c:
+        b.open(f"{srv.url}/?t={t}&renderer=svg")
+        b.wait_for("document.body.dataset.ready === 'true'", 60, "the monitor page ready")
+        for to in (round(t + d, 2) for d in (0.4, 1.5, 0.2, -1.0, 3.0)):  # the slider moves in steps of 0.01 s
+            b.evaluate(f"(() => {{ const s = document.getElementById('slider'); s.value = {to:.3f};"
+                       " s.dispatchEvent(new Event('input')); })()")
+            b.wait_for(f"Math.abs(Number(document.body.dataset.renderedT) - {to:.3f}) < 0.002", 30, f"t={to:.3f} drawn")
+            shown = b.evaluate("[...document.querySelectorAll('#messages tbody tr')].map(tr =>"
+                               " [...tr.cells].map(td => td.textContent))")
+            want = c.get("/api/state", params={"t": f"{to:.3f}"}).json()["messages"][::-1]
+            assert [(r[2], r[3], r[6]) for r in shown] == [
+                (m["sender"], m["receiver"], str(m.get("seq", ""))) for m in want], to
+            assert [float(r[0]) for r in shown] == [round(m["time"] - timeline.t0, 2) for m in want]  # type: ignore[operator]
+        assert b.console_errors() == []

@@ -241,6 +241,43 @@ function drawMap(view) {
 }
 
 // ------------------------------------------------------------------ tables and progress
+function messageKey(m) {
+  return `${m.time}|${m.kind}|${m.message}|${m.sender}|${m.receiver}|${m.seq}|${m.decision}`;
+}
+
+function messageRow(m, t0) {
+  const what = m.kind === 'radio' ? `${m.decision} ${m.reason}` : `${m.kind}: ${m.reason}`;
+  const tr = el('tr', { class: m.kind === 'radio' ? m.decision : m.kind, 'data-key': messageKey(m) });
+  el('td', {}, tr).textContent = (m.time - t0).toFixed(2);
+  el('td', {}, tr).textContent = m.message;
+  el('td', {}, tr).textContent = m.sender ?? '?';
+  el('td', {}, tr).textContent = m.kind === 'radio' ? m.receiver : (m.robot ?? m.receiver ?? '');
+  el('td', {}, tr).textContent = what;
+  el('td', {}, tr).textContent = m.label ?? '';
+  el('td', {}, tr).textContent = m.seq ?? '';
+  return tr;
+}
+
+// The log shows the latest messages, newest first. While time moves on, the list slides: the rows already shown
+// stay and only the new ones are added on top (a page following a busy mission redraws it many times a second).
+function drawMessages(view) {
+  const log = $('messages').tBodies[0];
+  const t0 = view.t0 || 0;
+  const keys = view.messages.map(messageKey);
+  const rows = log.rows;
+  const top = rows.length ? rows[0].dataset.key : undefined;
+  const at = top === undefined ? -1 : keys.lastIndexOf(top);
+  let same = at >= 0 && rows.length >= at + 1;  // the rows below the top are the messages before it, in order
+  for (let j = 0; same && j <= at; j++) same = rows[j].dataset.key === keys[at - j];
+  if (!same) {
+    log.replaceChildren(...view.messages.slice().reverse().map((m) => messageRow(m, t0)));
+    return;
+  }
+  const fresh = view.messages.slice(at + 1).reverse().map((m) => messageRow(m, t0));
+  if (fresh.length) log.prepend(...fresh);
+  while (rows.length > keys.length) log.lastElementChild.remove();
+}
+
 function drawTables(view) {
   const body = $('robots').tBodies[0];
   body.replaceChildren();
@@ -257,20 +294,7 @@ function drawTables(view) {
     el('td', { class: 'tasks' }, tr).textContent = r.active.join(', ');
     el('td', {}, tr).textContent = r.status + (r.rejected ? ` (${r.rejected} rejected)` : '');
   }
-  const log = $('messages').tBodies[0];
-  log.replaceChildren();
-  const t0 = view.t0 || 0;
-  for (const m of view.messages.slice().reverse()) {
-    const what = m.kind === 'radio' ? `${m.decision} ${m.reason}` : `${m.kind}: ${m.reason}`;
-    const tr = el('tr', { class: m.kind === 'radio' ? m.decision : m.kind }, log);
-    el('td', {}, tr).textContent = (m.time - t0).toFixed(2);
-    el('td', {}, tr).textContent = m.message;
-    el('td', {}, tr).textContent = m.sender ?? '?';
-    el('td', {}, tr).textContent = m.kind === 'radio' ? m.receiver : (m.robot ?? m.receiver ?? '');
-    el('td', {}, tr).textContent = what;
-    el('td', {}, tr).textContent = m.label ?? '';
-    el('td', {}, tr).textContent = m.seq ?? '';
-  }
+  drawMessages(view);
   const p = view.progress;
   $('p-cycle').textContent = p.cycle + (p.final ? ' (over)' : '');
   $('p-known').textContent = p.known === null ? '–' : (p.locations_total ? `${p.known} / ${p.locations_total}` : p.known);
