@@ -160,6 +160,7 @@ def live(work: Path, robots: int, world: str, chromium: str) -> dict[str, Any]:
         rss, peak = memory_mb(state["pid"])
         b: Browser = state["browser"]
         draws = [(float(w), float(n)) for w, n in b.evaluate("window.cavexMonitor.draws")]
+        received = int(b.evaluate("window.cavexMonitor.received"))
         shown = b.evaluate("document.body.dataset.events")
         with urllib.request.urlopen(f"{child.url}api/health", timeout=5) as r:
             events = int(json.loads(r.read())["events"])
@@ -172,7 +173,7 @@ def live(work: Path, robots: int, world: str, chromium: str) -> dict[str, Any]:
     return {
         "robots": robots, "world": world, "complete": result.complete, "robots_home": result.robots_home,
         "mission_wall_s": round(wall, 2), "busy_wall_s": round(busy, 2),
-        "events": events, "events_on_page": int(shown or 0), "draws": len(draws),
+        "events": events, "events_on_page": int(shown or 0), "states_received": received, "draws": len(draws),
         **event_latencies(logs, draws), "push_every_ms": PUSH_EVERY * 1000,
         "monitor_cpu_s": round(cpu, 2), "monitor_cpu_share": round(cpu / busy, 3),
         "monitor_rss_mb": round(rss, 1), "monitor_peak_mb": round(peak, 1), "log_dir": str(logs),
@@ -324,7 +325,8 @@ def table(out: dict[str, Any]) -> Table:
         t.add_column(c)
     lv, rp = out.get("live"), out["replay"]
     if lv:
-        t.add_row(f"event → page, live {lv['robots']} robots (every event, {lv['draws']} drawings)",
+        t.add_row(f"event → page, live {lv['robots']} robots (every event; {lv['states_received']} states pushed, "
+                  f"{lv['draws']} drawn)",
                   f"median {lv['latency_ms_median']} ms, p99 {lv['latency_ms_p99']} ms, max {lv['latency_ms_max']} ms",
                   f"< 200 ms; pushes every ≥ {lv['push_every_ms']:g} ms")
         t.add_row("newest event of each drawing → page", f"median {lv['newest_ms_median']} ms, "

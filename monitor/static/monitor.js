@@ -10,8 +10,9 @@ const $ = (id) => document.getElementById(id);
 
 const ui = {
   mission: null, renderer: 'svg', viewer: null, t: 0, duration: 0, playing: false, speed: 1,
-  follow: false, source: null, pending: false, view: null, colors: {}, marked: new Set(), mapScale: 1,
-  draws: [], latest: null, drawing: false,
+  follow: false, source: null, pending: false, view: null, colors: {}, badged: new Map(), mapScale: 1,
+  rows: new Map(), mapSig: '',
+  draws: [], received: 0, latest: null, drawing: false,
 };
 window.cavexMonitor = ui;  // for the browser test and the benchmark
 
@@ -48,7 +49,7 @@ async function showDiagram(id) {
   ui.diagramId = id;
   const box = $('diagram');
   const q = `diagram=${encodeURIComponent(id)}`;
-  ui.marked = new Set();
+  ui.badged = new Map();
   if (ui.renderer === 'bpmn-js') {
     if (!ui.viewer) {
       for (const css of ['diagram-js.css', 'bpmn-js.css', 'bpmn-font/css/bpmn.css']) {
@@ -104,6 +105,7 @@ function badges(element, robots) {
   return div;
 }
 
+// Only what changed is redrawn: a task's marker and badges when the robots in it change.
 function markDiagram(view) {
   const where = new Map();  // element id -> robots in it, of the robots that run the diagram shown
   for (const [rid, r] of Object.entries(view.robots)) {
@@ -113,37 +115,51 @@ function markDiagram(view) {
       where.get(e).push(rid);
     }
   }
+  const shown = ui.badged;  // element id -> the robots its badges show
   if (ui.viewer) {
     const canvas = ui.viewer.get('canvas');
     const overlays = ui.viewer.get('overlays');
     const registry = ui.viewer.get('elementRegistry');
-    for (const id of ui.marked) if (!where.has(id) && registry.get(id)) canvas.removeMarker(id, 'cavex-active');
-    overlays.remove({ type: 'cavex-robots' });
+    for (const id of shown.keys()) {
+      if (where.has(id) || !registry.get(id)) continue;
+      canvas.removeMarker(id, 'cavex-active');
+      overlays.remove({ element: id, type: 'cavex-robots' });
+      shown.delete(id);
+    }
     for (const [id, robots] of where) {
-      if (!registry.get(id)) continue;
-      if (!ui.marked.has(id)) canvas.addMarker(id, 'cavex-active');
+      const sig = robots.join(' ');
+      if (shown.get(id) === sig || !registry.get(id)) continue;
+      if (shown.has(id)) overlays.remove({ element: id, type: 'cavex-robots' });
+      else canvas.addMarker(id, 'cavex-active');
       overlays.add(id, 'cavex-robots', { position: { top: -16, left: 0 }, html: badges(id, robots) });
+      shown.set(id, sig);
     }
   } else {
     const box = $('diagram');
     const layer = box.querySelector('.cavex-overlays');
-    layer.replaceChildren();
-    for (const id of ui.marked) {
-      if (!where.has(id)) box.querySelector(`[data-element-id="${CSS.escape(id)}"]`)?.classList.remove('cavex-active');
+    for (const id of shown.keys()) {
+      if (where.has(id)) continue;
+      box.querySelector(`g.djs-shape[data-element-id="${CSS.escape(id)}"]`)?.classList.remove('cavex-active');
+      layer.querySelector(`.robot-badges[data-element="${CSS.escape(id)}"]`)?.remove();
+      shown.delete(id);
     }
-    const origin = box.getBoundingClientRect();
+    let origin = null;
     for (const [id, robots] of where) {
+      const sig = robots.join(' ');
+      if (shown.get(id) === sig) continue;
       const shape = box.querySelector(`g.djs-shape[data-element-id="${CSS.escape(id)}"]`);
       if (!shape) continue;
+      layer.querySelector(`.robot-badges[data-element="${CSS.escape(id)}"]`)?.remove();
       shape.classList.add('cavex-active');
+      origin = origin || box.getBoundingClientRect();
       const r = shape.getBoundingClientRect();
       const div = badges(id, robots);
       div.style.left = `${r.left - origin.left}px`;
       div.style.top = `${r.top - origin.top - 16}px`;
       layer.appendChild(div);
+      shown.set(id, sig);
     }
   }
-  ui.marked = new Set(where.keys());
 }
 
 // ------------------------------------------------------------------ the map
@@ -209,7 +225,11 @@ function drawMap(view) {
     c.classList.toggle('frontier', frontiers.has(id));
     c.classList.toggle('base', id === base);
   }
-  // robots: at their location, spread on a small ring when they share it
+  // robots: at their location, spread on a small ring when they share it (redrawn when one moves)
+  const sig = JSON.stringify([Object.entries(view.robots).map(([rid, r]) => [rid, r.location, r.status]), view.links,
+    ui.mapScale]);
+  if (sig === ui.mapSig) return;
+  ui.mapSig = sig;
   const at = new Map();
   for (const [rid, r] of Object.entries(view.robots)) {
     if (r.location === null) continue;
@@ -280,19 +300,29 @@ function drawMessages(view) {
 
 function drawTables(view) {
   const body = $('robots').tBodies[0];
-  body.replaceChildren();
+  const ids = Object.keys(view.robots);
+  if (ids.join(' ') !== [...ui.rows.keys()].join(' ')) {  // another team (a live monitor learning it): start again
+    ui.rows = new Map();
+    body.replaceChildren();
+  }
   for (const [rid, r] of Object.entries(view.robots)) {
-    const tr = el('tr', { 'data-robot': rid, 'data-diagram': diagramOf(rid), title: `runs ${diagramOf(rid)}` }, body);
-    tr.onclick = () => chooseRobotDiagram(rid);
-    const name = el('td', {}, tr);
-    el('span', { class: 'swatch' }, name).style.background = ui.colors[rid];
-    name.append(rid);
-    el('td', {}, tr).textContent = r.location ?? '–';
-    el('td', {}, tr).textContent = r.cycle;
-    el('td', {}, tr).textContent = r.holds_plan ? 'yes' : 'no';
-    el('td', { class: 'labels' }, tr).textContent = r.labels.join(' ');
-    el('td', { class: 'tasks' }, tr).textContent = r.active.join(', ');
-    el('td', {}, tr).textContent = r.status + (r.rejected ? ` (${r.rejected} rejected)` : '');
+    const cells = [r.location ?? '–', r.cycle, r.holds_plan ? 'yes' : 'no', r.labels.join(' '), r.active.join(', '),
+      r.status + (r.rejected ? ` (${r.rejected} rejected)` : '')];
+    const sig = cells.join('\u0001');
+    let row = ui.rows.get(rid);
+    if (row === undefined) {
+      const tr = el('tr', { 'data-robot': rid, 'data-diagram': diagramOf(rid), title: `runs ${diagramOf(rid)}` }, body);
+      tr.onclick = () => chooseRobotDiagram(rid);
+      const name = el('td', {}, tr);
+      el('span', { class: 'swatch' }, name).style.background = ui.colors[rid];
+      name.append(rid);
+      for (const cls of ['', '', '', 'labels', 'tasks', '']) el('td', cls ? { class: cls } : {}, tr);
+      row = { tr, sig: null };
+      ui.rows.set(rid, row);
+    }
+    if (row.sig === sig) continue;
+    cells.forEach((text, i) => { row.tr.cells[i + 1].textContent = text; });
+    row.sig = sig;
   }
   drawMessages(view);
   const p = view.progress;
@@ -354,6 +384,7 @@ function follow(on) {
   // machine), the ones in between are skipped instead of queueing up behind each other.
   ui.source.addEventListener('state', (msg) => {
     ui.latest = msg.data;
+    ui.received += 1;
     if (ui.drawing) return;
     ui.drawing = true;
     setTimeout(() => {
@@ -408,7 +439,12 @@ async function main() {
   for (const f of ['filter-robot', 'filter-kind']) {
     $(f).onchange = () => (ui.follow ? follow(true) : seek(ui.t));
   }
-  window.addEventListener('resize', () => ui.view && render(ui.view));
+  window.addEventListener('resize', () => {  // badges and the map are placed in pixels: place them again
+    if (!ui.view) return;
+    markDiagram({ robots: {} });
+    ui.mapSig = '';
+    render(ui.view);
+  });
   if (params.has('t')) {
     follow(false);
     await seek(Number(params.get('t')));
