@@ -161,6 +161,7 @@ def live(work: Path, robots: int, world: str, chromium: str) -> dict[str, Any]:
         b: Browser = state["browser"]
         draws = [(float(w), float(n)) for w, n in b.evaluate("window.cavexMonitor.draws")]
         received = int(b.evaluate("window.cavexMonitor.received"))
+        (work / "draws.json").write_text(json.dumps(draws))  # (when drawn, newest event held): kept with --keep
         shown = b.evaluate("document.body.dataset.events")
         with urllib.request.urlopen(f"{child.url}api/health", timeout=5) as r:
             events = int(json.loads(r.read())["events"])
