@@ -10,8 +10,9 @@ const $ = (id) => document.getElementById(id);
 
 const ui = {
   mission: null, renderer: 'svg', viewer: null, t: 0, duration: 0, playing: false, speed: 1,
-  follow: false, source: null, pending: false, view: null, colors: {}, marked: new Set(), mapScale: 1,
-  latencies: [],
+  follow: false, source: null, pending: false, view: null, colors: {}, badged: new Map(), mapScale: 1,
+  rows: new Map(), mapSig: '',
+  draws: [], received: 0, latest: null, drawing: false,
 };
 window.cavexMonitor = ui;  // for the browser test and the benchmark
 
@@ -37,24 +38,61 @@ function loadScript(src) {
 }
 
 // ------------------------------------------------------------------ the diagram
-async function setUpDiagram() {
+// A scenario may give robots diagrams of their own: the page shows one diagram at a time (the one the chosen
+// robot runs), with the markers and badges of the robots that run it.
+function diagramOf(robot) {
+  return ui.mission.robot_diagrams[robot] ?? ui.mission.diagram.id;
+}
+
+async function showDiagram(id) {
+  if (ui.diagramId === id) return;
+  ui.diagramId = id;
   const box = $('diagram');
-  const xml = await (await fetch('/api/diagram.bpmn')).text();
+  const q = `diagram=${encodeURIComponent(id)}`;
+  ui.badged = new Map();
   if (ui.renderer === 'bpmn-js') {
-    for (const css of ['diagram-js.css', 'bpmn-js.css', 'bpmn-font/css/bpmn.css']) {
-      el('link', { rel: 'stylesheet', href: `/vendor/bpmn-js/assets/${css}` }, document.head);
+    if (!ui.viewer) {
+      for (const css of ['diagram-js.css', 'bpmn-js.css', 'bpmn-font/css/bpmn.css']) {
+        el('link', { rel: 'stylesheet', href: `/vendor/bpmn-js/assets/${css}` }, document.head);
+      }
+      await loadScript('/vendor/bpmn-js/bpmn-navigated-viewer.production.min.js');
+      ui.viewer = new window.BpmnJS({ container: box });
     }
-    await loadScript('/vendor/bpmn-js/bpmn-navigated-viewer.production.min.js');
-    ui.viewer = new window.BpmnJS({ container: box });
+    const xml = await (await fetch(`/api/diagram.bpmn?${q}`)).text();
+    if (ui.diagramId !== id) return;  // another was chosen meanwhile
     await ui.viewer.importXML(xml);
     ui.viewer.get('canvas').zoom('fit-viewport');
     $('renderer').textContent = 'bpmn-js';
   } else {
-    box.innerHTML = await (await fetch('/api/diagram.svg')).text();
+    const svg = await (await fetch(`/api/diagram.svg?${q}`)).text();
+    if (ui.diagramId !== id) return;
+    box.innerHTML = svg;
     el('div', { class: 'cavex-overlays' }, box);
     $('renderer').textContent = 'drawn by cavex from the diagram\'s DI';
   }
+  const runs = ui.mission.diagrams.find((d) => d.id === id);
+  $('diagram-name').textContent = `${id}${runs ? ` · run by ${runs.robots.join(', ')}` : ''}`;
   document.body.dataset.renderer = ui.renderer;
+  document.body.dataset.diagram = id;
+  if (ui.view) markDiagram(ui.view);
+}
+
+function setUpDiagramChoice(wanted) {
+  const choice = $('diagram-robot');
+  for (const r of ui.mission.team) el('option', { value: r }, choice).textContent = `${r} · ${diagramOf(r)}`;
+  $('diagram-choice').hidden = ui.mission.diagrams.length < 2;
+  document.body.dataset.diagrams = String(ui.mission.diagrams.length);
+  const first = ui.mission.diagrams[0].robots[0];
+  choice.value = ui.mission.team.includes(wanted) ? wanted : (first ?? ui.mission.team[0] ?? '');
+  choice.onchange = () => showDiagram(diagramOf(choice.value));
+  return showDiagram(choice.value ? diagramOf(choice.value) : ui.mission.diagram.id);
+}
+
+function chooseRobotDiagram(robot) {
+  const choice = $('diagram-robot');
+  if ($('diagram-choice').hidden || !ui.mission.team.includes(robot)) return;
+  choice.value = robot;
+  showDiagram(diagramOf(robot));
 }
 
 function badges(element, robots) {
@@ -67,45 +105,61 @@ function badges(element, robots) {
   return div;
 }
 
+// Only what changed is redrawn: a task's marker and badges when the robots in it change.
 function markDiagram(view) {
-  const where = new Map();  // element id -> robots in it
+  const where = new Map();  // element id -> robots in it, of the robots that run the diagram shown
   for (const [rid, r] of Object.entries(view.robots)) {
+    if (diagramOf(rid) !== ui.diagramId) continue;
     for (const e of r.active) {
       if (!where.has(e)) where.set(e, []);
       where.get(e).push(rid);
     }
   }
+  const shown = ui.badged;  // element id -> the robots its badges show
   if (ui.viewer) {
     const canvas = ui.viewer.get('canvas');
     const overlays = ui.viewer.get('overlays');
     const registry = ui.viewer.get('elementRegistry');
-    for (const id of ui.marked) if (!where.has(id) && registry.get(id)) canvas.removeMarker(id, 'cavex-active');
-    overlays.remove({ type: 'cavex-robots' });
+    for (const id of shown.keys()) {
+      if (where.has(id) || !registry.get(id)) continue;
+      canvas.removeMarker(id, 'cavex-active');
+      overlays.remove({ element: id, type: 'cavex-robots' });
+      shown.delete(id);
+    }
     for (const [id, robots] of where) {
-      if (!registry.get(id)) continue;
-      if (!ui.marked.has(id)) canvas.addMarker(id, 'cavex-active');
+      const sig = robots.join(' ');
+      if (shown.get(id) === sig || !registry.get(id)) continue;
+      if (shown.has(id)) overlays.remove({ element: id, type: 'cavex-robots' });
+      else canvas.addMarker(id, 'cavex-active');
       overlays.add(id, 'cavex-robots', { position: { top: -16, left: 0 }, html: badges(id, robots) });
+      shown.set(id, sig);
     }
   } else {
     const box = $('diagram');
     const layer = box.querySelector('.cavex-overlays');
-    layer.replaceChildren();
-    for (const id of ui.marked) {
-      if (!where.has(id)) box.querySelector(`[data-element-id="${CSS.escape(id)}"]`)?.classList.remove('cavex-active');
+    for (const id of shown.keys()) {
+      if (where.has(id)) continue;
+      box.querySelector(`g.djs-shape[data-element-id="${CSS.escape(id)}"]`)?.classList.remove('cavex-active');
+      layer.querySelector(`.robot-badges[data-element="${CSS.escape(id)}"]`)?.remove();
+      shown.delete(id);
     }
-    const origin = box.getBoundingClientRect();
+    let origin = null;
     for (const [id, robots] of where) {
+      const sig = robots.join(' ');
+      if (shown.get(id) === sig) continue;
       const shape = box.querySelector(`g.djs-shape[data-element-id="${CSS.escape(id)}"]`);
       if (!shape) continue;
+      layer.querySelector(`.robot-badges[data-element="${CSS.escape(id)}"]`)?.remove();
       shape.classList.add('cavex-active');
+      origin = origin || box.getBoundingClientRect();
       const r = shape.getBoundingClientRect();
       const div = badges(id, robots);
       div.style.left = `${r.left - origin.left}px`;
       div.style.top = `${r.top - origin.top - 16}px`;
       layer.appendChild(div);
+      shown.set(id, sig);
     }
   }
-  ui.marked = new Set(where.keys());
 }
 
 // ------------------------------------------------------------------ the map
@@ -171,7 +225,11 @@ function drawMap(view) {
     c.classList.toggle('frontier', frontiers.has(id));
     c.classList.toggle('base', id === base);
   }
-  // robots: at their location, spread on a small ring when they share it
+  // robots: at their location, spread on a small ring when they share it (redrawn when one moves)
+  const sig = JSON.stringify([Object.entries(view.robots).map(([rid, r]) => [rid, r.location, r.status]), view.links,
+    ui.mapScale]);
+  if (sig === ui.mapSig) return;
+  ui.mapSig = sig;
   const at = new Map();
   for (const [rid, r] of Object.entries(view.robots)) {
     if (r.location === null) continue;
@@ -203,35 +261,70 @@ function drawMap(view) {
 }
 
 // ------------------------------------------------------------------ tables and progress
+function messageKey(m) {
+  return `${m.time}|${m.kind}|${m.message}|${m.sender}|${m.receiver}|${m.seq}|${m.decision}`;
+}
+
+function messageRow(m, t0) {
+  const what = m.kind === 'radio' ? `${m.decision} ${m.reason}` : `${m.kind}: ${m.reason}`;
+  const tr = el('tr', { class: m.kind === 'radio' ? m.decision : m.kind, 'data-key': messageKey(m) });
+  el('td', {}, tr).textContent = (m.time - t0).toFixed(2);
+  el('td', {}, tr).textContent = m.message;
+  el('td', {}, tr).textContent = m.sender ?? '?';
+  el('td', {}, tr).textContent = m.kind === 'radio' ? m.receiver : (m.robot ?? m.receiver ?? '');
+  el('td', {}, tr).textContent = what;
+  el('td', {}, tr).textContent = m.label ?? '';
+  el('td', {}, tr).textContent = m.seq ?? '';
+  return tr;
+}
+
+// The log shows the latest messages, newest first. While time moves on, the list slides: the rows already shown
+// stay and only the new ones are added on top (a page following a busy mission redraws it many times a second).
+function drawMessages(view) {
+  const log = $('messages').tBodies[0];
+  const t0 = view.t0 || 0;
+  const keys = view.messages.map(messageKey);
+  const rows = log.rows;
+  const top = rows.length ? rows[0].dataset.key : undefined;
+  const at = top === undefined ? -1 : keys.lastIndexOf(top);
+  let same = at >= 0 && rows.length >= at + 1;  // the rows below the top are the messages before it, in order
+  for (let j = 0; same && j <= at; j++) same = rows[j].dataset.key === keys[at - j];
+  if (!same) {
+    log.replaceChildren(...view.messages.slice().reverse().map((m) => messageRow(m, t0)));
+    return;
+  }
+  const fresh = view.messages.slice(at + 1).reverse().map((m) => messageRow(m, t0));
+  if (fresh.length) log.prepend(...fresh);
+  while (rows.length > keys.length) log.lastElementChild.remove();
+}
+
 function drawTables(view) {
   const body = $('robots').tBodies[0];
-  body.replaceChildren();
+  const ids = Object.keys(view.robots);
+  if (ids.join(' ') !== [...ui.rows.keys()].join(' ')) {  // another team (a live monitor learning it): start again
+    ui.rows = new Map();
+    body.replaceChildren();
+  }
   for (const [rid, r] of Object.entries(view.robots)) {
-    const tr = el('tr', { 'data-robot': rid }, body);
-    const name = el('td', {}, tr);
-    el('span', { class: 'swatch' }, name).style.background = ui.colors[rid];
-    name.append(rid);
-    el('td', {}, tr).textContent = r.location ?? '–';
-    el('td', {}, tr).textContent = r.cycle;
-    el('td', {}, tr).textContent = r.holds_plan ? 'yes' : 'no';
-    el('td', { class: 'labels' }, tr).textContent = r.labels.join(' ');
-    el('td', { class: 'tasks' }, tr).textContent = r.active.join(', ');
-    el('td', {}, tr).textContent = r.status + (r.rejected ? ` (${r.rejected} rejected)` : '');
+    const cells = [r.location ?? '–', r.cycle, r.holds_plan ? 'yes' : 'no', r.labels.join(' '), r.active.join(', '),
+      r.status + (r.rejected ? ` (${r.rejected} rejected)` : '')];
+    const sig = cells.join('\u0001');
+    let row = ui.rows.get(rid);
+    if (row === undefined) {
+      const tr = el('tr', { 'data-robot': rid, 'data-diagram': diagramOf(rid), title: `runs ${diagramOf(rid)}` }, body);
+      tr.onclick = () => chooseRobotDiagram(rid);
+      const name = el('td', {}, tr);
+      el('span', { class: 'swatch' }, name).style.background = ui.colors[rid];
+      name.append(rid);
+      for (const cls of ['', '', '', 'labels', 'tasks', '']) el('td', cls ? { class: cls } : {}, tr);
+      row = { tr, sig: null };
+      ui.rows.set(rid, row);
+    }
+    if (row.sig === sig) continue;
+    cells.forEach((text, i) => { row.tr.cells[i + 1].textContent = text; });
+    row.sig = sig;
   }
-  const log = $('messages').tBodies[0];
-  log.replaceChildren();
-  const t0 = view.t0 || 0;
-  for (const m of view.messages.slice().reverse()) {
-    const what = m.kind === 'radio' ? `${m.decision} ${m.reason}` : `${m.kind}: ${m.reason}`;
-    const tr = el('tr', { class: m.kind === 'radio' ? m.decision : m.kind }, log);
-    el('td', {}, tr).textContent = (m.time - t0).toFixed(2);
-    el('td', {}, tr).textContent = m.message;
-    el('td', {}, tr).textContent = m.sender ?? '?';
-    el('td', {}, tr).textContent = m.kind === 'radio' ? m.receiver : (m.robot ?? m.receiver ?? '');
-    el('td', {}, tr).textContent = what;
-    el('td', {}, tr).textContent = m.label ?? '';
-    el('td', {}, tr).textContent = m.seq ?? '';
-  }
+  drawMessages(view);
   const p = view.progress;
   $('p-cycle').textContent = p.cycle + (p.final ? ' (over)' : '');
   $('p-known').textContent = p.known === null ? '–' : (p.locations_total ? `${p.known} / ${p.locations_total}` : p.known);
@@ -287,11 +380,22 @@ function follow(on) {
   if (!on) return;
   setPlaying(false);
   ui.source = new EventSource(`/api/stream?${filters()}`);
+  // Only the newest state is drawn: when states arrive faster than the page draws them (a burst, a busy
+  // machine), the ones in between are skipped instead of queueing up behind each other.
   ui.source.addEventListener('state', (msg) => {
-    const view = JSON.parse(msg.data);
-    render(view);
-    // event-to-page latency of the newest event, once drawn (bench/monitor.py reads these)
-    if (view.newest) ui.latencies.push(Date.now() / 1000 - view.newest);
+    ui.latest = msg.data;
+    ui.received += 1;
+    if (ui.drawing) return;
+    ui.drawing = true;
+    setTimeout(() => {
+      ui.drawing = false;
+      if (!ui.follow || ui.latest === null) return;
+      const view = JSON.parse(ui.latest);
+      ui.latest = null;
+      render(view);
+      // when it was drawn and the newest event it holds (bench/monitor.py reads these for the latency)
+      if (view.newest) ui.draws.push([Date.now() / 1000, view.newest]);
+    }, 0);
   });
 }
 
@@ -326,7 +430,7 @@ async function main() {
   ui.renderer = wanted === 'svg' || !ui.mission.bpmn_js ? 'svg' : 'bpmn-js';
   ui.speed = Number(params.get('speed') || 1);
   $('speed').value = String(ui.speed);
-  await setUpDiagram();
+  await setUpDiagramChoice(params.get('diagram'));
   setUpMap();
   $('play').onclick = () => setPlaying(!ui.playing);
   $('speed').onchange = () => { ui.speed = Number($('speed').value); };
@@ -335,7 +439,12 @@ async function main() {
   for (const f of ['filter-robot', 'filter-kind']) {
     $(f).onchange = () => (ui.follow ? follow(true) : seek(ui.t));
   }
-  window.addEventListener('resize', () => ui.view && render(ui.view));
+  window.addEventListener('resize', () => {  // badges and the map are placed in pixels: place them again
+    if (!ui.view) return;
+    markDiagram({ robots: {} });
+    ui.mapSig = '';
+    render(ui.view);
+  });
   if (params.has('t')) {
     follow(false);
     await seek(Number(params.get('t')));
