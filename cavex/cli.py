@@ -454,6 +454,7 @@ def _run_and_report(scn: Any, scenario_file: Path, base_dir: Optional[Path], log
     console.print(
         f"{result.world}: {result.locations_known_at_base}/{result.locations_total} locations at base, "
         f"complete={result.complete}, robots home={result.robots_home}, {result.cycles} cycles, {result.steps} steps, "
+        f"home at step {result.home_step}, "
         f"planning {result.planning_seconds_total:.1f} s, wall {result.wall_seconds:.1f} s; logs in {log_dir}",
         highlight=False,
     )
@@ -499,7 +500,9 @@ def monitor_cmd(
     port: Optional[int] = typer.Option(None, help="Port of the page (default 8470, or a free one when it is taken)."),
     host: str = typer.Option("127.0.0.1", help="Address to serve on (default: this machine only)."),
     world: Optional[Path] = typer.Option(None, help="Live: the world file, to show what is still unknown."),
-    diagram: Optional[Path] = typer.Option(None, help="Live: the diagram the robots run (default bpmn/robot.bpmn)."),
+    diagram: Optional[Path] = typer.Option(None, help="Live: one diagram every robot runs (default: the scenario's)."),
+    scenario: Optional[Path] = typer.Option(
+        None, "--scenario", help="Live: the mission's scenario, for its team, world and each robot's diagram."),
     key_file: Optional[Path] = typer.Option(None, help="Live: the mission key (else $CAVEX_MISSION_KEY), to mark forgeries."),
     zenoh_file: Optional[Path] = typer.Option(None, "--zenoh-config", help="JSON5 Zenoh config to start from."),
     bpmn_js: Optional[Path] = typer.Option(None, help="bpmn-js's dist folder (default: $CAVEX_BPMN_JS or .tools)."),
@@ -508,12 +511,13 @@ def monitor_cmd(
     """Watch a mission in the browser: each robot's BPMN task, the cave map, the radio; replay or live.
 
     With LOG_DIR it replays a finished mission from its folder; with --mission and --connect it follows a live one
-    as a read-only Zenoh subscriber (a LOG_DIR beside them adds the run's world, team and diagram).
+    as a read-only Zenoh subscriber (a LOG_DIR or --scenario beside them adds the run's world, team and diagrams).
     """
     from monitor.command import run_monitor
 
     run_monitor(log_dir, mission, connect or [], host, port, world, diagram, key_file, zenoh_file, bpmn_js,
-                exit_with_parent, announce=lambda text: console.print(text, highlight=False, soft_wrap=True))
+                exit_with_parent, announce=lambda text: console.print(text, highlight=False, soft_wrap=True),
+                scenario=scenario)
 
 
 @app.command()
@@ -559,7 +563,9 @@ def sim_cmd(
     max_cycles: int = typer.Option(200, "--max-cycles", min=1, help="Give up after this many cycles."),
     events: Optional[Path] = typer.Option(None, "--events", help="Write the JSON-lines event log here."),
     policy: str = typer.Option(
-        "cavex", "--policy", help="paper, cavex (planned cycles) or a baseline: sneakernet, relay-chain, rendezvous."
+        "cavex", "--policy",
+        help="cavex (planned cycles, the budget grows with the frontiers' depth), paper (the paper's fixed budget) "
+        "or a baseline: sneakernet, relay-chain, rendezvous. With --scenario the scenario's policy field decides.",
     ),
 ) -> None:
     """Simulate an exploration mission in discrete time (exit 0 complete, 1 not complete)."""
@@ -585,7 +591,8 @@ def sim_cmd(
     from cavex.experiments_command import parse_policies
     from sim.baselines import PLANNED
 
-    if parse_policies(policy)[0] not in PLANNED:
+    policy = parse_policies(policy)[0]
+    if policy not in PLANNED:
         from cavex.experiments_command import sim_baseline
 
         raise typer.Exit(sim_baseline(policy, w, scn.robots if scn is not None else robots, seed, json_out, console))  # type: ignore[arg-type]
@@ -610,7 +617,7 @@ def sim_cmd(
             assert robots is not None  # checked above: without a scenario, --world and --robots are both given
             mission = Mission(
                 w, robots, seed=seed, solver=solver.value, time_limit=time_limit, max_cycles=max_cycles,
-                exploration_steps=exploration_steps, record=events, progress=show,
+                exploration_steps=exploration_steps, record=events, progress=show, **PLANNED[policy],
             )
         result = mission.run()
     if json_out is not None:
@@ -619,7 +626,8 @@ def sim_cmd(
     console.print(
         f"{result.world}: {result.robots} robot(s), {'complete' if result.complete else 'NOT complete'} "
         f"({result.locations_known_at_base}/{result.locations_total} locations at the base), "
-        f"{result.cycles} cycle(s), {result.steps} steps, robots home: {'yes' if result.robots_home else 'no'}; "
+        f"{result.cycles} cycle(s), data at the base at step {result.steps}, robots home: "
+        f"{f'yes at step {result.home_step}' if result.robots_home else 'no'}; "
         f"transitions per robot {min(t)}..{max(t)} (mean {sum(t) / len(t):.1f}); "
         f"planning {result.planning_seconds_total:.1f} s, wall {result.wall_seconds:.1f} s. {mission.reason}",
         highlight=False,
@@ -658,12 +666,16 @@ def sweep_cmd(
     executor: str = _EXECUTOR,
     scheduler: Optional[str] = _SCHEDULER,
     jobs: int = _JOBS,
+    policy: str = typer.Option(
+        "cavex", "--policy", help="Planned policy: cavex (budget grows with the frontiers' depth) or paper (fixed budget)."
+    ),
 ) -> None:
     """Run the experiment of the paper's Figures 7 and 8 over team sizes, seeds and exploration budgets."""
     from cavex.experiments_command import sweep
 
     raise typer.Exit(sweep(world, robots, seeds, out, budgets=exploration_steps, executor=executor, workers=jobs,
-                           scheduler=scheduler, time_limit=time_limit, solver=solver.value, console=console, err=err_console))
+                           scheduler=scheduler, time_limit=time_limit, solver=solver.value, console=console, err=err_console,
+                           policy=policy))
 
 
 @app.command("compare")

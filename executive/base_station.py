@@ -15,7 +15,9 @@ neighbours hide, and a dead-end tip stays a frontier until somebody looks.
 Planning state. Each cycle is planned on the map cut to what matters
 (:func:`planning_map`: fully explored dead ends nobody stands in are left
 out), with every robot where the last cycle left it and ``max_horizon`` at
-least the distance from any robot to any frontier.
+least the distance from any robot to any frontier. The policy
+(:mod:`executive.policy`, ``cavex`` or ``paper``) sets the exploration budget
+and the frontiers' rewards, and shapes the planned cycle before it is sent.
 
 Decisions. The next cycle is the homing plan (every robot drives home,
 :mod:`planner.homing`; only the base station holds it at first) once no
@@ -27,7 +29,9 @@ Clock. Mission steps count mobility steps from the start of the first plan;
 cycles follow each other without gaps (a cycle starts at the step the last
 one ended, planning takes no mission time). A fragment that brings the base
 something new is a :class:`Delivery` at the step its label reached the base
-in the plan; the mission's ``steps`` is the step of the last delivery.
+in the plan; the mission's ``steps`` is the step of the last delivery, its
+``home_step`` the step at which the homing plan has the last robot it can
+reach at home.
 """
 
 from __future__ import annotations
@@ -36,13 +40,22 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
 
+from executive.policy import Policy, exploration_budget, frontier_decay, frontier_reward, shape_cycle
 from executive.store import MapFragment, merge_fragments
 from planner.cycle import CyclePlan, MissionState, Phase, StateFrontier, StateRobot, Timing, plan_cycle
 from planner.homing import homecoming
 from planner.network import Network, location_order
+from planner.plan import Plan
 from planner.schedule import CycleSchedule
 
-__all__ = ["STALL_CYCLES", "BaseStation", "Delivery", "cycle_length", "plan_moves", "planning_map"]
+__all__ = [
+    "STALL_CYCLES",
+    "BaseStation",
+    "Delivery",
+    "cycle_length",
+    "plan_moves",
+    "planning_map",
+]
 
 STALL_CYCLES = 3
 """Cycles in a row in which the base station learns nothing, after which the mission gives up."""
@@ -103,6 +116,19 @@ def plan_moves(cyc: CyclePlan) -> int:
     )
 
 
+def _last_arrival(plan: Plan, home: str) -> int:
+    """Plan step from which every robot that ends at ``home`` stays there (0 if nobody moves home)."""
+    last = 0
+    for path in plan.trajectories.values():
+        if path[-1] != home:
+            continue
+        t = len(path) - 1
+        while t > 0 and path[t - 1] == home:
+            t -= 1
+        last = max(last, t)
+    return last
+
+
 def cycle_length(cyc: CyclePlan) -> int:
     """Steps a cycle lasts: to the end of post-exploration, or of its only plan."""
     return cyc.timing.post_end if cyc.post.plan is not None else cyc.timing.pre_end
@@ -127,6 +153,8 @@ class BaseStation:
         Exploration cycles after which the robots are sent home.
     planner
         The cycle planner, called like :func:`planner.cycle.plan_cycle`.
+    policy
+        ``cavex`` or ``paper``: how each cycle's exploration budget is set (:mod:`executive.policy`).
     """
 
     def __init__(
@@ -142,8 +170,10 @@ class BaseStation:
         max_cycles: int = 50,
         clusters: Literal["auto", "off"] | int = "auto",
         planner: Callable[..., CyclePlan] = plan_cycle,
+        policy: Policy = "cavex",
     ) -> None:
         self.robot = robot
+        self.policy: Policy = policy
         self.team = sorted(team, key=location_order)
         self.home = home
         self.name = name
@@ -161,6 +191,8 @@ class BaseStation:
         self.stranded: list[str] = []
         """Robots the homing plan cannot reach: they stay where they are."""
         self.deliveries: list[Delivery] = []
+        self.home_step = 0
+        """Mission step at which the last robot the homing plan brings home is there (0 before it ran)."""
         self.planning_seconds = 0.0
         self.clock = 0
         """Mission step at which the next cycle starts."""
@@ -215,6 +247,8 @@ class BaseStation:
         net = planning_map(net, {self.home, *frontiers, *self.positions.values()})
         hops = net.hops
         reach = [d for r in self.team for f in frontiers if (d := hops[self.positions[r]].get(f)) is not None]
+        reward = frontier_reward(net, self.home, frontiers)
+        budget = exploration_budget(self.policy, self.exploration_steps, net, self.home, frontiers)
         return MissionState(
             name=self.name,
             cycle=self.cycle,
@@ -222,8 +256,8 @@ class BaseStation:
             base_robot=self.robot,
             robots=[StateRobot(id=self.robot, at=self.positions[self.robot], static=True, explorer=False)]
             + [StateRobot(id=r, at=self.positions[r]) for r in self.team],
-            frontiers=[StateFrontier(location=f) for f in frontiers],
-            exploration_steps=self.exploration_steps,
+            frontiers=[StateFrontier(location=f, reward=reward, decay=frontier_decay(self.policy)) for f in frontiers],
+            exploration_steps=budget,
             max_horizon=max(24, max(reach, default=1)),
         )
 
@@ -238,6 +272,7 @@ class BaseStation:
         if self.reason:
             return self._homing()
         cyc = self.planner(self.state(), solver=self.solver, time_limit=self.time_limit, clusters=self.clusters)
+        cyc = shape_cycle(self.policy, cyc)
         self.planning_seconds += cyc.planning_seconds
         self.cycles.append(cyc)
         return cyc
@@ -331,8 +366,14 @@ class BaseStation:
             self.positions.update({r: at for r, at in positions.items() if r in self.positions})
         elif last is not None:
             self.positions.update({r: path[-1] for r, path in last.trajectories.items() if r in self.positions})
+        homing = self.homing is not None and cyc.cycle == self.homing.cycle  # the runtime passes a copy of it
+        if homing:
+            if length is not None:
+                self.home_step = self.clock + length
+            else:
+                self.home_step = self.clock + (_last_arrival(last, self.home) if last is not None else 0)
         self.clock += cycle_length(cyc) if length is None else length
-        if cyc is not self.homing and not self.reason:
+        if not homing and not self.reason:
             learned = self._outlook() != before
             self._stalled = 0 if learned else self._stalled + 1
             _net, frontiers = self.known()
@@ -363,6 +404,7 @@ class BaseStation:
             "stranded": self.stranded,
             "deliveries": [[d.label, d.cycle, d.step] for d in self.deliveries],
             "planning_seconds": self.planning_seconds,
+            "home_step": self.home_step,
             "clock": self.clock,
             "reason": self.reason,
             "stalled": self._stalled,
@@ -382,6 +424,7 @@ class BaseStation:
         self.deliveries = [Delivery(str(a), int(b), int(c)) for a, b, c in data.get("deliveries", [])]
         self.planning_seconds = float(data.get("planning_seconds", 0.0))
         self.clock = int(data.get("clock", 0))
+        self.home_step = int(data.get("home_step", 0))
         self.reason = str(data.get("reason", ""))
         self._stalled = int(data.get("stalled", 0))
         self.team = list(data.get("team", self.team))

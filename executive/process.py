@@ -49,6 +49,7 @@ def summary_of(runtime: RobotRuntime, completed: bool, error: str | None = None)
         out["known"] = sorted(net.ids)
         out["frontiers"] = frontiers
         out["steps"] = station.steps
+        out["home_step"] = station.home_step
         out["reason"] = station.reason
         out["stranded"] = station.stranded
         out["lost"] = {r: {"cycle": c, "reason": why, "delivered": station.received_from(r).model_dump(mode="json")}
@@ -133,6 +134,7 @@ def run_robot_process(
             step_seconds=robot_body.step_seconds,
             resend_interval=scenario.resend_interval,
             exploration_steps=scenario.exploration_steps,
+            policy=scenario.policy,
             solver=scenario.planner.solver,
             time_limit=scenario.planner.time_limit,
             max_cycles=scenario.limits.max_cycles,

@@ -35,8 +35,8 @@ explores, 0 otherwise); with clusters each robot follows its cluster's clock
 (:class:`planner.schedule.CycleSchedule`), so phases of different clusters overlap. Cycles
 follow each other without gaps, and planning takes no mission time.
 ``steps`` of the result is the step at which the last fragment with news
-reached the base station; the homecoming after it is not counted (it is in
-the event log). ``transitions`` counts every move of the executed trace,
+reached the base station; ``home_step`` the step at which the homecoming
+after it has the last robot home. ``transitions`` counts every move of the executed trace,
 homecoming included.
 
 Plans. ``plans[i]`` describes cycle ``i + 1``: ``horizon`` is the sum of the
@@ -61,6 +61,7 @@ from pydantic import Field
 from cavex.errors import ExecutiveError, FieldError, InvalidInput, InvalidPlan, Violation
 from executive.base_station import BaseStation, plan_moves
 from executive.exploration import Exploration, WorldSensing, explore
+from executive.policy import POLICIES, Policy
 from executive.store import MapFragment, union_fragments
 from planner.check import holdings
 from planner.cycle import CyclePlan, check_cycle, plan_cycle
@@ -122,6 +123,9 @@ class MissionResult(Strict):
     complete: bool
     robots_home: bool
     steps: int = Field(ge=0)
+    """Mission step at which the last fragment with news reached the base station."""
+    home_step: int = Field(default=0, ge=0)
+    """Mission step at which the last surviving robot the homing plan reaches is home."""
     cycles: int = Field(ge=0)
     transitions: dict[str, int]
     plans: list[PlanSummary] = Field(default_factory=list)
@@ -253,6 +257,9 @@ class Mission:
     planner
         The cycle planner, called like :func:`planner.cycle.plan_cycle`
         (``state, solver=, time_limit=, clusters=``): to compare planners.
+    policy
+        ``cavex`` (the default) or ``paper``: how each cycle's exploration
+        budget is set (:mod:`executive.policy`).
     """
 
     def __init__(
@@ -268,12 +275,15 @@ class Mission:
         record: str | Path | None = None,
         progress: Callable[[MissionProgress], None] | None = None,
         planner: Callable[..., CyclePlan] = plan_cycle,
+        policy: Policy = "cavex",
     ) -> None:
         errors = []
         if robots < 1:
             errors.append(("robots", f"a mission needs at least 1 robot (got {robots})"))
         if max_cycles < 1:
             errors.append(("max_cycles", f"must be >= 1 (got {max_cycles})"))
+        if policy not in POLICIES:
+            errors.append(("policy", f"expected one of {', '.join(POLICIES)}, got {policy!r}"))
         if exploration_steps < 0:
             errors.append(("exploration_steps", f"must be >= 0 (got {exploration_steps})"))
         if errors:
@@ -296,6 +306,7 @@ class Mission:
             max_cycles=max_cycles,
             clusters=clusters,
             planner=planner,
+            policy=policy,
         )
         self.pos: dict[str, str] = {r: world.base for r in [BASE_ROBOT, *self.team]}
         self.trace = MissionTrace(world=world, robots=[BASE_ROBOT, *self.team], positions={r: [world.base] for r in self.pos})
@@ -315,6 +326,7 @@ class Mission:
             max_cycles=scenario.limits.max_cycles,
             exploration_steps=scenario.exploration_steps,
             clusters=scenario.planner.clusters,
+            policy=scenario.policy,
             **options,
         )
 
@@ -517,6 +529,7 @@ class Mission:
             complete=known == total and not frontiers,
             robots_home=all(self.pos[r] == self.world.base for r in self.team),
             steps=self.station.steps,
+            home_step=self.station.home_step,
             cycles=len(self.station.cycles),
             transitions={r: self.trace.moves(r) for r in self.team},
             plans=plan_summaries(self.station.cycles),
@@ -540,6 +553,7 @@ def run_mission(
     progress: Callable[[MissionProgress], None] | None = None,
     record: str | Path | None = None,
     clusters: Literal["auto", "off"] | int = "auto",
+    policy: Policy = "cavex",
 ) -> MissionResult:
     """Simulate an exploration mission and return its result (see the module docstring).
 
@@ -557,4 +571,5 @@ def run_mission(
         clusters=clusters,
         record=record,
         progress=progress,
+        policy=policy,
     ).run()

@@ -27,13 +27,14 @@ import re
 import statistics
 from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 from cavex.errors import FieldError, InvalidInput
+from executive.policy import POLICIES, Policy
 from planner.files import write_json
 from sim.executors import KEY_COLUMNS, Job, Outcome, ResultsFile, TableRun, run_table
 from sim.mission import Mission
@@ -41,10 +42,12 @@ from sim.world import World, load_world
 
 __all__ = [
     "CSV_COLUMNS",
+    "DEFAULT_BUDGET",
     "budget_figure",
     "fig7",
     "fig8",
     "parse_counts",
+    "planned_policy",
     "plateau",
     "run_sweep",
     "save_figure",
@@ -61,6 +64,7 @@ CSV_COLUMNS = [
     "robots_home",
     "cycles",
     "steps",
+    "home_step",
     "locations_known_at_base",
     "locations_total",
     "transitions_mean",
@@ -83,7 +87,7 @@ def sweep_row(job: Job) -> tuple[dict[str, object], dict[str, object]]:
     """Run one sweep job (on a worker): its ``results.csv`` row, and the mission result for ``missions/``."""
     w = world_for(job.world, job.seed)
     mission = Mission(w, job.robots, seed=job.seed, solver=job.solver, time_limit=job.time_limit,
-                      exploration_steps=job.exploration_steps)
+                      exploration_steps=job.exploration_steps, policy=planned_policy(job.policy))
     r = mission.run()
     t = list(r.transitions.values())
     cycles = mission.trace.cycles
@@ -93,6 +97,7 @@ def sweep_row(job: Job) -> tuple[dict[str, object], dict[str, object]]:
         "robots_home": r.robots_home,
         "cycles": r.cycles,
         "steps": r.steps,
+        "home_step": r.home_step,
         "locations_known_at_base": r.locations_known_at_base,
         "locations_total": r.locations_total,
         "transitions_mean": round(statistics.fmean(t), 3),
@@ -148,12 +153,30 @@ def world_for(spec: str, seed: int) -> World:
     return generate_cave(locations=int(m.group(1)), seed=seed, name=spec)
 
 
+DEFAULT_BUDGET = 10
+"""Each explorer's exploration budget per cycle unless a sweep says otherwise."""
+
+
+def planned_policy(name: str) -> Policy:
+    """``name`` as a planned policy (:mod:`executive.policy`).
+
+    Raises
+    ------
+    InvalidInput
+        Naming ``--policy`` when ``name`` is not one.
+    """
+    if name not in POLICIES:
+        raise InvalidInput("--policy", [FieldError("", f"unknown planned policy {name!r}; choose from {', '.join(POLICIES)}")])
+    return cast(Policy, name)
+
+
 def sweep_jobs(world: str, robots: Iterable[int], seeds: Iterable[int], budgets: Iterable[int] = (10,), *,
-               solver: str = "highs", time_limit: float | None = 10.0) -> list[Job]:
-    """The sweep's jobs: budget, then team size, then seed."""
+               solver: str = "highs", time_limit: float | None = 10.0, policy: str = "cavex") -> list[Job]:
+    """The sweep's jobs under ``policy`` (``cavex`` or ``paper``): budget, then team size, then seed."""
+    planned_policy(policy)
     seeds = list(seeds)
     robots = list(robots)
-    return [Job("sweep", "paper", world, n, s, b, (), time_limit, solver) for b in budgets for n in robots for s in seeds]
+    return [Job("sweep", policy, world, n, s, b, (), time_limit, solver) for b in budgets for n in robots for s in seeds]
 
 
 def run_sweep(
@@ -163,23 +186,26 @@ def run_sweep(
     out: str | Path,
     solver: str = "highs",
     time_limit: float | None = 10.0,
-    exploration_steps: int | Iterable[int] = 10,
+    exploration_steps: int | Iterable[int] = DEFAULT_BUDGET,
     *,
     executor: str = "local",
     workers: int = 1,
     scheduler: str | None = None,
     client: Any = None,
     done: Callable[[Outcome], None] | None = None,
+    policy: str = "cavex",
 ) -> TableRun:
     """Run the sweep's missions not yet in ``out/results.csv``, then draw ``fig7.png``, ``fig8.png``.
 
     With several exploration budgets, ``budget.png`` compares them and
-    Figures 7 and 8 show the first budget. Each mission's result also goes to
+    Figures 7 and 8 show the default budget (:data:`DEFAULT_BUDGET`) when it is
+    among them, else the smallest. ``policy`` is the planned policy (``cavex``,
+    the default, or ``paper``). Each mission's result also goes to
     ``out/missions/<world>-n<robots>-s<seed>[-b<budget>].json``.
     """
     out = Path(out)
     budgets = [exploration_steps] if isinstance(exploration_steps, int) else list(exploration_steps)
-    jobs = sweep_jobs(world, robots, seeds, budgets, solver=solver, time_limit=time_limit)
+    jobs = sweep_jobs(world, robots, seeds, budgets, solver=solver, time_limit=time_limit, policy=policy)
 
     def finished(o: Outcome) -> None:
         if o.ok and "mission" in o.extra:
@@ -191,7 +217,8 @@ def run_sweep(
     (out / "missions").mkdir(parents=True, exist_ok=True)
     run = run_table(jobs, ResultsFile(out / "results.csv", CSV_COLUMNS), executor=executor, workers=workers,
                     scheduler=scheduler, client=client, done=finished)
-    first = [r for r in run.rows if int(r["exploration_steps"]) == budgets[0]]
+    shown = DEFAULT_BUDGET if DEFAULT_BUDGET in budgets else min(budgets)
+    first = [r for r in run.rows if int(r["exploration_steps"]) == shown]
     if first:
         fig7(first, out / "fig7.png")
         fig8(first, out / "fig8.png")
@@ -237,8 +264,10 @@ def _title(rows: list[Row]) -> str:
     worlds = sorted({r["world"] for r in rows})
     seeds = sorted({int(r["seed"]) for r in rows})
     span = f"{seeds[0]}-{seeds[-1]}" if len(seeds) > 2 else ", ".join(map(str, seeds))
-    budgets = sorted({r["exploration_steps"] for r in rows})
-    return f"{', '.join(worlds)}; seeds {span}; budget {', '.join(budgets)}"
+    budgets = sorted({int(r["exploration_steps"]) for r in rows})
+    policies = sorted({r["policy"] for r in rows if r.get("policy")})
+    return (f"{', '.join(worlds)}; {', '.join(policies) or 'cavex'} policy; seeds {span}; "
+            f"budget {', '.join(map(str, budgets))}")
 
 
 def _transitions(row: Row) -> list[float]:
