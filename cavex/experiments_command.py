@@ -1,4 +1,4 @@
-"""The bodies of ``cavex compare``, ``cavex sweep`` and ``cavex sim --policy BASELINE``.
+"""The bodies of ``cavex compare``, ``cavex sweep`` and ``cavex sim``.
 
 They sit behind small typer stubs in :mod:`cavex.cli`.
 """
@@ -10,7 +10,7 @@ from typing import Any, Self
 
 from rich.console import Console
 
-__all__ = ["compare", "parse_policies", "sim_baseline", "sweep"]
+__all__ = ["compare", "parse_policies", "sim_baseline", "simulate", "sweep"]
 
 
 def parse_policies(text: str) -> list[str]:
@@ -148,3 +148,82 @@ def sim_baseline(policy: str, world: Any, robots: int, seed: int, json_out: Path
         highlight=False, soft_wrap=True,
     )
     return 0 if m.complete else 1
+
+
+def simulate(
+    world: str | None, robots: int | None, scenario: Path | None, seed: int, *, json_out: Path | None, gif: Path | None,
+    time_limit: float, solver: str, exploration_steps: int, max_cycles: int, events: Path | None, policy: str,
+    console: Console, err: Console,
+) -> int:
+    """``cavex sim``: one mission in the in-process simulator; returns the exit status (1: not complete)."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from planner import write_json
+    from sim.mission import Mission
+    from sim.scenario import load_scenario, resolve_world
+    from sim.sweep import world_for
+
+    scn = None
+    if scenario is not None:
+        scn, base_dir = load_scenario(scenario)
+        w = resolve_world(scn, base_dir)
+        if scn.faults is not None:
+            err.print("the scenario's radio faults do not apply here: the simulator has no radio", highlight=False)
+    elif world is None or robots is None:
+        from cavex.errors import InvalidInput
+
+        raise InvalidInput("cavex sim", "give --scenario FILE, or both --world and --robots")
+    else:
+        w = world_for(world, seed)
+    from sim.baselines import PLANNED
+
+    policy = parse_policies(policy)[0]
+    if policy not in PLANNED:
+        return sim_baseline(policy, w, scn.robots if scn is not None else robots, seed, json_out, console)  # type: ignore[arg-type]
+    total = len(w.network.ids)
+    with Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("locations known at base, {task.fields[frontiers]} frontier(s), step {task.fields[step]}"),
+        TimeElapsedColumn(),
+        console=err,
+        transient=True,
+    ) as bar:
+        task = bar.add_task("cycle 0", total=total, frontiers="?", step=0)
+
+        def show(p: Any) -> None:
+            bar.update(task, description=f"cycle {p.cycle}", completed=p.known, frontiers=p.frontiers, step=p.step)
+
+        if scn is not None:
+            mission = Mission.from_scenario(scn, w, record=events, progress=show)
+        else:
+            assert robots is not None  # checked above: without a scenario, --world and --robots are both given
+            mission = Mission(
+                w, robots, seed=seed, solver=solver, time_limit=time_limit, max_cycles=max_cycles,
+                exploration_steps=exploration_steps, record=events, progress=show, **PLANNED[policy],
+            )
+        result = mission.run()
+    if json_out is not None:
+        write_json(json_out, result.dump())
+    t = list(result.transitions.values())
+    console.print(
+        f"{result.world}: {result.robots} robot(s), {'complete' if result.complete else 'NOT complete'} "
+        f"({result.locations_known_at_base}/{result.locations_total} locations at the base), "
+        f"{result.cycles} cycle(s), data at the base at step {result.steps}, robots home: "
+        f"{f'yes at step {result.home_step}' if result.robots_home else 'no'}; "
+        f"transitions per robot {min(t)}..{max(t)} (mean {sum(t) / len(t):.1f}); "
+        f"planning {result.planning_seconds_total:.1f} s, wall {result.wall_seconds:.1f} s. {mission.reason}",
+        highlight=False,
+        soft_wrap=True,
+    )
+    for lost in result.lost_data:
+        err.print(f"lost data {lost.label}: {lost.reason}", highlight=False)
+    if json_out is not None:
+        err.print(f"result: {json_out}", highlight=False)
+    if gif is not None:
+        from sim.animation import mission_gif
+
+        mission_gif(mission.trace, gif)
+        err.print(f"animation: {gif}", highlight=False)
+    return 0 if result.complete else 1
