@@ -114,18 +114,22 @@ VARIANTS: list[Case] = [
 (it resumes from its checkpoint), the world with its radio killed and started again, and one robot lost for
 good (the others regroup at the base after ``lost_after`` seconds and finish without it)."""
 SILENT_FROM = 6.0
-"""Seconds of radio time after which the silent cases' r2 is silent."""
+"""Seconds of radio time after which the "radio silent" case's r2 is silent for good."""
+BACK_FROM = 3.0
+"""Seconds of radio time after which the "silent then back" case's r2 is silent, for twice ``lost_after``."""
 SILENT: list[Case] = [
     Case("radio silent", {"outages": [{"robot": "r2", "start": SILENT_FROM, "end": 1e6}]},
          fields={"limits": {"max_wall_seconds": 300, "lost_after": 4}}),
-    Case("silent then back", {"outages": [{"robot": "r2", "start": SILENT_FROM, "end": SILENT_FROM + 8}]},
-         fields={"limits": {"max_wall_seconds": 300, "lost_after": 4}}),
+    Case("silent then back", {"outages": [{"robot": "r2", "start": BACK_FROM, "end": BACK_FROM + 8}]},
+         fields={"limits": {"max_wall_seconds": 300, "lost_after": 4, "grace_steps": 2, "grace_seconds": 0.5}}),
     Case("short lost_after", fields={"time_scale": 0.1, "limits": {"max_wall_seconds": 300, "lost_after": 0.5}}),
 ]
 """Issue 13's cases (executive/vigil.py): r2's radio silent for good while its process runs on (its token
 stays declared); silent for twice ``lost_after`` and then back; and no fault at all with a ``lost_after``
 shorter than an exploration (out of everyone's range as planned: nobody may be given up; at time_scale 0.1, so
-that an exploration lasts longer than lost_after)."""
+that an exploration lasts longer than lost_after). The same timings as tests/test_silent_robot_processes.py,
+which runs them on cave30 (``--world cave30``): on cave20 the default policy's whole mission is over in about
+6 s, before a silence from 6 s begins."""
 
 
 def radio_counts(path: Path) -> tuple[int, int]:
