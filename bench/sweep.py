@@ -41,6 +41,7 @@ from rich.table import Table
 
 from planner.files import write_json
 from sim.compare import run_compare
+from sim.executors import KEY_COLUMNS
 
 WORLD, ROBOTS, SEEDS = "cave30", [1, 2, 3, 4], [1, 2, 3]
 POLICIES = ["paper", "sneakernet", "relay-chain", "rendezvous"]
@@ -78,11 +79,14 @@ def full(folder: Path, wall: float | None) -> dict[str, Any]:
     seconds: dict[str, float] = {}
     jobs: dict[str, int] = {}
     timings = folder / "timings.csv"
+    latest: dict[tuple[str, ...], dict[str, str]] = {}  # a job run again (its row deleted, say) counts once, as last run
     if timings.is_file():
         with timings.open(newline="") as f:
             for t in csv.DictReader(f):
-                seconds[t["policy"]] = seconds.get(t["policy"], 0.0) + float(t["wall_seconds"])
-                jobs[t["policy"]] = jobs.get(t["policy"], 0) + 1
+                latest[tuple(t[c] for c in KEY_COLUMNS)] = t
+    for t in latest.values():
+        seconds[t["policy"]] = seconds.get(t["policy"], 0.0) + float(t["wall_seconds"])
+        jobs[t["policy"]] = jobs.get(t["policy"], 0) + 1
     return {"folder": str(folder), "missions": len(rows), "complete": sum(r["complete"] == "True" for r in rows),
             "job_seconds_by_policy": {p: round(s, 1) for p, s in seconds.items()}, "jobs_by_policy": jobs,
             "job_seconds": round(sum(seconds.values()), 1), "wall_seconds": wall}
