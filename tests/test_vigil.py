@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
-from executive.vigil import Vigil
+from executive.base_station import BaseStation
+from executive.vigil import Vigil, check_ins
+from planner.check import check_plan
+from planner.cycle_plan import CyclePlan, Phase, Timing
+from planner.homing import homecoming
+from planner.network import CommunicationEdge, Location, MobilityEdge, Network
+from planner.schedule import CycleSchedule
 
 
 def _vigil() -> Vigil:
@@ -65,3 +71,50 @@ def test_a_loss_put_off_once_gives_the_grace_and_lost_after_again() -> None:
     assert v.judge(10.0).lost == ["r2"]
     v.new_cycle()
     assert v.defer("r2", 10.0)
+
+
+# ------------------------------------------------------------------ the check-in at the end of the last plan
+def _homing(positions: dict[str, str], stranded_map: bool = False) -> CyclePlan:
+    """A homing cycle plan on a corridor 0-1-2-3 (a gap after 3 when ``stranded_map``), as the base station makes it."""
+    n = 6
+    edges = [(i, i + 1) for i in range(n - 1) if not (stranded_map and i == 3)]
+    net = Network(
+        locations=[Location(id=str(i)) for i in range(n)],
+        mobility_edges=[MobilityEdge(u=str(a), v=str(b)) for a, b in edges],
+        communication_edges=[CommunicationEdge(u=str(a), v=str(b)) for a, b in edges],
+    )
+    home = homecoming(net, {"base": "0", **positions}, {"base"}, {"base"}, "0")
+    T = home.plan.horizon
+    return CyclePlan(
+        name="m", cycle=3, base_robot="base", pre=Phase(problem=home.problem, plan=home.plan), exploration=[],
+        post=Phase(problem=home.problem, plan=None),
+        timing=Timing(pre_end=T, exploration_start=T, exploration_end=T, post_start=T, post_end=T),
+    )
+
+
+def test_every_robot_the_last_plan_brings_home_checks_in_at_its_last_step() -> None:
+    cyc = _homing({"r1": "1", "r2": "3"})  # r1 hears the base and wakes r2 on its way; both drive home
+    sch = CycleSchedule(cyc, start=40, final=True)
+    assert sch.last == 4 and all(sch.position(r, sch.last) == "0" for r in ("r1", "r2"))
+    calls = check_ins(sch, "base")
+    assert sorted((c.sender, c.receiver, c.info, c.t) for c in calls) == [("r1", "base", "r1", sch.last),
+                                                                          ("r2", "base", "r2", sch.last)]
+    assert cyc.pre.plan is not None and check_plan(cyc.pre.problem, cyc.pre.plan).valid
+    assert check_ins(CycleSchedule(cyc, start=40), "base") == []  # only the mission's last plan has check-ins
+
+
+def test_a_robot_the_last_plan_cannot_reach_owes_no_check_in() -> None:
+    cyc = _homing({"r1": "1", "r2": "5"}, stranded_map=True)  # r2 stands beyond a gap nobody knows a way over
+    assert [c.sender for c in check_ins(CycleSchedule(cyc, final=True), "base")] == ["r1"]
+
+
+def test_the_base_station_plans_without_robots_done_and_takes_back_one_that_returns() -> None:
+    station = BaseStation("base", ["r1", "r2", "r3"], "0")
+    station.lose(["r2"], 2, "silent")
+    station.finish(["r1"])
+    assert station.team == ["r3"] and station.finished == ["r1"] and "r2" in station.lost
+    station.rejoin("r2", "0")
+    assert station.team == ["r2", "r3"] and station.positions["r2"] == "0"
+    assert "r2" not in station.lost and station.returned == {"r2"}
+    station.rejoin("r1", "0")  # done is done: a robot that checked in is not lost, so nothing to take back
+    assert "r1" not in station.team
