@@ -59,27 +59,60 @@ def test_killed_robots_resume_and_the_mission_ends_as_without_crashes(tmp_path: 
     killed: list[int] = []
     by_hand = threading.Thread(target=_kill_by_hand, args=(log_dir, "r2", "plan_received", killed), daemon=True)
     by_hand.start()
-    r = subprocess.run([str(CAVEX), "run", str(f), "--json", str(out), "--log-dir", str(log_dir)],
-                       capture_output=True, text=True, timeout=400)
+    result = _run(f, log_dir, out)
     by_hand.join(5)
-    assert r.returncode == 0, r.stdout + r.stderr
-    result = MissionResult.model_validate_json(out.read_text())
-    assert result.complete and result.robots_home and result.lost_data == []
 
     launcher = events(log_dir / "launcher.jsonl")
     assert {e["robot"] for e in launcher if e["kind"] == "killed"} == {"base", "r1", "r3", "world"}
     assert "carrying on from" in (log_dir / "world.out").read_text(), "the world resumed from its saved positions"
     assert killed and any(e["kind"] == "crashed" and e["robot"] == "r2" for e in launcher), "the launcher restarted r2"
-    for robot in ("base", "r1", "r2", "r3"):
-        restored = [e for e in events(log_dir / f"{robot}.jsonl") if e["kind"] == "restored"]
-        assert len(restored) == 1 and restored[0]["rejected"] == [], robot
-        assert json.loads((log_dir / f"{robot}.summary.json").read_text())["restarts"] == 1
+    _assert_resumed_once(log_dir, ("base", "r1", "r2", "r3"))
     r1 = events(log_dir / "r1.jsonl")
     i = next(i for i, e in enumerate(r1) if e["kind"] == "restored")
     assert any(e["kind"] == "explored" for e in r1[i:]), "r1 went on exploring after its restart"
+    _assert_executed_as_planned_and_simulated(f, log_dir, result)
 
+
+def test_killed_robots_resume_under_the_default_policy(tmp_path: Path) -> None:
+    """Under the default policy (two cycles on cave20, robots sent home within the post plan) killed robots resume too."""
+    scenario = {
+        "format": "cavex-scenario/1", "name": "crashy-cavex", "world": "cave20", "seed": 3, "robots": 3,
+        "time_scale": 0.02, "planner": {"time_limit": 30}, "limits": {"max_wall_seconds": 240},
+        "crashes": [
+            {"robot": "r1", "cycle": 1, "on": "explored", "after": 0.0, "down": 0.3},  # while it explores
+            {"robot": "base", "cycle": 2, "after": 0.3, "down": 0.5},  # while it plans or sends the plan
+            {"robot": "r3", "cycle": 2, "on": "move_started", "after": 0.0, "down": 0.2},  # while it drives
+        ],
+    }
+    f = tmp_path / "crashy-cavex.json"
+    f.write_text(json.dumps(scenario))
+    log_dir, out = tmp_path / "logs", tmp_path / "result.json"
+    result = _run(f, log_dir, out)
+    assert {e["robot"] for e in events(log_dir / "launcher.jsonl") if e["kind"] == "killed"} == {"base", "r1", "r3"}
+    _assert_resumed_once(log_dir, ("base", "r1", "r3"))
+    _assert_executed_as_planned_and_simulated(f, log_dir, result)
+
+
+def _run(f: Path, log_dir: Path, out: Path) -> MissionResult:
+    r = subprocess.run([str(CAVEX), "run", str(f), "--json", str(out), "--log-dir", str(log_dir)],
+                       capture_output=True, text=True, timeout=400)
+    assert r.returncode == 0, r.stdout + r.stderr
+    result = MissionResult.model_validate_json(out.read_text())
+    assert result.complete and result.robots_home and result.lost_data == []
+    return result
+
+
+def _assert_resumed_once(log_dir: Path, robots: tuple[str, ...]) -> None:
+    for robot in robots:
+        restored = [e for e in events(log_dir / f"{robot}.jsonl") if e["kind"] == "restored"]
+        assert len(restored) == 1 and restored[0]["rejected"] == [], robot
+        assert json.loads((log_dir / f"{robot}.summary.json").read_text())["restarts"] == 1
+
+
+def _assert_executed_as_planned_and_simulated(f: Path, log_dir: Path, result: MissionResult) -> None:
     # every cycle as executed, across the restarts, is valid and is what was planned
-    summaries = {rid: json.loads((log_dir / f"{rid}.summary.json").read_text()) for rid in ("base", "r1", "r2", "r3")}
+    team = json.loads((log_dir / "manifest.json").read_text())["team"]
+    summaries = {rid: json.loads((log_dir / f"{rid}.summary.json").read_text()) for rid in team}
     records = [(rid, s["trace"], s["sent"]) for rid, s in sorted(summaries.items())]
     for cyc in (CyclePlan.model_validate(c) for c in summaries["base"]["cycles"]):
         for phase, executed in zip((cyc.pre, cyc.post), executed_phases(cyc, records)):
