@@ -26,6 +26,7 @@ from matplotlib.ticker import MaxNLocator
 
 from sim.executors import KEY_COLUMNS, Job, Outcome, ResultsFile, TableRun, run_table
 from sim.metrics import coverage_at, parse_coverage
+from sim.sweep import DEFAULT_BUDGET
 
 __all__ = ["COLOURS", "COLUMNS", "compare_jobs", "compare_row", "data_step_floor", "draw_figures", "run_compare", "summary_table"]
 
@@ -53,7 +54,7 @@ COLOURS = {"paper": "#7f7f7f", "cavex": "black", "sneakernet": "#1f77b4", "relay
 
 def compare_jobs(
     world: str, robots: Sequence[int], seeds: Sequence[int], policies: Sequence[str], *,
-    exploration_steps: int = 10, time_limit: float | None = 10.0, solver: str = "highs",
+    exploration_steps: int = DEFAULT_BUDGET, time_limit: float | None = 10.0, solver: str = "highs",
     params: dict[str, dict[str, int]] | None = None,
 ) -> list[Job]:
     """The comparison's jobs, policy by policy, then team size, then seed."""
@@ -84,7 +85,7 @@ def compare_row(job: Job) -> tuple[dict[str, Any], dict[str, Any]]:
 def run_compare(
     world: str, robots: Sequence[int], seeds: Sequence[int], policies: Sequence[str], out: str | Path, *,
     executor: str = "local", workers: int = 1, scheduler: str | None = None, client: Any = None,
-    exploration_steps: int = 10, time_limit: float | None = 10.0, solver: str = "highs",
+    exploration_steps: int = DEFAULT_BUDGET, time_limit: float | None = 10.0, solver: str = "highs",
     params: dict[str, dict[str, int]] | None = None, done: Callable[[Outcome], None] | None = None,
 ) -> TableRun:
     """Run the comparison (skipping rows already in ``out/results.csv``), draw its figures and its summary."""

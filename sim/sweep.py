@@ -170,7 +170,7 @@ def planned_policy(name: str) -> Policy:
     return cast(Policy, name)
 
 
-def sweep_jobs(world: str, robots: Iterable[int], seeds: Iterable[int], budgets: Iterable[int] = (10,), *,
+def sweep_jobs(world: str, robots: Iterable[int], seeds: Iterable[int], budgets: Iterable[int] = (DEFAULT_BUDGET,), *,
                solver: str = "highs", time_limit: float | None = 10.0, policy: str = "cavex") -> list[Job]:
     """The sweep's jobs under ``policy`` (``cavex`` or ``paper``): budget, then team size, then seed."""
     planned_policy(policy)

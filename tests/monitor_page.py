@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import NoReturn
 
 import pytest
 
@@ -12,13 +13,17 @@ from monitor.server import find_bpmn_js
 __all__ = ["PAGE_STATE", "bpmn_js_or_skip", "chromium_or_skip"]
 
 
+def _skip(reason: str) -> NoReturn:
+    """Skip the test, saying why (and printed, so that CI's log shows it)."""
+    print(f"SKIP: {reason}", flush=True)
+    pytest.skip(reason)
+
+
 def chromium_or_skip() -> str:
-    """Chromium's path; else the test is skipped, saying why (and printed, so that CI's log shows it)."""
+    """Chromium's path; else the test is skipped, saying why."""
     exe = find_chromium()
     if exe is None:
-        reason = "no Chromium on this machine (Debian: apt-get install chromium; .ci/run installs it as root)"
-        print(f"SKIP: {reason}", flush=True)
-        pytest.skip(reason)
+        _skip("no Chromium on this machine (Debian: apt-get install chromium; .ci/run installs it as root)")
     return exe
 
 
@@ -26,9 +31,7 @@ def bpmn_js_or_skip() -> Path:
     """bpmn-js's dist folder; else the test is skipped, saying why."""
     found = find_bpmn_js()
     if found is None:
-        reason = "bpmn-js is not installed in .tools (python3 tasks.py test installs it with npm)"
-        print(f"SKIP: {reason}", flush=True)
-        pytest.skip(reason)
+        _skip("bpmn-js is not installed in .tools (python3 tasks.py test installs it with npm)")
     return found
 
 
