@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -11,6 +13,25 @@ import pytest
 from tests.datafiles import SPEC_EXAMPLES
 
 pytest_plugins = ["tests.slowest_first"]  # the slowest work first (its docstring says why)
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """The processes the suite starts keep their compiled bytecode, as an installed cavex has its ``.pyc`` files.
+
+    Where ``PYTHONDONTWRITEBYTECODE`` is set (and no ``PYTHONPYCACHEPREFIX``),
+    every robot, world and ``cavex`` process of a test would compile cavex's
+    sources again at start-up: about 0.2 s of CPU per process, hundreds of
+    processes per run. So the children (and the xdist workers) get a bytecode
+    cache in ``.pytest_cache/pycache`` (ignored, inside the repository, nothing
+    written beside the sources); the first process to import a module writes
+    it there. Only the environment of what this run starts changes.
+    """
+    if "PYTHONPYCACHEPREFIX" in os.environ or not (sys.flags.dont_write_bytecode or os.environ.get("PYTHONDONTWRITEBYTECODE")):
+        return  # a cache of the user's choice, or Python's own __pycache__ beside the sources
+    cache = config.rootpath / ".pytest_cache" / "pycache"
+    cache.mkdir(parents=True, exist_ok=True)
+    os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
+    os.environ["PYTHONPYCACHEPREFIX"] = str(cache)
 
 
 @pytest.fixture

@@ -67,7 +67,9 @@ def test_mission_over_zenoh_gives_the_simulator_s_result(tmp_path: Path, policy:
 
 
 def test_clustered_cycles_through_the_robot_runtime_give_the_simulator_s_result(tmp_path: Path) -> None:
-    r, result = _run(tmp_path, "clustered", world="cave100", seed=1, robots=10, time_scale=0.005,
+    # cave40 and six robots in three clusters: cycles of two and three clusters (cave100 with ten robots, 2.5 times
+    # the processes' CPU, shows nothing more)
+    r, result = _run(tmp_path, "clustered", world="cave40", seed=1, robots=6, time_scale=0.005,
                      planner={"time_limit": 30, "clusters": 3})
     assert r.returncode == 0, r.stdout + r.stderr
     assert result is not None and result.complete and result.robots_home

@@ -18,7 +18,6 @@ from __future__ import annotations
 import json
 import logging
 import re
-import socket
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -207,6 +206,8 @@ def open_when_up(
 
 def free_port(host: str = "127.0.0.1") -> int:
     """A TCP port on ``host`` that nobody listens on right now (another process may still take it)."""
+    import socket  # here: a robot process never needs it, and before its token every import counts
+
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind((host, 0))
         return int(s.getsockname()[1])

@@ -41,8 +41,13 @@ CHECKPOINT_FORMAT = "cavex-checkpoint/1"
 log = logging.getLogger("cavex.checkpoint")
 
 
-def _digest(body: Any) -> str:
-    return hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+def _canonical(body: Any) -> str:
+    """The body's canonical JSON (sorted keys, no spaces): what its checksum is taken of."""
+    return json.dumps(body, sort_keys=True, separators=(",", ":"))
+
+
+def _digest(text: str) -> str:
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 @dataclass(frozen=True)
@@ -86,15 +91,15 @@ class CheckpointFile:
         """Replace the checkpoint with ``body`` (JSON-serializable), atomically and durably."""
         with self._lock:
             self.sequence += 1
-            doc = {
+            canonical = _canonical(body)  # serialized once: the checksum's text is the file's body
+            head = {
                 "format": CHECKPOINT_FORMAT,
                 "robot": self.robot,
                 "mission": self.mission,
                 "sequence": self.sequence,
-                "sha256": _digest(body),
-                "body": body,
+                "sha256": _digest(canonical),
             }
-            text = json.dumps(doc, separators=(",", ":"))
+            text = f'{json.dumps(head, separators=(",", ":"))[:-1]},"body":{canonical}}}'
             try:
                 self.folder.mkdir(parents=True, exist_ok=True)
                 tmp = self._durable(text)
@@ -145,7 +150,7 @@ class CheckpointFile:
         body, seq = doc.get("body"), doc.get("sequence")
         if not isinstance(body, dict) or not isinstance(seq, int):
             raise CheckpointError(str(path), "has no body or sequence")
-        if doc.get("sha256") != _digest(body):
+        if doc.get("sha256") != _digest(_canonical(body)):
             raise CheckpointError(str(path), "checksum does not match its content (corrupt)")
         return body, seq
 

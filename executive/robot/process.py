@@ -19,9 +19,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from cavex.errors import BodyFailure, ExecutiveError
-from executive.robot.checkpoint import CheckpointFile
 
 if TYPE_CHECKING:
+    from executive.robot.body import BodyFactory
     from executive.robot.event_log import EventLog
     from executive.robot.runtime import RobotRuntime
 
@@ -85,10 +85,11 @@ def run_robot_process(
     Its checkpoint lives in ``checkpoint_dir`` (default ``<log_dir>/checkpoints``);
     started again with the same command after a crash, it resumes from there.
     """
+    # Before the token only what the token needs (each ms here is 10 ms of 20 robots' discovery on two cores):
+    # the checkpoint (hashlib), the bodies and the rest load once the world can see this robot.
     from cavex.textfile import read_text
     from executive.comm.presence import Presence
     from executive.comm.zenoh_config import open_when_up, zenoh_config
-    from executive.robot.body import BodyContext, body_factory
 
     read_text(scenario_path)  # a missing file is reported before anything touches the network
     from cavex.checks import Checks
@@ -99,7 +100,11 @@ def run_robot_process(
     for flag, name in (("--diagram", diagram), ("--key-file", key_file), ("--zenoh-config", zenoh_file)):
         c.file_to_read(Path(name) if name else None, flag)
     c.done()
-    make_body = body_factory(body) if body is not None else None
+    make_body: BodyFactory | None = None
+    if body is not None:  # a bad --body fails before the network
+        from executive.robot.body import body_factory
+
+        make_body = body_factory(body)
     # a router started (again, after a crash) at the same time may take seconds to listen on a loaded machine
     session = open_when_up(lambda: zenoh_config("client", connect=connect, config_file=zenoh_file), f"robot {robot}",
                            ROUTER_PATIENCE)
@@ -113,6 +118,8 @@ def run_robot_process(
         presence = Presence(session, mission, robot, follow=False)  # tokens are no sign of life (executive.robot.vigil)
         from executive.comm.auth import with_mission_key
         from executive.comm.zenoh_transport import ZenohTransport, install_signal_handlers
+        from executive.robot.body import BodyContext, body_factory
+        from executive.robot.checkpoint import CheckpointFile
         from executive.robot.scenario import load_mission
 
         scenario, base_dir = load_mission(scenario_path)

@@ -490,16 +490,17 @@ class RobotEngine:
     def serialize(self) -> str:
         """The running engine as JSON text (workflow, embedded spec, pending tasks, mailbox)."""
         wf = self._workflow()
-        return json.dumps(
+        head = json.dumps(
             {
                 "format": FORMAT,
                 "diagram": str(self.diagram),
                 "defaults": self.defaults,
                 "mailbox": self._mailbox.items,
                 "completed_reported": self._completed_reported,
-                "workflow": json.loads(SERIALIZER.serialize_json(wf)),
             }
         )
+        # SpiffWorkflow's JSON goes in as it is (a robot serializes after every change: not parsed and dumped again)
+        return f'{head[:-1]}, "workflow": {SERIALIZER.serialize_json(wf)}}}'
 
     @classmethod
     def restore(
