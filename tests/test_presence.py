@@ -71,6 +71,34 @@ def test_presence_loads_neither_pydantic_nor_the_message_models() -> None:
     assert not {"pydantic", "executive.comm.messages", "SpiffWorkflow"} & loaded
 
 
+BEFORE_THE_TOKEN = {
+    "cavex", "cavex.checks", "cavex.cli", "cavex.cli.robot", "cavex.errors", "cavex.ids", "cavex.lazy", "cavex.textfile",
+    "executive", "executive.comm", "executive.comm.keys", "executive.comm.presence", "executive.comm.zenoh_config",
+    "executive.robot", "executive.robot.process",
+}
+"""cavex's modules a ``cavex robot`` process has loaded when it declares its presence (each costs all robots' discovery)."""
+
+
+def test_a_robot_process_declares_its_token_with_only_what_the_token_needs(hub: str) -> None:  # noqa: F811
+    probe = (
+        "import json, sys\n"
+        "import executive.comm.presence as presence\n"
+        "def announced(*args, **kwargs):\n"
+        "    print(json.dumps(sorted(sys.modules)), flush=True)\n"
+        "    raise SystemExit(0)\n"
+        "presence.Presence = announced\n"
+        "from cavex.cli.robot import run_fast\n"
+        "run_fast(['/x/cavex', 'robot', '--id', 'r1', '--scenario', 'pyproject.toml', '--mission', 'm1',"
+        f" '--connect', {hub!r}])\n"
+    )
+    out = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, capture_output=True, text=True, check=True, timeout=60)
+    loaded = set(json.loads(out.stdout.splitlines()[-1]))
+    ours = {m for m in loaded if m.split(".")[0] in {"cavex", "executive", "planner", "sim", "monitor", "rosbody"}}
+    assert ours == BEFORE_THE_TOKEN, (sorted(ours - BEFORE_THE_TOKEN), sorted(BEFORE_THE_TOKEN - ours))
+    heavy = {"pydantic", "SpiffWorkflow", "hashlib", "socket"}  # the models, the engine, the checkpoint's, free_port's
+    assert not heavy & loaded, sorted(heavy & loaded)
+
+
 def test_the_world_is_the_router_robots_connect_to(tmp_path: Path) -> None:
     world_file = tmp_path / "world.json"
     world_file.write_text(json.dumps(WORLD))
