@@ -65,7 +65,7 @@ from cavex.errors import CavexError, FieldError, InfeasibleProblem, InvalidInput
 from planner.check import check_plan
 from planner.cycle_plan import Assignment, ClusterTiming, CyclePlan, MissionState, Phase, PhaseStats, StateRobot, Timing
 from planner.network import Network
-from planner.phases import assign_explorers, post_problem, pre_horizon, pre_problem, team_robots
+from planner.phases import assign_explorers, homeward_plan, post_problem, pre_horizon, pre_problem, team_robots
 from planner.plan import Plan
 from planner.problem import Problem
 
@@ -316,7 +316,9 @@ def plan_cycle(
     explorers = assign_explorers(pre, pre_plan, state.exploration_steps)
     post = post_problem(state, pre, pre_plan, explorers)
     post_plan: Plan | None = None
-    if explorers:
+    if explorers and state.homeward:
+        post_plan = homeward_plan(post, [a.robot for a in explorers], state.base_robot)
+    elif explorers:
         if layout is not None:
             try:
                 patch = plan_post(state, layout, post, [a.robot for a in explorers], local(post_tally))
@@ -340,6 +342,7 @@ def plan_cycle(
         pre_stats=pre_tally.stats(),
         post_stats=post_tally.stats(),
         notes=notes,
+        homeward=state.homeward and post_plan is not None,
     )
 
 

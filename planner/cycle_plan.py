@@ -62,6 +62,9 @@ class MissionState(Strict):
     """Steps each explorer spends beyond its frontier, out and back."""
     max_horizon: int = Field(default=24, ge=1)
     """Longest pre- or post-exploration horizon the planner will pose."""
+    homeward: bool = False
+    """Plan the cycle homeward: no post-exploration problem is solved; each robot drives home once its part is done
+    (:func:`planner.phases.homeward_plan`)."""
 
     @model_validator(mode="after")
     def _check(self) -> MissionState:
@@ -174,6 +177,9 @@ class CyclePlan(Strict):
     post_stats: PhaseStats = Field(default_factory=PhaseStats)
     notes: list[str] = Field(default_factory=list)
     """What the planner had to work around (fallbacks, robots it could not reach)."""
+    homeward: bool = False
+    """Each robot follows the post plan (:func:`planner.phases.homeward_plan`) as soon as its own part of the cycle is
+    done, not at the cycle step the timing gives (the latest): :class:`planner.schedule.CycleSchedule`."""
 
     def explorer(self, robot: str) -> Assignment | None:
         """The robot's exploration assignment, if any."""

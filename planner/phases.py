@@ -3,19 +3,22 @@
 :func:`pre_problem` is Problem 1 (send explorers to frontiers, spreading
 ``m`` from the base station); :func:`assign_explorers` reads who explores
 where from its plan; :func:`post_problem` is Problem 2 (bring every
-explorer's data to the base station).  Both the whole-network planner
+explorer's data to the base station), which :func:`homeward_plan` answers
+without a solver for a homeward cycle.  Both the whole-network planner
 (:mod:`planner.cycle`) and the clustered one (:mod:`planner.clustering`) pose
 them here.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from planner.check import holdings
 from planner.cycle_plan import Assignment, CyclePlan, MissionState
-from planner.plan import Plan
+from planner.plan import Communication, Plan, SolverInfo
 from planner.problem import MASTER, Connectivity, Frontier, Problem, Robot
 
-__all__ = ["assign_explorers", "home_when_done", "post_problem", "pre_horizon", "pre_problem", "team_robots"]
+__all__ = ["assign_explorers", "home_when_done", "homeward_plan", "post_problem", "pre_horizon", "pre_problem", "team_robots"]
 
 
 def team_robots(state: MissionState) -> list[Robot]:
@@ -157,3 +160,50 @@ def home_when_done(cyc: CyclePlan) -> CyclePlan:
     if not check_plan(problem, moved).valid:  # pragma: no cover - moves of robots holding m, no message changed
         return cyc
     return cyc.model_copy(update={"post": cyc.post.model_copy(update={"plan": moved})})
+
+
+def homeward_plan(problem: Problem, explorers: Sequence[str], base_robot: str) -> Plan:
+    """Post-exploration of a homeward cycle: every robot drives home, each explorer hands its label over on the way.
+
+    ``problem`` is the cycle's post problem (robots where the pre plan leaves
+    them, explorers at their frontiers). Every robot that holds ``m`` and may
+    move takes a shortest way home over the map, without a stop; every
+    explorer sends its label to the base station at the first step at which
+    it stands in the base station's radio range both ways (the
+    acknowledgement comes back), outside any passage. No robot waits for
+    another and no message is between robots, so each robot can start its
+    part as soon as its own walk is done (:class:`planner.schedule.CycleSchedule`)
+    and the plan stays valid: the base station does not move. An explorer with
+    no way into range sends nothing (the checker then finds its label missing).
+    """
+    from planner.assembly import build_plan
+    from planner.durations import arc_steps, in_passage, timed_path
+    from planner.network import shortest_way
+
+    base = problem.by_id[base_robot]
+    home = base.start
+    net = problem.network
+    succ: dict[str, list[str]] = {v: [] for v in net.ids}
+    pred: dict[str, list[str]] = {v: [] for v in net.ids}
+    for a, b in net.mobility.edges:
+        succ[a].append(b)
+        pred[b].append(a)
+    steps = arc_steps(net)
+    masters = set(problem.masters)
+    ways: dict[str, list[str]] = {}
+    for r in problem.robots:
+        way = shortest_way(succ, pred, r.start, home, steps) if r.id in masters and not r.static else None
+        ways[r.id] = timed_path(way, steps) if way is not None else [r.start]
+    T = max(len(w) for w in ways.values()) - 1
+    trajectories = {r: w + [w[-1]] * (T + 1 - len(w)) for r, w in ways.items()}
+    radio = net.communication
+    comms = []
+    for e in explorers:
+        path = trajectories[e]
+        inside = in_passage(path, steps)
+        t = next((t for t, p in enumerate(path) if t not in inside
+                  and (p == home or (radio.has_edge(p, home) and radio.has_edge(home, p)))), None)
+        if t is not None:
+            comms.append(Communication.model_validate({"t": t, "from": e, "to": base.id, "info": e}))
+    comms.sort(key=lambda c: (c.t, c.sender))
+    return build_plan(problem, trajectories, comms, SolverInfo(name="homeward", status="optimal", seconds=0.0))

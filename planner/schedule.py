@@ -17,6 +17,21 @@ pre plan, :meth:`~planner.cycle_plan.CyclePlan.cluster_of`):
 * cycle steps ``rejoin(r) .. last``: post-plan step ``k - timing.post_start``;
 * any other step: it waits where the pre plan left it (both plans say so).
 
+A *homeward* cycle (``cycle.homeward``, :func:`planner.phases.homeward_plan`)
+makes nobody wait for the clock: its post plan has each robot drive home and
+each explorer hand its label to the static base station, with no message
+between robots, so each robot runs its own part of the post plan as soon as
+the rest of its cycle is done:
+
+* an explorer rejoins when its walk is back at its frontier for good, cycle
+  step ``start + w`` for a walk of ``w >= 1`` steps (``walks``; not known
+  before the walk, when the schedule takes the whole budget, the latest it
+  can be);
+* every other robot rejoins the step after its cluster's ``pre_end`` (a
+  step is in one phase only);
+* robot ``r`` executes post-plan step ``t`` at cycle step ``rejoin(r) + t``,
+  messages included, and the cycle lasts until the last robot is home.
+
 Example
 -------
 >>> sched = CycleSchedule(cycle)                       # doctest: +SKIP
@@ -66,6 +81,10 @@ class CycleSchedule:
         The mission step of cycle step 0 (for :meth:`global_step`).
     final
         Whether this is the plan that ends the mission (the homing plan).
+    walks
+        In a homeward cycle: the explorers' walks known so far, as steps
+        until each was back at its frontier for good (the others take their
+        whole budget).
 
     Raises
     ------
@@ -75,7 +94,8 @@ class CycleSchedule:
         at its frontier through its exploration window.
     """
 
-    def __init__(self, cycle: CyclePlan, start: int = 0, final: bool = False) -> None:
+    def __init__(self, cycle: CyclePlan, start: int = 0, final: bool = False,
+                 walks: Mapping[str, int] | None = None) -> None:
         self.cycle = cycle
         self.start = start
         self.final = final
@@ -83,6 +103,8 @@ class CycleSchedule:
         self.pre: Plan | None = cycle.pre.plan
         self.post: Plan | None = cycle.post.plan
         self.post_start = self.timing.post_start
+        self.homeward = cycle.homeward and self.post is not None
+        self.walks: dict[str, int] = dict(walks or {}) if self.homeward else {}
         self.last = self.timing.post_end if self.post is not None else self.timing.pre_end
         """The cycle's last step."""
         self._explorers = {a.robot: a for a in cycle.exploration}
@@ -96,10 +118,18 @@ class CycleSchedule:
             c = cycle.cluster_of(robot)
             a = self._explorers.get(robot)
             self._pre_done[robot] = min(c.pre_end, horizon) if c is not None else horizon
-            if a is not None:
+            if a is not None and self.homeward:  # the step after its walk's last, after its last of the pre plan
+                self._rejoin[robot] = a.start + max(1, min(self.walks.get(robot, a.steps), a.steps))
+            elif a is not None:
                 self._rejoin[robot] = a.start + a.steps
+            elif self.homeward:
+                self._rejoin[robot] = self._pre_done[robot] + 1
             else:
                 self._rejoin[robot] = max(c.post_start, self.post_start) if c is not None else self.post_start
+        self._offset = {r: (self._rejoin[r] if self.homeward else self.post_start) for r in self.robots}
+        """Cycle step of each robot's post-plan step 0."""
+        if self.homeward:
+            self.last = max((self.done_at(r) for r in self.robots), default=self.last)
         self._validate()
 
     # ------------------------------------------------------------ the clock
@@ -114,6 +144,17 @@ class CycleSchedule:
         """The mission step of the cycle's last step."""
         return self.start + self.last
 
+    def end_for(self, robot: str) -> int:
+        """The mission step at which the cycle ends for ``robot``.
+
+        In a homeward cycle a robot is done once it is home (:meth:`done_at`);
+        the base station's part is the whole cycle, until the last robot is
+        home. Otherwise the cycle's last step, for everyone.
+        """
+        if not self.homeward or robot == self.cycle.base_robot:
+            return self.end
+        return self.start + self.done_at(robot)
+
     def global_step(self, k: int) -> int:
         """Mission step of cycle step ``k``."""
         return self.start + k
@@ -121,6 +162,10 @@ class CycleSchedule:
     def cycle_step(self, step: int) -> int:
         """Cycle step of mission step ``step``."""
         return step - self.start
+
+    def post_offset(self, robot: str) -> int:
+        """The cycle step of ``robot``'s post-plan step 0 (``timing.post_start`` but in a homeward cycle)."""
+        return self._offset[robot]
 
     def post_step(self, k: int) -> int:
         """Post-plan step of cycle step ``k`` (negative before the post plan starts)."""
@@ -134,6 +179,54 @@ class CycleSchedule:
     def rejoin(self, robot: str) -> int:
         """The cycle step from which ``robot`` follows the post plan."""
         return self._rejoin[robot]
+
+    def done_at(self, robot: str) -> int:
+        """The cycle step from which ``robot`` has nothing left to do in the cycle (home, in a homeward cycle)."""
+        if not self.homeward:
+            return self.last
+        assert self.post is not None
+        path = self.post.trajectories[robot]
+        t = len(path) - 1
+        while t > 0 and path[t - 1] == path[-1]:
+            t -= 1
+        messages = [self._offset[c.sender] + c.t for c in self.post.communications if robot in (c.sender, c.receiver)]
+        return max([self._offset[robot] + t, *messages])
+
+    def with_walk(self, robot: str, steps: int) -> CycleSchedule:
+        """This schedule once explorer ``robot``'s walk is known to have taken ``steps`` (homeward cycles; else itself)."""
+        if not self.homeward:
+            return self
+        return CycleSchedule(self.cycle, self.start, self.final, {**self.walks, robot: steps})
+
+    def walks_from(self, arrived: Mapping[str, int]) -> dict[str, int]:
+        """The explorers' walks, read off the mission steps at which their labels reached the base station.
+
+        In a homeward cycle explorer ``e`` hands its label over at post-plan
+        step ``t``, which it executes at cycle step ``start + w + t`` after a
+        walk of ``w`` steps: the step of the label's arrival tells ``w``. Labels
+        not arrived (or cycles not homeward) give nothing.
+        """
+        if not self.homeward:
+            return {}
+        assert self.post is not None
+        out = {}
+        for c in self.post.communications:
+            a = self._explorers.get(c.sender)
+            step = arrived.get(c.info)
+            if a is not None and c.info == c.sender and step is not None:
+                out[c.sender] = min(a.steps, max(0, step - self.start - a.start - c.t))
+        return out
+
+    def group(self, robot: str) -> int:
+        """How many explorers share ``robot``'s frontier in a homeward cycle, who split its forks among them.
+
+        0 elsewhere: the paper's Algorithm 1, whose robots split at forks only
+        by index (:class:`executive.robot.exploration.Explorer`).
+        """
+        a = self._explorers.get(robot)
+        if not self.homeward or a is None:
+            return 0
+        return sum(1 for b in self._explorers.values() if b.frontier == a.frontier)
 
     def exploration(self, robot: str) -> Assignment | None:
         """The robot's exploration assignment (its window is ``start .. start + steps``), if any."""
@@ -165,7 +258,7 @@ class CycleSchedule:
             return self.pre.trajectories[robot][min(k, self.pre.horizon)]
         if doing == "post":
             assert self.post is not None
-            return self.post.trajectories[robot][min(k - self.post_start, self.post.horizon)]
+            return self.post.trajectories[robot][min(k - self._offset[robot], self.post.horizon)]
         if doing == "exploration":
             return self._explorers[robot].frontier
         return self.stand(robot)
@@ -205,9 +298,10 @@ class CycleSchedule:
                     path.append(walks[robot][k - a.start])
                 else:
                     path.append(self.position(robot, k))
-            if a is not None and walks[robot][-1] != a.frontier:
+            end = walks[robot][self._rejoin[robot] - a.start] if a is not None else None
+            if a is not None and (walks[robot][-1] != a.frontier or end != a.frontier):
                 raise _broken(
-                    robot, f"cycle {self.cycle.cycle}: robot {robot!r} ends its exploration at {walks[robot][-1]!r}, "
+                    robot, f"cycle {self.cycle.cycle}: robot {robot!r} ends its exploration at {end!r}, "
                     f"not at its frontier {a.frontier!r}"
                 )
             out[robot] = path
@@ -222,7 +316,7 @@ class CycleSchedule:
         """
         if phase == "pre":
             return t if t <= self._pre_done[robot] else None
-        k = self.post_start + t
+        k = self._offset[robot] + t
         return k if k >= self._rejoin[robot] else None
 
     def messages(self, k: int) -> StepMessages:
@@ -230,7 +324,12 @@ class CycleSchedule:
         comms: list[Communication] = []
         named: dict[str, str] = {}
         for plan, t in ((self.pre, k), (self.post, k - self.post_start)):
-            if plan is None or not 0 <= t <= plan.horizon:
+            if plan is None:
+                continue
+            if plan is self.post and self.homeward:  # each sender's part runs on its own clock
+                comms += [c.model_copy(update={"t": k}) for c in plan.communications if self._offset[c.sender] + c.t == k]
+                continue
+            if not 0 <= t <= plan.horizon:
                 continue
             comms += [c.model_copy(update={"t": k}) for c in plan.communications if c.t == t]
             named.update((plan.leaders or {}).get(str(t), {}))
@@ -249,8 +348,13 @@ class CycleSchedule:
         ``robot`` only in pre-exploration counts from there.
         """
         out: dict[str, int] = {}
+        if self.homeward:  # messages on their senders' clocks
+            assert self.post is not None
+            for c in sorted(self.post.communications, key=lambda c: self._offset[c.sender] + c.t):
+                if c.receiver == robot:
+                    out.setdefault(c.info, self._offset[c.sender] + c.t)
         for phase, offset in ((self.cycle.post, self.post_start), (self.cycle.pre, 0)):
-            if phase.plan is None:
+            if phase.plan is None or (self.homeward and phase is self.cycle.post):
                 continue
             for t, held in enumerate(holdings(phase.problem, phase.plan)):
                 for label in held.get(robot, ()):
@@ -268,11 +372,12 @@ class CycleSchedule:
             a = self._explorers.get(robot)
             if a is None:
                 continue
-            ends = (self.position(robot, a.start), self.position(robot, min(self.last, a.start + a.steps)))
+            back = self._rejoin[robot]
+            ends = (self.position(robot, a.start), self.position(robot, min(self.last, back)))
             if ends != (a.frontier, a.frontier):
                 raise _broken(
                     robot, f"cycle {self.cycle.cycle}: robot {robot!r} explores from {a.frontier!r} at cycle steps "
-                    f"{a.start}..{a.start + a.steps}, but the plans have it at {ends[0]!r} and {ends[1]!r}"
+                    f"{a.start}..{back}, but the plans have it at {ends[0]!r} and {ends[1]!r}"
                 )
 
 

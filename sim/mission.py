@@ -179,6 +179,8 @@ class Mission:
         self.collected: dict[str, list[MapFragment]] = {r: [] for r in self.team}
         """Every fragment each robot explored: it offers all of them, in one label, until the base has them."""
         self._log: IO[str] | None = None
+        self.schedule: CycleSchedule | None = None
+        """The last cycle as it was executed (a homeward cycle's walks in it)."""
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, world: World, **options: Any) -> "Mission":
@@ -265,25 +267,31 @@ class Mission:
             planning_seconds=cyc.planning_seconds,
         )
         frontier_ids = [f.location for f in problem.frontiers]
+        planned = CycleSchedule(cyc)
         walks = [
-            explore(self.sensing, a.robot, a.frontier, a.index, a.steps, known=problem.network, frontiers=frontier_ids)
+            explore(self.sensing, a.robot, a.frontier, a.index, a.steps, known=problem.network, frontiers=frontier_ids,
+                    group=planned.group(a.robot))
             for a in cyc.exploration
         ]
-        schedule = CycleSchedule(cyc)
+        schedule = CycleSchedule(cyc, walks={w.robot: w.end for w in walks})  # a homeward cycle's robots do not wait
+        self.schedule = schedule
         paths = schedule.paths({w.robot: w.path for w in walks})
         for a, w in zip(cyc.exploration, walks, strict=True):
             note_sightings(self.trace.sightings, w, start + a.start)
             self.trace.exploring.update((w.robot, start + a.start + s) for s in range(_walk_steps(w.path, a.steps)))
-        self._await(start, problem, cyc.pre.plan if cyc.pre.plan is not None else None, timing.post_end)
+        self._await(start, problem, cyc.pre.plan if cyc.pre.plan is not None else None, schedule.last)
         self.trace.plan_waits.append((start, cyc.planning_seconds))
         for k in range(schedule.last + 1):  # the schedule's messages, each at its cycle step
             for c in schedule.messages(k).communications:
                 self.trace.messages.append((start + k, c.sender, c.receiver, c.info))
-        self._advance(paths, timing.post_end)
+        self._advance(paths, schedule.last)
+        ends = [schedule.rejoin(a.robot) for a in cyc.exploration]
+        post_start = min(ends, default=timing.post_start) if schedule.homeward else timing.post_start
         self.trace.phases += [
             (cyc.cycle, "pre", start, start + timing.pre_end),
-            (cyc.cycle, "exploration", start + timing.exploration_start, start + timing.exploration_end),
-            (cyc.cycle, "post", start + timing.post_start, start + timing.post_end),
+            (cyc.cycle, "exploration", start + timing.exploration_start,
+             start + (max(ends, default=timing.exploration_end) if schedule.homeward else timing.exploration_end)),
+            (cyc.cycle, "post", start + post_start, start + schedule.last),
         ]
         for w in walks:
             self.collected[w.robot].append(w.fragment)
@@ -337,7 +345,8 @@ class Mission:
             before = (frozenset(net.ids), frozenset(net.mobility.edges))
             walks = self._cycle(cyc)
             received = self._received(cyc)
-            for d in station.absorb(cyc, received):
+            assert self.schedule is not None
+            for d in station.absorb(cyc, received, walks=self.schedule.walks):
                 self._event("deliver", at=d.step, label=d.label)
                 note_arrivals(self.trace.arrivals, received[d.label], d.step)
             net, frontiers = station.known()
@@ -357,7 +366,7 @@ class Mission:
             CycleRecord(
                 cycle=cyc.cycle,
                 start=self.trace.phases[-3][2],
-                length=timing.post_end,
+                length=self.schedule.last if self.schedule is not None else timing.post_end,
                 pre=timing.pre_end,
                 exploration=timing.exploration_end - timing.exploration_start,
                 post=timing.post_end - timing.post_start,

@@ -12,25 +12,30 @@ from sim.cave import generate_cave
 from sim.mission import Mission
 
 
-@pytest.fixture(scope="module", params=["off", 2])
+@pytest.fixture(scope="module", params=[("off", "paper"), (2, "paper"), ("off", "cavex"), (2, "cavex")],
+                ids=["off-timed", "2-timed", "off-homeward", "2-homeward"])
 def cycles(request):
+    clusters, policy = request.param
     world = generate_cave(locations=30, seed=2)
-    sim = Mission(world, 4, clusters=request.param, time_limit=5)
+    sim = Mission(world, 4, clusters=clusters, time_limit=5, policy=policy)
     sim.run()
+    assert all(c.homeward == (policy == "cavex") for c in sim.station.cycles)
     return sim.station.cycles
 
 
 def test_each_robot_follows_pre_then_explores_then_post(cycles) -> None:
     for cyc in cycles:
         s = CycleSchedule(cyc)
-        assert s.last == (cyc.timing.post_end if cyc.post.plan is not None else cyc.timing.pre_end)
+        assert s.last <= (cyc.timing.post_end if cyc.post.plan is not None else cyc.timing.pre_end)
+        assert s.last == (cyc.timing.post_end if cyc.post.plan is not None else cyc.timing.pre_end) or s.homeward
         for r in s.robots:
             for k in range(s.last + 1):
                 doing = s.activity(r, k)
                 if doing == "pre":
                     assert s.position(r, k) == cyc.pre.plan.trajectories[r][min(k, cyc.pre.plan.horizon)]
                 elif doing == "post":
-                    assert k >= s.rejoin(r) and s.position(r, k) == cyc.post.plan.trajectories[r][k - s.post_start]
+                    post = cyc.post.plan.trajectories[r]
+                    assert k >= s.rejoin(r) and s.position(r, k) == post[min(k - s.post_offset(r), len(post) - 1)]
                 else:
                     assert s.position(r, k) == s.stand(r)
                     a = s.exploration(r)
@@ -45,7 +50,8 @@ def test_messages_of_a_step_are_those_of_both_plans_retimed(cycles) -> None:
         got = sorted((c.t, c.sender, c.receiver, c.info) for k in range(s.last + 1) for c in s.messages(k).communications)
         want = sorted((c.t, c.sender, c.receiver, c.info) for c in cyc.pre.plan.communications)
         if cyc.post.plan is not None:
-            want = sorted(want + [(s.post_start + c.t, c.sender, c.receiver, c.info) for c in cyc.post.plan.communications])
+            want = sorted(want + [(s.post_offset(c.sender) + c.t, c.sender, c.receiver, c.info)
+                                  for c in cyc.post.plan.communications])
         assert got == want
 
 
@@ -66,7 +72,8 @@ def test_a_trace_that_follows_the_schedule_is_the_plan_again(cycles) -> None:
         paths = s.paths(walks)
         records = []
         for r in s.robots:
-            trace = [{"cycle": cyc.cycle, "k": k, "at": at} for k, at in enumerate(paths[r])]
+            trace = [{"cycle": cyc.cycle, "k": k, "at": at} for k, at in enumerate(paths[r])
+                     if s.activity(r, k) != "exploration"]  # a robot records no step while it walks
             sent = [{"cycle": cyc.cycle, "k": k, "to": c.receiver, "info": c.info}
                     for k in range(s.last + 1) for c in s.messages(k).communications if c.sender == r]
             records.append((r, trace, sent))

@@ -87,6 +87,11 @@ class Ledger:
         with self._lock:
             return (step, sender, label) in self.arrivals
 
+    def arrived_any(self, sender: str, label: str) -> bool:
+        """Whether ``label`` came from ``sender``, for any step."""
+        with self._lock:
+            return any(s == sender and x == label for _t, s, x in self.arrivals)
+
     def forget(self, step: int | None, sender: str, seq: int, label: str) -> None:
         """Undo :meth:`first_time` and :meth:`record` of one message (its information could not be saved)."""
         with self._lock:

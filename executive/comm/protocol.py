@@ -173,6 +173,7 @@ class StepExchange:
         leaders: Mapping[str, str] | None = None,
         step: int | None = None,
         persist: Callable[[], None] | None = None,
+        any_step: bool = False,
     ) -> None:
         if resend_interval <= 0:
             raise ExecutiveError(f"resend_interval must be positive, got {resend_interval}")
@@ -184,6 +185,7 @@ class StepExchange:
         self.robot = robot
         self.t = t
         self.step = t if step is None else step
+        self.any_step = any_step
         self.store = store
         self.transport = transport
         self.require_master = require_master
@@ -260,6 +262,8 @@ class StepExchange:
             )
 
     def _arrived(self, i: _Incoming) -> bool:
+        if self.any_step:
+            return self.ledger.arrived_any(i.sender, i.label)
         return self.ledger.arrived(self.step, i.sender, i.label)
 
     @property
@@ -450,8 +454,13 @@ class Courier:
         leaders: Mapping[str, str] | None = None,
         step: int | None = None,
         abandon: bool = False,
+        any_step: bool = False,
     ) -> StepExchange:
         """Start the exchange of step ``t``; it becomes :attr:`current`.
+
+        ``any_step``: an expected message counts as arrived whatever step it
+        carries (its sender runs on its own clock: a homeward cycle's hand-over
+        to the base station, :class:`planner.schedule.CycleSchedule`).
 
         Raises
         ------
@@ -481,6 +490,7 @@ class Courier:
                 leaders=leaders,
                 step=step,
                 persist=self.persist,
+                any_step=any_step,
             )
             self.history.append(self.current)
             self.current.poll()

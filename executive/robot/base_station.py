@@ -44,7 +44,7 @@ from typing import Any, Literal
 
 from cavex import defaults
 from executive.comm.store import MapFragment, merge_fragments
-from executive.robot.policy import Policy, exploration_budget, frontier_decay, frontier_reward, shape_cycle
+from executive.robot.policy import Policy, exploration_budget, frontier_decay, frontier_reward, homeward, shape_cycle
 from planner.cycle import plan_cycle
 from planner.cycle_plan import CyclePlan, MissionState, Phase, StateFrontier, StateRobot, Timing
 from planner.homing import homecoming
@@ -269,6 +269,7 @@ class BaseStation:
             frontiers=[StateFrontier(location=f, reward=reward, decay=frontier_decay(self.policy)) for f in frontiers],
             exploration_steps=budget,
             max_horizon=max(24, max(reach, default=1)),
+            homeward=homeward(self.policy),
         )
 
     def next_cycle(self) -> CyclePlan:
@@ -354,6 +355,7 @@ class BaseStation:
         received: Mapping[str, MapFragment],
         positions: Mapping[str, str] | None = None,
         length: int | None = None,
+        walks: Mapping[str, int] | None = None,
     ) -> list[Delivery]:
         """End of cycle ``cyc``: merge the fragments that came back, note where robots are, move the clock.
 
@@ -361,11 +363,13 @@ class BaseStation:
         to its fragment. A cycle given up after a loss passes where the robots
         are (``positions``) and how many steps it lasted (``length``); otherwise
         the plan says both. Returns the deliveries (fragments with news), in
-        the order they reached the base.
+        the order they reached the base. ``walks``: in a homeward cycle, how long
+        each explorer's walk took (it sets when each robot rejoined, so when
+        its label arrived and when the cycle ended: :class:`CycleSchedule`).
         """
         before = self._outlook()
         self.returned -= set(received)
-        schedule = CycleSchedule(cyc)  # its last step is how long the cycle lasts, unless it was given up
+        schedule = CycleSchedule(cyc, walks=walks)  # its last step is how long the cycle lasts, unless it was given up
         arrival = schedule.arrivals(self.robot)
         steps = schedule.last if length is None else length
         got: list[Delivery] = []

@@ -181,7 +181,7 @@ class Driving(RobotState):
         frontiers = [f.location for f in problem.frontiers]
         sightings, moves = list(job.sightings), list(job.moves)
         try:
-            walker = Explorer(self.robot, job.frontier, job.index, job.budget, problem.network, frontiers)
+            walker = Explorer(self.robot, job.frontier, job.index, job.budget, problem.network, frontiers, sch.group(self.robot))
             self.explore_step = job.start_step
             while True:
                 if walker.needs_sighting:
@@ -194,7 +194,7 @@ class Driving(RobotState):
                             job.sightings.append({"at": walker.position, "seen": fragment.model_dump(mode="json")})
                         self.save()
                         walker.see(sighting(fragment, walker.position))
-                if walker.done:
+                if walker.done or (sch.homeward and walker.settled):  # homeward: it heads home at once
                     break
                 here = walker.position
                 nxt = walker.step()

@@ -46,7 +46,14 @@ instead ("Transit to Return Node").
 
 *Return.* Every move keeps ``d(position, f) <= steps - t``, so the robot is at
 ``f`` at step ``steps``; once it is back at ``f`` with no choice left it waits
-there. The walk is deterministic: the same map, frontier, index and budget give
+there (for good: the walk's :attr:`~Exploration.end`).
+
+*Groups.* With ``group`` (the number of robots sent to ``f`` together, in a
+homeward cycle) the siblings split every fork among them for good: each
+robot keeps out of the branches its siblings took (:meth:`Explorer.step`),
+so no two explore one branch, and one that is done comes back instead of
+exploring a sibling's share again. Without it (the paper's Algorithm 1) a
+robot done with its branch explores the others too. The walk is deterministic: the same map, frontier, index and budget give
 the same path.
 
 The robot records what it saw as a :class:`~executive.comm.store.MapFragment` under
@@ -125,6 +132,12 @@ class Exploration:
     def moves(self) -> int:
         """Mobility moves made (waiting is not a move)."""
         return sum(1 for a, b in pairwise(self.path) if a != b)
+
+    @property
+    def end(self) -> int:
+        """Steps until the walk is back at its frontier for good: its first wait (a walk waits only there, once
+        nothing is left to explore within the budget), or the whole budget; 0 if it never left."""
+        return next((i for i, (a, b) in enumerate(pairwise(self.path)) if a == b), len(self.path) - 1)
 
 
 class _Map:
@@ -211,11 +224,16 @@ class Explorer:
         The map it carried (the cycle plan's network); ``None``: nothing known.
     frontiers
         The frontiers of ``known``: its locations not yet explored.
+    group
+        How many robots were sent to ``frontier`` together, who split its
+        forks among them for good (module docstring, *Groups*); 0: the
+        paper's split by index alone.
 
     Raises
     ------
     InvalidInput
-        For a negative index or budget, or a frontier outside the carried map.
+        For a negative index or budget, an index outside its group, or a
+        frontier outside the carried map.
     """
 
     def __init__(
@@ -226,8 +244,13 @@ class Explorer:
         steps: int,
         known: Network | None = None,
         frontiers: Iterable[str] = (),
+        group: int = 0,
     ) -> None:
         errors = []
+        if group and not 0 <= index < group:
+            errors.append(FieldError("index", f"must be in 0 .. {group - 1} for a group of {group} (got {index})"))
+        if group < 0:
+            errors.append(FieldError("group", f"must be >= 0 (got {group})"))
         if index < 0:
             errors.append(FieldError("index", f"must be >= 0 (got {index})"))
         if steps < 0:
@@ -244,6 +267,9 @@ class Explorer:
         self._home: dict[str, int] = {frontier: 0}
         self._stack = [frontier]
         self._i = index
+        self._group = group
+        self._theirs: set[str] = set()
+        """Successors that a sibling of the group took at a fork (with ``group``): never this robot's choice."""
         self._sensed_here = False
         self.path = [frontier]
         """Where the robot has been, one location per step so far."""
@@ -266,6 +292,16 @@ class Explorer:
     def done(self) -> bool:
         """Whether the budget is spent (the robot is back at the frontier)."""
         return self.t >= self.steps
+
+    @property
+    def settled(self) -> bool:
+        """Whether the walk is back at its frontier for good: its last step was a wait.
+
+        A walk waits only at its frontier, once nothing is left within the
+        budget, and from then on it waits to the budget's end
+        (:attr:`Exploration.end` counts the steps before that first wait).
+        """
+        return self.t > 0 and self.path[-1] == self.path[-2]
 
     @property
     def needs_sighting(self) -> bool:
@@ -308,18 +344,23 @@ class Explorer:
         cost = world.move_steps
         choices = tuple(
             sorted(
-                (w for w in world.succ.get(here, ()) if w not in world.explored and cost(here, w) + home.get(w, left) <= left),
+                (w for w in world.succ.get(here, ()) if w not in world.explored and w not in self._theirs
+                 and cost(here, w) + home.get(w, left) <= left),
                 key=location_order,
             )
         )
-        if choices:
+        if choices and self._group > 1:
+            choices = self._share(here, choices)
+            nxt = choices[0]
+            stack.append(nxt)
+        elif choices:
             c = len(choices)
             nxt = choices[self._i % c]
             if c > 1:
                 self.forks.append(Fork(t=self.t, location=here, choices=choices, taken=nxt, index=self._i))
             self._i //= c
             stack.append(nxt)
-        elif len(stack) > 1 and home.get(stack[-2], left) <= left - cost(here, stack[-2]) and _pending(world, stack[:-1]):
+        elif len(stack) > 1 and home.get(stack[-2], left) <= left - cost(here, stack[-2]) and _pending(world, stack[:-1], self._theirs):
             stack.pop()
             nxt = stack[-1]
         elif here != self.frontier:
@@ -331,6 +372,28 @@ class Explorer:
         self.path += [here] * (self.last_steps - 1) + [nxt]  # inside a passage the path lists where it left
         self._sensed_here = nxt in world.explored
         return nxt
+
+    def _share(self, here: str, choices: tuple[str, ...]) -> tuple[str, ...]:
+        """The choices at ``here`` that are this robot's while its group of siblings splits there (``group``).
+
+        The group's members stand here together (they travelled together and
+        saw alike), so each computes the same split: with ``g`` members and
+        ``c`` choices, member ``i`` takes choice ``i mod c`` with the members
+        of its residue (``g >= c``), or alone the choices ``j`` with
+        ``j mod g == i`` (``g < c``). The rest are its siblings': it never
+        enters them, so no two explore the same branch.
+        """
+        g, i, c = self._group, self._i, len(choices)
+        if g >= c:
+            mine = (choices[i % c],)
+            self._group, self._i = len(range(i % c, g, c)), i // c
+        else:
+            mine = tuple(w for j, w in enumerate(choices) if j % g == i)
+            self._group, self._i = 1, 0
+        if c > 1:
+            self.forks.append(Fork(t=self.t, location=here, choices=choices, taken=mine[0], index=i))
+        self._theirs.update(w for w in choices if w not in mine)
+        return mine
 
     def fragment(self) -> MapFragment:
         """What the robot has seen so far, as a map fragment under its own label."""
@@ -352,6 +415,7 @@ def explore(
     steps: int,
     known: Network | None = None,
     frontiers: Iterable[str] = (),
+    group: int = 0,
 ) -> Exploration:
     """Explore beyond ``frontier`` for ``steps`` steps and come back (Algorithm 1; module docstring).
 
@@ -368,7 +432,7 @@ def explore(
     InvalidInput
         For a negative index or budget, or a frontier outside the carried map.
     """
-    walker = Explorer(robot, frontier, index, steps, known, frontiers)
+    walker = Explorer(robot, frontier, index, steps, known, frontiers, group)
     while True:
         if walker.needs_sighting:
             walker.see(sensing.sense(walker.position))
@@ -377,9 +441,9 @@ def explore(
         walker.step()
 
 
-def _pending(world: _Map, way: list[str]) -> bool:
-    """Whether a location on the way back still has an unexplored successor (something left to try)."""
-    return any(w not in world.explored for q in way for w in world.succ.get(q, ()))
+def _pending(world: _Map, way: list[str], theirs: set[str]) -> bool:
+    """Whether a location on the way back still has an unexplored successor (something left to try) of its own."""
+    return any(w not in world.explored and w not in theirs for q in way for w in world.succ.get(q, ()))
 
 
 def _shortest(world: _Map, source: str, target: str) -> list[str]:

@@ -246,6 +246,7 @@ class RobotHost:
             assert rt.store is not None
             rt.collected.append(fragment)
             rt.store.replace(rt.robot, rt.own_fragment().model_dump(mode="json"), source=rt.robot)
+            rt.schedule = rt.schedule.with_walk(rt.robot, job.result.end)  # a homeward cycle's robot rejoins at once
             rt.k = rt.schedule.rejoin(rt.robot)
             rt.explorer = None
         rt.event("information", label=rt.robot, locations=len(fragment.locations), forks=len(job.result.forks))

@@ -82,7 +82,8 @@ def should_explore(ctx: MissionContext, step: int) -> dict[str, Any]:
     """OK (explore) at the step after the robot reached its frontier; EBE otherwise."""
     sch = ctx.schedule
     a = sch.cycle.explorer(ctx.robot) if sch is not None and not ctx.regroup else None
-    if a is None or a.steps <= 0 or ctx.k != a.start + 1 or ctx.explorer is not None:
+    walked = sch is not None and ctx.robot in sch.walks  # a homeward walk of one step rejoins where it began
+    if a is None or a.steps <= 0 or ctx.k != a.start + 1 or ctx.explorer is not None or walked:
         raise BpmnError("NOT_EXPLORING", f"{ctx.robot} follows the plan at step {ctx.k}")
     # out and back within the budget, one move per step from the step at which it stands at the frontier
     # (that step's messages are behind it), so it stands at its frontier again when post-exploration starts
@@ -238,19 +239,20 @@ def plan_finished(ctx: MissionContext, step: int) -> dict[str, Any]:
                 if sch.final and finish(ctx):
                     return {"step": ctx.k, "mission_over": True}
             with ctx.lock:
-                ctx.next_start = ctx.regroup_end() + 1 if ctx.is_base else max(sch.end, ctx.global_step()) + 1
+                ctx.next_start = ctx.regroup_end() + 1 if ctx.is_base else max(sch.end_for(ctx.robot), ctx.global_step()) + 1
             return {"step": ctx.k, "mission_over": False}
         ctx.k += 1
         raise BpmnError("PLAN_NOT_FINISHED", f"step {ctx.k}: driving home after a loss", step=ctx.k)
-    if ctx.k >= sch.last:
+    if ctx.k >= (sch.last if ctx.is_base else sch.done_at(ctx.robot)):  # a homeward cycle's robot: once home
         if ctx.is_base:
-            ctx.absorb()
+            ctx.absorb()  # a homeward cycle's end is known now: when the last robot came home
             station = ctx.station
             if sch.final and station is not None and any(r not in sch.robots for r in station.team):
                 # a robot taken back after this last plan was made is not in it: plan it home too
                 ctx.mission_over = finish(ctx)  # over only when nobody is left to plan home
         with ctx.lock:
-            ctx.next_start = sch.end + 1
+            assert ctx.schedule is not None
+            ctx.next_start = ctx.schedule.end_for(ctx.robot) + 1
         return {"step": ctx.k, "mission_over": ctx.mission_over}
     ctx.k += 1
     raise BpmnError("PLAN_NOT_FINISHED", f"step {ctx.k} of {sch.last}", step=ctx.k)

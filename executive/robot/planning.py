@@ -13,6 +13,7 @@ from typing import Any
 from executive.robot.state import RobotState
 from executive.robot.vigil import checked_in, first_step, settled, waiting_since
 from planner.problem import MASTER
+from planner.schedule import CycleSchedule
 
 __all__ = ["BasePlanning"]
 
@@ -119,6 +120,11 @@ class BasePlanning(RobotState):
             stay = settled(self)
             options = {"positions": {r: stay.get(r, self.station.home) for r in self.station.team},
                        "length": self.regroup_end() - self.schedule.start}
+        sch = self.schedule
+        if sch.homeward and not self.regroup:  # when each label arrived tells how long each walk took
+            arrived = {label: h.step for label in received if (h := self.store.holding(label)).step is not None}
+            self.schedule = sch = CycleSchedule(sch.cycle, sch.start, sch.final, sch.walks_from(arrived))
+            options = {"walks": sch.walks}
         self.absorbed_at = time.monotonic()
         self.absorbed_start = self.schedule.start
         for d in self.station.absorb(self.schedule.cycle, received, **options):

@@ -43,6 +43,7 @@ __all__ = [
     "exploration_budget",
     "frontier_decay",
     "frontier_reward",
+    "homeward",
     "shape_cycle",
 ]
 
@@ -124,9 +125,14 @@ def exploration_budget(policy: Policy, steps: int, network: Network, home: str, 
     return max(steps, int(DEPTH_SHARE * _farthest(network, home, frontiers, None)) + DEPTH_STEPS * steps)
 
 
+def homeward(policy: Policy) -> bool:
+    """Whether ``policy`` plans its cycles homeward (:func:`planner.phases.homeward_plan`): ``cavex`` does."""
+    return policy == "cavex"
+
+
 def shape_cycle(policy: Policy, cyc: CyclePlan) -> CyclePlan:
-    """The planned cycle as ``policy`` runs it: ``cavex`` sends robots the post plan no longer needs home."""
-    if policy == "paper":
+    """The planned cycle as ``policy`` runs it: a timed ``cavex`` cycle sends robots the post plan no longer needs home."""
+    if policy == "paper" or cyc.homeward:
         return cyc
     from planner.phases import home_when_done  # networkx only where cycles are planned
 

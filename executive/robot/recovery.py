@@ -35,7 +35,7 @@ class Recovery(RobotState):
                 "next_start": self.next_start,
                 "k": self.k,
                 "seq": self.factory.next_seq if self.factory is not None else self.seq,
-                "schedule": None if sch is None else {"start": sch.start, "final": sch.final},
+                "schedule": None if sch is None else {"start": sch.start, "final": sch.final, "walks": sch.walks},
                 "received_plan_at": self.received_plan_at,
                 "mission_over": self.mission_over,
                 "store": self.store.snapshot().model_dump(mode="json") if self.store is not None else None,
@@ -104,6 +104,8 @@ class Recovery(RobotState):
             self.schedule = None
             if self.store is not None and self.store.holds(MASTER):
                 self.adopt(self.store.get(MASTER))
+                for robot, steps in ((data.get("schedule") or {}).get("walks") or {}).items():
+                    self.schedule = self.schedule.with_walk(robot, int(steps))  # type: ignore[attr-defined]  # adopt() set it
                 if data.get("schedule") is None:  # m was stored (and saved) just before it was adopted
                     held = next(h for h in self.store.snapshot().holdings if h.label == MASTER)
                     self.received_plan_at = self.schedule.cycle_step(held.step) if held.step is not None else 0  # type: ignore[attr-defined]  # adopt() set it

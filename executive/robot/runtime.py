@@ -170,7 +170,7 @@ class RobotRuntime(Driving, Recovery, BasePlanning):
         """Fresh store and courier for ``cycle``, which starts at global step ``start``."""
         if self.courier is not None and self.schedule is not None:
             self.seq = self.courier.factory.next_seq
-            self.old_couriers.append((self.schedule.start, self.schedule.end, self.courier))
+            self.old_couriers.append((self.schedule.start, self.schedule.end_for(self.robot), self.courier))
             for _s, _e, dropped in self.old_couriers[:-2]:
                 self.resent_before += dropped.stats().resends
             self.old_couriers = self.old_couriers[-2:]
@@ -249,13 +249,14 @@ class RobotRuntime(Driving, Recovery, BasePlanning):
                     courier.on_message(msg)
                     return
             sch = self.schedule
-            if sch is not None and self.courier is not None and (sch.start <= step <= sch.end or (self.regroup and step > sch.end)):
+            end = sch.end_for(self.robot) if sch is not None else 0
+            if sch is not None and self.courier is not None and (sch.start <= step <= end or (self.regroup and step > end)):
                 self.courier.on_message(msg)  # this cycle, also once its last step is behind us (and after, given up:
                 return                        # a teammate hands over from home what it holds, at its own step)
             if self.courier is None or (step < self.next_start and not self._awaited_plan(msg)):
                 self._ack_finished(msg)
                 return
-            if self.schedule is not None and step > self.schedule.end:
+            if self.schedule is not None and step > self.schedule.end_for(self.robot):
                 return  # a later cycle: not acknowledged, its sender re-sends
             self.courier.on_message(msg)
             if self.schedule is None and self.store is not None and self.store.holds(MASTER):
@@ -299,8 +300,10 @@ class RobotRuntime(Driving, Recovery, BasePlanning):
         if self.k == sch.last:
             extra += [c for c in check_ins(sch, sch.cycle.base_robot) if self.robot in (c.sender, c.receiver)]
         self.unplanned = {(c.receiver, c.info) for c in extra if c.sender == self.robot}
+        # in a homeward cycle every robot hands its label over on its own clock: the base station takes it whatever its step
+        any_step = sch.homeward and self.is_base and sch.activity(self.robot, self.k) == "post"
         self.courier.begin(self.k, m.communications + extra, positions=m.positions, leaders=leaders(m.positions, m.named),
-                           step=sch.global_step(self.k), abandon=True)
+                           step=sch.global_step(self.k), abandon=True, any_step=any_step)
 
 
     # ----------------------------------------------------------------- lost robots

@@ -16,7 +16,7 @@ from planner.cycle_plan import CyclePlan
 from planner.plan import Communication, Plan, SolverInfo
 from planner.schedule import CycleSchedule
 
-__all__ = ["executed_phase", "executed_phases"]
+__all__ = ["executed_phase", "executed_phases", "executed_walks"]
 
 
 def executed_phase(
@@ -60,11 +60,28 @@ def executed_phase(
     return build_plan(problem, trajectories, comms, SolverInfo(name="executed", status="feasible", seconds=0.0))
 
 
+def executed_walks(cycle: CyclePlan, records: Iterable[tuple[str, list[dict[str, Any]], list[dict[str, Any]]]]) -> dict[str, int]:
+    """How long each explorer's walk took in a homeward cycle, read off its records.
+
+    An explorer records no step while it walks; its first record after the
+    walk's start is the cycle step at which it rejoined the post plan.
+    """
+    if not cycle.homeward:
+        return {}
+    out = {}
+    for robot, trace, _sent in records:
+        a = cycle.explorer(robot)
+        after = [r["k"] for r in trace if r["cycle"] == cycle.cycle and a is not None and r["k"] > a.start]
+        if a is not None and after:
+            out[robot] = min(after) - a.start
+    return out
+
+
 def executed_phases(
     cycle: CyclePlan, records: list[tuple[str, list[dict[str, Any]], list[dict[str, Any]]]]
 ) -> tuple[Plan, Plan | None]:
     """The executed pre- and post-exploration plans of ``cycle`` from every robot's records."""
-    schedule = CycleSchedule(cycle)
+    schedule = CycleSchedule(cycle, walks=executed_walks(cycle, records))
     pre = executed_phase(schedule, "pre", records)
     post = executed_phase(schedule, "post", records) if cycle.post.plan is not None else None
     return pre, post
