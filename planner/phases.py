@@ -18,7 +18,7 @@ from planner.cycle_plan import Assignment, CyclePlan, MissionState
 from planner.plan import Communication, Plan, SolverInfo
 from planner.problem import MASTER, Connectivity, Frontier, Problem, Robot
 
-__all__ = ["assign_explorers", "home_when_done", "homeward_plan", "post_problem", "pre_horizon", "pre_problem", "team_robots"]
+__all__ = ["assign_explorers", "homeward_plan", "post_problem", "pre_horizon", "pre_problem", "team_robots"]
 
 
 def team_robots(state: MissionState) -> list[Robot]:
@@ -103,63 +103,6 @@ def post_problem(state: MissionState, pre: Problem, plan: Plan, explorers: list[
         collision=state.collision,
         horizon=horizon,
     )
-
-
-def home_when_done(cyc: CyclePlan) -> CyclePlan:
-    """The cycle with every robot the post plan leaves idle away from home driving home within it.
-
-    A robot that holds ``m`` may move. Once the post plan no longer needs it
-    (after its last message, and not before its cluster rejoins the post plan,
-    :class:`planner.schedule.CycleSchedule`), it takes a shortest way home, as
-    far as it gets by the post plan's end. Nobody waits for it and no message
-    changes, so the data reach the base station as before and the cycle's
-    timing stays; the next cycle starts with those robots at home, which costs
-    it nothing (the next plan leaves the base at one hop a step either way),
-    and the homing after the last cycle has less to fetch. Returns ``cyc``
-    itself when nothing changes (no post plan, a collision set, nobody idle
-    away from home).
-    """
-    from planner.assembly import build_plan
-    from planner.check import check_plan
-    from planner.durations import arc_steps, timed_path
-    from planner.network import shortest_way
-
-    problem, plan = cyc.post.problem, cyc.post.plan
-    if plan is None or problem.collision is not None:
-        return cyc
-    home = next(r.start for r in cyc.pre.problem.robots if r.id == cyc.base_robot)
-    T = plan.horizon
-    rejoin = {r: row.post_plan_step for row in cyc.cluster_timing for r in row.robots}
-    busy: dict[str, int] = {}
-    for c in plan.communications:
-        for r in (c.sender, c.receiver):
-            busy[r] = max(busy.get(r, 0), c.t)
-    succ: dict[str, list[str]] = {v: [] for v in problem.network.ids}
-    pred: dict[str, list[str]] = {v: [] for v in problem.network.ids}
-    for a, b in problem.network.mobility.edges:
-        succ[a].append(b)
-        pred[b].append(a)
-    moving = {r.id for r in problem.robots if not r.static} & set(problem.masters)
-    steps = arc_steps(problem.network)
-    trajectories = dict(plan.trajectories)
-    changed = False
-    for r in sorted(moving):
-        path = plan.trajectories[r]
-        if path[-1] == home:
-            continue
-        t0 = max(busy.get(r, 0), rejoin.get(r, 0))
-        way = shortest_way(succ, pred, path[t0], home, steps)
-        if way is None or len(way) == 1:
-            continue
-        way = timed_path(way, steps)[: T - t0 + 1]
-        trajectories[r] = path[:t0] + way + [way[-1]] * (T - t0 - len(way) + 1)
-        changed = trajectories[r] != path or changed
-    if not changed:
-        return cyc
-    moved = build_plan(problem, trajectories, list(plan.communications), plan.solver, plan.leaders)
-    if not check_plan(problem, moved).valid:  # pragma: no cover - moves of robots holding m, no message changed
-        return cyc
-    return cyc.model_copy(update={"post": cyc.post.model_copy(update={"plan": moved})})
 
 
 def homeward_plan(problem: Problem, explorers: Sequence[str], base_robot: str) -> Plan:

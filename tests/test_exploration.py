@@ -208,3 +208,64 @@ def test_explorer_refuses_to_move_blind_or_beyond_its_budget() -> None:
     assert walker.step() == "1"  # one step cannot go anywhere and come back
     with pytest.raises(ExecutiveError, match="budget"):
         walker.step()
+
+
+def _sensed(walk) -> set[str]:
+    return set(walk.fragment.explored)
+
+
+@pytest.mark.parametrize("group", [2, 3, 4, 6])
+def test_a_group_splits_every_fork_for_good_and_covers_the_tree_once(group: int) -> None:
+    """Siblings sent to one frontier never explore one branch twice, and together they explore all of it."""
+    world = _world(TREE)
+    walks = [explore(WorldSensing(world), f"r{i}", "1", i, 40, known=_entrance(world), frontiers=["1"], group=group)
+             for i in range(group)]
+    leaves = {f"{x}{k}" for x in "abc" for k in (3, 4)}
+    beyond = [_sensed(w) & (leaves | {f"{x}{k}" for x in "abc" for k in (1, 2)}) for w in walks]
+    assert set().union(*beyond) == {v for v in world.network.ids if v not in ("0", "1", "2")}
+    sensed_leaves = [b & leaves for b in beyond]
+    assert sum(len(s) for s in sensed_leaves) == len(leaves), "no leaf is explored by two siblings"
+    alone = explore(WorldSensing(world), "r0", "1", 0, 40, known=_entrance(world), frontiers=["1"])
+    assert max(w.end for w in walks) < alone.end, "the group is done sooner than one robot alone"
+    assert all(w.path[w.end] == "1" and set(w.path[w.end:]) == {"1"} for w in walks)
+
+
+def test_without_a_group_a_robot_done_with_its_branch_explores_the_others_too() -> None:
+    world = _world(TREE)
+    walk = _run(world, 1, 40)
+    assert {"a3", "b3", "c3"} <= _sensed(walk)
+
+
+def test_the_end_of_a_walk_is_its_first_wait_and_settled_says_so() -> None:
+    world = _world(TREE)
+    walk = _run(world, 0, 40)
+    assert walk.path[walk.end] == "1" and walk.path[walk.end - 1] != "1" and set(walk.path[walk.end:]) == {"1"}
+    walker = Explorer("r1", "1", 0, 40, known=_entrance(world), frontiers=["1"])
+    sensing = WorldSensing(world)
+    while not walker.settled:
+        if walker.needs_sighting:
+            walker.see(sensing.sense(walker.position))
+        walker.step()
+    assert walker.t == walk.end + 1 and walker.path == walk.path[: walk.end + 2]
+    dead_end = _world([("0", "1")])
+    assert _run(dead_end, 0, 5).end == 0
+
+
+def test_an_index_outside_its_group_is_refused() -> None:
+    world = _world(TREE)
+    with pytest.raises(InvalidInput) as err:
+        explore(WorldSensing(world), "r1", "1", 3, 8, known=_entrance(world), frontiers=["1"], group=3)
+    assert [e.path for e in err.value.errors] == ["index"]
+    with pytest.raises(InvalidInput) as err:
+        explore(WorldSensing(world), "r1", "1", 0, 8, known=_entrance(world), frontiers=["1"], group=-1)
+    assert "group" in {e.path for e in err.value.errors}
+
+
+def test_a_long_passage_is_no_wait_the_walk_ends_back_at_its_frontier() -> None:
+    """Inside a passage of 3 steps the path repeats where the robot left; only the wait at the frontier ends the walk."""
+    world = _world([("0", "1"), ("1", "2"), ("2", "3")])
+    edges = [e.model_copy(update={"steps": 3}) if (e.u, e.v) == ("1", "2") else e for e in world.network.mobility_edges]
+    world = world.model_copy(update={"network": world.network.model_copy(update={"mobility_edges": edges})})
+    walk = _run(world, 0, 20)
+    assert walk.path[:4] == ["1", "1", "1", "2"], "three steps into the passage"
+    assert walk.end == 8 and walk.path[7] == "2" and set(walk.path[8:]) == {"1"}  # 3 + 1 + 1 + 3 steps

@@ -93,31 +93,6 @@ def test_an_unknown_policy_is_named() -> None:
         planned_policy("fast")
 
 
-def test_robots_the_post_plan_leaves_idle_drive_home_within_it() -> None:
-    from planner.check import check_plan
-    from planner.phases import home_when_done
-    from sim.cave import generate_cave
-
-    world = generate_cave(40, seed=2)
-    m = Mission(world, 4, seed=2, policy="paper", exploration_steps=6)
-    m.run()
-    hops = world.network.hops
-    moved = 0
-    for cyc in m.station.cycles:
-        done = home_when_done(cyc)
-        if cyc.post.plan is None:
-            assert done is cyc
-            continue
-        before, after = cyc.post.plan, done.post.plan
-        assert after is not None and check_plan(done.post.problem, after).valid
-        assert done.timing == cyc.timing and after.horizon == before.horizon
-        assert after.communications == before.communications  # the data reach the base as before
-        for r, path in after.trajectories.items():
-            assert hops[path[-1]][world.base] <= hops[before.trajectories[r][-1]][world.base]
-            moved += path != before.trajectories[r]
-    assert moved > 0
-
-
 def test_cavex_ends_its_last_cycle_with_the_team_home_sooner_than_the_paper() -> None:
     from sim.cave import generate_cave
 

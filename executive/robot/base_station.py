@@ -44,7 +44,7 @@ from typing import Any, Literal
 
 from cavex import defaults
 from executive.comm.store import MapFragment, merge_fragments
-from executive.robot.policy import Policy, exploration_budget, frontier_decay, frontier_reward, homeward, shape_cycle
+from executive.robot.policy import Policy, exploration_budget, frontier_decay, frontier_reward, homeward
 from planner.cycle import plan_cycle
 from planner.cycle_plan import CyclePlan, MissionState, Phase, StateFrontier, StateRobot, Timing
 from planner.homing import homecoming
@@ -283,7 +283,6 @@ class BaseStation:
         if self.reason:
             return self._homing()
         cyc = self.planner(self.state(), solver=self.solver, time_limit=self.time_limit, clusters=self.clusters)
-        cyc = shape_cycle(self.policy, cyc)
         self.planning_seconds += cyc.planning_seconds
         self.cycles.append(cyc)
         return cyc

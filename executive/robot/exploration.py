@@ -127,6 +127,8 @@ class Exploration:
     path: list[str]
     fragment: MapFragment
     forks: list[Fork] = field(default_factory=list)
+    settled_at: int | None = None
+    """The step of the walk's first wait: it is back at its frontier for good (None: it moved to the budget's end)."""
 
     @property
     def moves(self) -> int:
@@ -137,7 +139,7 @@ class Exploration:
     def end(self) -> int:
         """Steps until the walk is back at its frontier for good: its first wait (a walk waits only there, once
         nothing is left to explore within the budget), or the whole budget; 0 if it never left."""
-        return next((i for i, (a, b) in enumerate(pairwise(self.path)) if a == b), len(self.path) - 1)
+        return self.settled_at if self.settled_at is not None else len(self.path) - 1
 
 
 class _Map:
@@ -271,6 +273,7 @@ class Explorer:
         self._theirs: set[str] = set()
         """Successors that a sibling of the group took at a fork (with ``group``): never this robot's choice."""
         self._sensed_here = False
+        self._settled_at: int | None = None
         self.path = [frontier]
         """Where the robot has been, one location per step so far."""
         self.forks: list[Fork] = []
@@ -295,13 +298,13 @@ class Explorer:
 
     @property
     def settled(self) -> bool:
-        """Whether the walk is back at its frontier for good: its last step was a wait.
+        """Whether the walk is back at its frontier for good: it has waited once.
 
         A walk waits only at its frontier, once nothing is left within the
         budget, and from then on it waits to the budget's end
         (:attr:`Exploration.end` counts the steps before that first wait).
         """
-        return self.t > 0 and self.path[-1] == self.path[-2]
+        return self._settled_at is not None
 
     @property
     def needs_sighting(self) -> bool:
@@ -368,6 +371,8 @@ class Explorer:
             self._stack = _shortest(world, self.frontier, nxt)
         else:
             nxt = here
+            if self._settled_at is None:
+                self._settled_at = self.t
         self.last_steps = cost(here, nxt) if nxt != here else 1
         self.path += [here] * (self.last_steps - 1) + [nxt]  # inside a passage the path lists where it left
         self._sensed_here = nxt in world.explored
@@ -403,7 +408,7 @@ class Explorer:
         """The exploration so far: path, fragment, fork decisions."""
         return Exploration(
             robot=self.robot, frontier=self.frontier, index=self.index, steps=self.steps,
-            path=list(self.path), fragment=self.fragment(), forks=list(self.forks),
+            path=list(self.path), fragment=self.fragment(), forks=list(self.forks), settled_at=self._settled_at,
         )
 
 

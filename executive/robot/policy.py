@@ -1,26 +1,28 @@
-"""The mission policies: how the base station prices frontiers and sets each cycle's exploration budget.
+"""The mission policies: how the base station prices frontiers, sets each cycle's exploration budget, and runs it.
 
 Two policies plan cycles (both through :class:`executive.robot.base_station.BaseStation`,
 so ``cavex run`` and ``cavex sim`` decide alike):
 
 * ``paper``: the paper's cycle. Every explorer's budget is the mission's
-  ``exploration_steps`` in every cycle.
-* ``cavex`` (the default): the budget grows with the farthest frontier's depth,
-  :func:`exploration_budget`. A cycle pays about twice the frontiers' depth
-  in pre- and post-exploration moves whatever it explores; a fixed budget
-  makes that overhead dominate as the frontier moves away from the base, so
-  the number of cycles, and the mission time, grows with the square of the
-  cave's depth. With a budget that grows with the depth, each cycle explores
-  about as far again as the frontier already is. And every robot the post
-  plan leaves idle away from home drives home within it
-  (:func:`planner.phases.home_when_done`), so the last cycle ends with the
-  team home instead of leaving the homing to fetch them. As robots then start
-  each cycle nearer home, a frontier's reward decays more slowly with each
-  further robot there (:func:`frontier_decay`), or deep frontiers would get
-  a single explorer each.
+  ``exploration_steps`` in every cycle; the post-exploration plan is a
+  MILP, and the team runs both plans on one clock, so every robot waits
+  for the rejoin step fixed before the explorers left.
+* ``cavex`` (the default): *homeward* cycles, in which no robot waits for
+  the clock (:func:`homeward`, :func:`planner.phases.homeward_plan`). An
+  explorer's walk ends when it is back at its frontier for good, not when
+  its budget does; it then drives home at once and hands its data to the
+  base station as soon as it is in range; every other robot drives home as
+  soon as its part of the pre plan is done. Explorers sent to one frontier
+  split its forks among them for good, so a robot done with its share comes
+  home instead of exploring a sibling's again. The next cycle starts when
+  the last robot is home. The budget is only the longest a walk may take:
+  it grows with the farthest frontier's depth (:func:`exploration_budget`),
+  so each cycle explores about as far again as the frontier already is.
 
 Both policies price frontiers alike (:func:`frontier_reward`): a frontier is
-always worth the trip from the base, however deep the cave.
+always worth the trip from the base, however deep the cave; a frontier's
+reward decays with each further robot there (:func:`frontier_decay`), more
+slowly under ``cavex``, whose robots start every cycle at home.
 """
 
 from __future__ import annotations
@@ -28,7 +30,6 @@ from __future__ import annotations
 from collections.abc import Iterable
 from typing import Literal, get_args
 
-from planner.cycle_plan import CyclePlan
 from planner.network import Network
 
 __all__ = [
@@ -44,7 +45,6 @@ __all__ = [
     "frontier_decay",
     "frontier_reward",
     "homeward",
-    "shape_cycle",
 ]
 
 Policy = Literal["cavex", "paper"]
@@ -128,12 +128,3 @@ def exploration_budget(policy: Policy, steps: int, network: Network, home: str, 
 def homeward(policy: Policy) -> bool:
     """Whether ``policy`` plans its cycles homeward (:func:`planner.phases.homeward_plan`): ``cavex`` does."""
     return policy == "cavex"
-
-
-def shape_cycle(policy: Policy, cyc: CyclePlan) -> CyclePlan:
-    """The planned cycle as ``policy`` runs it: a timed ``cavex`` cycle sends robots the post plan no longer needs home."""
-    if policy == "paper" or cyc.homeward:
-        return cyc
-    from planner.phases import home_when_done  # networkx only where cycles are planned
-
-    return home_when_done(cyc)
