@@ -14,7 +14,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from planner.check import holdings
-from planner.cycle_plan import Assignment, CyclePlan, MissionState
+from planner.cycle_plan import Assignment, MissionState
 from planner.plan import Communication, Plan, SolverInfo
 from planner.problem import MASTER, Connectivity, Frontier, Problem, Robot
 

@@ -24,12 +24,19 @@ planning state, when to send everyone home, the mission clock). One cycle:
    at its end brings everything that robot has explored so far, which the
    base station merges (:meth:`BaseStation.absorb`).
 
+In a homeward cycle (the ``cavex`` policy) steps 3 and 4 overlap: each robot
+runs its part of the post plan (drive home, hand its label over) as soon as
+its own walk, or its part of the pre plan, is done, by the schedule the
+robots run (:class:`planner.schedule.CycleSchedule` with the walks), and the
+cycle ends when the last robot is home.
+
 When the base station stops exploring (no frontier left, ``max_cycles``, or
 no progress) its last plan brings every robot home (:mod:`planner.homing`).
 
 Time. The mission clock counts mobility steps from the start of the first
-plan. A cycle lasts ``timing.post_end`` steps of its
-:class:`~planner.cycle_plan.CyclePlan`: without clusters that is pre + exploration
+plan. A timed cycle lasts ``timing.post_end`` steps of its
+:class:`~planner.cycle_plan.CyclePlan` (a homeward one the schedule's ``last``,
+at most that): without clusters that is pre + exploration
 + post one after the other (exploration lasts the budget when anybody
 explores, 0 otherwise); with clusters each robot follows its cluster's clock
 (:class:`planner.schedule.CycleSchedule`), so phases of different clusters overlap. Cycles

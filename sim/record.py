@@ -39,7 +39,7 @@ class CycleRecord:
     start: int
     """Mission step at which the cycle began."""
     length: int
-    """Its steps (``timing.post_end``)."""
+    """Its steps (``timing.post_end``; a homeward cycle's until its last robot was home)."""
     pre: int
     exploration: int
     post: int

@@ -183,9 +183,13 @@ def test_a_robot_taken_back_after_the_last_plan_was_made_is_planned_home_too() -
 
 
 def _base_in_cycle_2(world: World) -> tuple[RobotRuntime, InMemoryNetwork]:
-    """The base station of team (base, r1, r2) on ``world``, holding the plan of cycle 2 it made, from step 20."""
+    """The base station of team (base, r1, r2) on ``world``, holding the plan of cycle 2 it made, from step 20.
+
+    Under the ``paper`` policy, whose timed cycles leave robots where the post plan ends (a homeward one
+    brings every robot home).
+    """
     net = InMemoryNetwork()
-    rt = RobotRuntime(RobotConfig(robot="base", mission="m1", team=TEAM), net.attach("base", "m1"),
+    rt = RobotRuntime(RobotConfig(robot="base", mission="m1", team=TEAM, policy="paper"), net.attach("base", "m1"),
                       SimulatedBody(world.network, "base", world.base))
     rt.initial_knowledge(list(TEAM))
     with rt.lock:

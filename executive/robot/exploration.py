@@ -363,7 +363,8 @@ class Explorer:
                 self.forks.append(Fork(t=self.t, location=here, choices=choices, taken=nxt, index=self._i))
             self._i //= c
             stack.append(nxt)
-        elif len(stack) > 1 and home.get(stack[-2], left) <= left - cost(here, stack[-2]) and _pending(world, stack[:-1], self._theirs):
+        elif (len(stack) > 1 and home.get(stack[-2], left) <= left - cost(here, stack[-2])
+              and _pending(world, stack[:-1], self._theirs)):
             stack.pop()
             nxt = stack[-1]
         elif here != self.frontier:
@@ -389,6 +390,7 @@ class Explorer:
         enters them, so no two explore the same branch.
         """
         g, i, c = self._group, self._i, len(choices)
+        mine: tuple[str, ...]
         if g >= c:
             mine = (choices[i % c],)
             self._group, self._i = len(range(i % c, g, c)), i // c

@@ -62,14 +62,20 @@ FRONTIER_MARGIN = 20.0
 PAPER_DECAY = 0.4
 """The paper's decay of a frontier's reward per robot already there (the k-th earns ``reward * decay**(k-1)``)."""
 
-CAVEX_DECAY = 0.6
-"""``cavex``'s decay: its robots start each cycle nearer home, so a deeper frontier needs a dearer second robot."""
+CAVEX_DECAY = 0.8
+"""``cavex``'s decay: its robots start each cycle at home and share a frontier's forks, so more go to each.
+
+Picked with :data:`DEPTH_STEPS` by the tuning protocol's objective on its worlds (``bench/policy.py``)."""
 
 DEPTH_SHARE = 0.75
 """``cavex``: the budget's part that grows with depth, as a share of the farthest frontier's moves from the base."""
 
-DEPTH_STEPS = 3
-"""``cavex``: the budget's part that does not grow with depth, in multiples of ``exploration_steps``."""
+DEPTH_STEPS = 12
+"""``cavex``: the budget's part that does not grow with depth, in multiples of ``exploration_steps``.
+
+A homeward walk ends when it is done, so the budget only bounds the longest one; with the default
+``exploration_steps`` of 10 this part is 120 steps. Picked with :data:`CAVEX_DECAY` by the tuning protocol's
+objective (the mean data step) on its worlds, never the comparison's (``bench/policy.py``)."""
 
 
 def _farthest(network: Network, home: str, frontiers: Iterable[str], weight: str | None) -> float:
@@ -114,11 +120,7 @@ def exploration_budget(policy: Policy, steps: int, network: Network, home: str, 
 
     ``paper``: ``steps``. ``cavex``: :data:`DEPTH_SHARE` of the moves from
     the base to the farthest frontier plus ``DEPTH_STEPS * steps`` (``0`` for
-    ``steps = 0``: no exploration). The shares were picked on the bench
-    (``bench/mission.py``): among budgets ``a * depth + c`` with ``a`` from 0
-    to 2 and ``c`` from 10 to 50, ``0.75 * depth + 30`` gave the shortest
-    missions summed over cave100 with 4 and 10 robots, cave300 with 20 and
-    cave1000 with 50 (seeds 1-3).
+    ``steps = 0``: no exploration): the longest a homeward walk may take.
     """
     if policy == "paper" or steps == 0:
         return steps

@@ -8,12 +8,15 @@ from __future__ import annotations
 
 import logging
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 from executive.comm.protocol import Courier
 from executive.comm.store import InformationStore, MapFragment
 from executive.robot.state import RobotState
 from planner.problem import MASTER
+
+if TYPE_CHECKING:
+    from planner.schedule import CycleSchedule
 
 __all__ = ["Recovery"]
 
@@ -104,10 +107,12 @@ class Recovery(RobotState):
             self.schedule = None
             if self.store is not None and self.store.holds(MASTER):
                 self.adopt(self.store.get(MASTER))
+                adopted = cast("CycleSchedule", self.schedule)  # adopt() set it
                 for robot, steps in ((data.get("schedule") or {}).get("walks") or {}).items():
-                    self.schedule = self.schedule.with_walk(robot, int(steps))  # type: ignore[attr-defined]  # adopt() set it
+                    adopted = adopted.with_walk(robot, int(steps))  # a homeward walk done before the restart
+                self.schedule = adopted
                 if data.get("schedule") is None:  # m was stored (and saved) just before it was adopted
                     held = next(h for h in self.store.snapshot().holdings if h.label == MASTER)
-                    self.received_plan_at = self.schedule.cycle_step(held.step) if held.step is not None else 0  # type: ignore[attr-defined]  # adopt() set it
+                    self.received_plan_at = adopted.cycle_step(held.step) if held.step is not None else 0
             self.mission_over = bool(data.get("mission_over", self.mission_over))
             return {"move": data.get("move"), "exploring": data.get("exploring")}
