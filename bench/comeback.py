@@ -6,7 +6,7 @@ Usage (from the repository root)::
 
 The setup is the one of ``tests/test_silent_robot_processes.py`` (issue 20's
 target: a comeback costs at most 1.5x the fault-free steps): cave30, seed 3,
-3 robots, budget 6, ``time_scale`` 0.02, ``lost_after`` 4 s and a short grace.
+3 robots, budget 2 (three cycles), ``time_scale`` 0.02, ``lost_after`` 4 s and a short grace.
 The fault-free mission is the simulator's (``cavex run`` repeats it plan for
 plan). In each of ``--runs`` missions of ``cavex run`` r2's radio goes silent
 for ``--silence`` seconds from its first exchange after its exploration in
@@ -39,7 +39,6 @@ from rich.console import Console
 from rich.table import Table
 
 from planner.files import write_json
-from planner.schedule import CycleSchedule
 from sim.mission import Mission
 from sim.result import MissionResult
 from sim.scenario import Scenario, resolve_world
@@ -47,7 +46,7 @@ from sim.scenario import Scenario, resolve_world
 TARGET = 1.5
 """Issue 20: a comeback costs at most this many times the fault-free steps."""
 LIMITS: dict[str, Any] = {"max_wall_seconds": 240, "lost_after": 4.0, "grace_steps": 2, "grace_seconds": 0.5}
-SETUP: dict[str, Any] = {"world": "cave30", "seed": 3, "robots": 3, "exploration_steps": 6, "time_scale": 0.02,
+SETUP: dict[str, Any] = {"world": "cave30", "seed": 3, "robots": 3, "exploration_steps": 2, "time_scale": 0.02,
                          "limits": LIMITS}
 CAVEX = Path(sys.executable).with_name("cavex")
 
@@ -57,13 +56,10 @@ def reference() -> tuple[MissionResult, int]:
     scenario = Scenario.model_validate(SETUP)
     mission = Mission.from_scenario(scenario, resolve_world(scenario))
     result = mission.run()
-    cyc, record = mission.station.cycles[1], mission.trace.cycles[1]
-    sch = CycleSchedule(cyc)
-    meet = sch.next_exchange("r2", sch.rejoin("r2"))
-    if meet is None:
+    step = mission.exchange_after_walk(2, "r2")
+    if step is None:
         raise SystemExit("the setup's cycle 2 has no exchange of r2 after its exploration")
-    # cavex run starts each cycle one step after the last one ended (the simulator at the step it ended)
-    return result, record.start + (record.cycle - 1) + meet
+    return result, step
 
 
 def comeback(at_step: int, silence: float, folder: Path) -> dict[str, Any]:

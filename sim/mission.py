@@ -206,6 +206,20 @@ class Mission:
         )
 
     # ------------------------------------------------------------- helpers
+    def exchange_after_walk(self, cycle: int, robot: str) -> int | None:
+        """The mission step, as ``cavex run`` counts it, of ``robot``'s first exchange once it rejoined in ``cycle``.
+
+        Where its partners expect it after it explored (None: no such exchange,
+        or no such cycle). ``cavex run`` starts each cycle one step after the
+        last one ended, the simulator at the step it ended.
+        """
+        if not 1 <= cycle <= len(self.trace.cycles):
+            return None
+        record, cyc = self.trace.cycles[cycle - 1], self.station.cycles[cycle - 1]
+        sch = CycleSchedule(cyc, walks=record.walks)
+        meet = sch.next_exchange(robot, sch.rejoin(robot)) if robot in sch.robots else None
+        return None if meet is None else record.start + (record.cycle - 1) + meet
+
     @property
     def reason(self) -> str:
         """Why the base station stopped exploring (for the summary and the event log)."""
@@ -385,6 +399,7 @@ class Mission:
                 planning_seconds=cyc.planning_seconds,
                 known_after=known,
                 frontiers_after=frontiers,
+                walks=dict(self.schedule.walks) if self.schedule is not None else {},
             )
         )
 

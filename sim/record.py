@@ -53,6 +53,8 @@ class CycleRecord:
     planning_seconds: float
     known_after: int
     frontiers_after: int
+    walks: dict[str, int] = field(default_factory=dict)
+    """A homeward cycle's walks: each explorer's steps until it was back at its frontier for good."""
 
 
 class StepPaths:

@@ -74,9 +74,9 @@ def test_killed_robots_resume_and_the_mission_ends_as_without_crashes(tmp_path: 
 
 
 def test_killed_robots_resume_under_the_default_policy(tmp_path: Path) -> None:
-    """Under the default policy (two cycles on cave20, robots sent home within the post plan) killed robots resume too."""
+    """Under the default policy (homeward cycles, two on cave20 with budget 1) killed robots resume too."""
     scenario = {
-        "format": "cavex-scenario/1", "name": "crashy-cavex", "world": "cave20", "seed": 3, "robots": 3, "exploration_steps": 6,
+        "format": "cavex-scenario/1", "name": "crashy-cavex", "world": "cave20", "seed": 3, "robots": 3, "exploration_steps": 1,
         "time_scale": 0.02, "planner": {"time_limit": 30}, "limits": {"max_wall_seconds": 240},
         "crashes": [
             {"robot": "r1", "cycle": 1, "on": "explored", "after": 0.0, "down": 0.3},  # while it explores

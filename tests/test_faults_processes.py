@@ -39,7 +39,8 @@ BAD_RADIO = {
     "default": {"jitter": JITTER, "loss": 0.2, "duplicate": 0.2, "reorder": 0.2, "reorder_delay": REORDER_DELAY},
 }
 SCENARIO = {"format": "cavex-scenario/1", "world": "cave20", "seed": 3, "robots": 3, "time_scale": 0.02,
-            "resend_interval": 0.2, "planner": {"time_limit": 30}, "exploration_steps": 6}
+            "resend_interval": 0.2, "planner": {"time_limit": 30}, "exploration_steps": 1}
+"""Budget 1: the default policy's walks may take 3/4 of the depth and 12 steps, two cycles on cave20 (with 6 one)."""
 
 
 @dataclass

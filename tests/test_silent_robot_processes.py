@@ -17,7 +17,6 @@ from typing import Any
 import pytest
 
 from mission_logs import comparable, events
-from planner.schedule import CycleSchedule
 from sim.mission import Mission, MissionResult
 from sim.scenario import Scenario, load_scenario, resolve_world
 
@@ -32,7 +31,7 @@ TEAM = ("base", "r1", "r2", "r3")
 
 
 def _run(tmp: Path, name: str, **extra: Any) -> tuple[subprocess.CompletedProcess[str], MissionResult, Path]:
-    scenario = {"format": "cavex-scenario/1", "name": name, "world": "cave30", "seed": 3, "robots": 3, "exploration_steps": 6,
+    scenario = {"format": "cavex-scenario/1", "name": name, "world": "cave30", "seed": 3, "robots": 3, "exploration_steps": 2,
                 "time_scale": 0.02, "limits": {"max_wall_seconds": MAX_WALL, "lost_after": LOST_AFTER}, **extra}
     f = tmp / f"{name}.json"
     f.write_text(json.dumps(scenario))
@@ -83,16 +82,13 @@ BACK_LIMITS = {"max_wall_seconds": MAX_WALL, "lost_after": LOST_AFTER, "grace_st
 def fault_free() -> tuple[MissionResult, int]:
     """The fault-free mission of the comeback tests (the simulator's, which the real stack repeats plan for plan),
     and the mission step of r2's first exchange after its exploration in cycle 2: where its partners expect it."""
-    scenario = Scenario.model_validate({"world": "cave30", "seed": 3, "robots": 3, "exploration_steps": 6, "time_scale": 0.02,
+    scenario = Scenario.model_validate({"world": "cave30", "seed": 3, "robots": 3, "exploration_steps": 2, "time_scale": 0.02,
                                         "limits": BACK_LIMITS})  # the mission _run runs
     mission = Mission.from_scenario(scenario, resolve_world(scenario))
     result = mission.run()
-    cyc, record = mission.station.cycles[1], mission.trace.cycles[1]
-    sch = CycleSchedule(cyc)
-    meet = sch.next_exchange("r2", sch.rejoin("r2"))
-    assert meet is not None
-    # cavex run starts each cycle one step after the last one ended (the simulator at the step it ended)
-    return result, record.start + (record.cycle - 1) + meet
+    step = mission.exchange_after_walk(2, "r2")
+    assert step is not None
+    return result, step
 
 
 def _silence_at(step: int, seconds: float) -> dict[str, Any]:
@@ -131,7 +127,9 @@ def test_a_robot_given_up_that_comes_back_costs_little_and_nothing_is_lost(tmp_p
     handed = {e["robot"] for r in ("r1", "r3") for e in events(logs / f"{r}.jsonl") if e["kind"] == "handing_home"}
     regrouped = {r for r in ("r1", "r3") for e in events(logs / f"{r}.jsonl") if e["kind"] == "regroup" and e["cycle"] == gave_up}
     explorers = {a["robot"] for a in cycles[gave_up]["exploration"]}
-    assert regrouped & explorers and regrouped & explorers <= handed, (regrouped, handed)  # who gave it up hands it over
+    # who gave the cycle up hands over what it holds; in a homeward cycle nobody but the base station waits for r2,
+    # so the survivors finish it and their labels arrive as planned
+    assert regrouped & explorers <= handed, (regrouped, handed)
     explored = {a["frontier"] for a in cycles[gave_up]["exploration"] if a["robot"] != "r2"}
     again = {a["frontier"] for a in cycles[gave_up + 1]["exploration"]} & explored if gave_up + 1 in cycles else set()
     assert not again, f"cycle {gave_up + 1} explores {sorted(again)} again"

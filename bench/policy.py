@@ -1,0 +1,102 @@
+"""The ``cavex`` policy's constants by the tuning protocol's objective, on the protocol's worlds: table and JSON.
+
+Usage (from the repository root)::
+
+    .venv/bin/python bench/policy.py [--decays 0.5,0.6,0.7,0.8,0.9] [--depth-steps 3,6,12,24]
+                                     [--json bench/results/policy.json]
+
+``executive.robot.policy`` has two constants that are not options of a
+mission: ``CAVEX_DECAY`` (how a frontier's reward falls with each further
+robot) and ``DEPTH_STEPS`` (how long a homeward walk may take beyond 3/4 of
+the depth, in multiples of ``exploration_steps``). This bench runs every pair
+of the grid on the tuning protocol's worlds and teams
+(:data:`sim.experiments.candidates.TUNING_WORLDS`, ``TUNING_ROBOTS``: never
+cave100, the comparison's world) with the default budget, and scores each by
+the protocol's objective: the mean data step, an incomplete mission counting
+as its step limit, ties broken by the grid's order. The chosen pair is the one
+the policy ships. Nothing else of the protocol changes: ``exploration_steps``
+is tuned by ``python -m sim.experiments.tuning`` as for every policy.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+_ROOT = Path(__file__).resolve().parent.parent
+if sys.path and Path(sys.path[0] or ".").resolve() == Path(__file__).resolve().parent:
+    sys.path[0] = str(_ROOT)
+
+import argparse
+import statistics
+import time
+from typing import Any
+
+from rich.console import Console
+from rich.progress import Progress
+from rich.table import Table
+
+from executive.robot import policy
+from planner.files import write_json
+from sim.experiments.candidates import INCOMPLETE_STEPS_PER_LOCATION, TUNING_ROBOTS, TUNING_WORLDS
+from sim.mission import Mission
+from sim.scenario import world_for
+
+
+def _floats(text: str) -> list[float]:
+    return [float(x) for x in text.split(",") if x]
+
+
+def _ints(text: str) -> list[int]:
+    return [int(x) for x in text.split(",") if x]
+
+
+def score(decay: float, depth_steps: int) -> dict[str, Any]:
+    """The protocol's objective for one pair: every tuning world and team, one mission each."""
+    saved = policy.CAVEX_DECAY, policy.DEPTH_STEPS
+    policy.CAVEX_DECAY, policy.DEPTH_STEPS = decay, depth_steps
+    try:
+        steps = []
+        for name, seed in TUNING_WORLDS:
+            world = world_for(name, seed)
+            for robots in TUNING_ROBOTS:
+                r = Mission(world, robots, seed=seed).run()
+                steps.append(r.steps if r.complete else INCOMPLETE_STEPS_PER_LOCATION * r.locations_total)
+    finally:
+        policy.CAVEX_DECAY, policy.DEPTH_STEPS = saved
+    return {"decay": decay, "depth_steps": depth_steps, "data_step": round(statistics.fmean(steps), 2),
+            "missions": len(steps)}
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--decays", type=_floats, default=[0.5, 0.6, 0.7, 0.8, 0.9])
+    ap.add_argument("--depth-steps", type=_ints, default=[3, 6, 12, 24])
+    ap.add_argument("--json", type=Path, default=_ROOT / "bench" / "results" / "policy.json")
+    args = ap.parse_args(argv)
+    began = time.perf_counter()
+    rows = []
+    with Progress(console=Console(stderr=True)) as bar:
+        task = bar.add_task("pairs", total=len(args.decays) * len(args.depth_steps))
+        for decay in args.decays:
+            for depth_steps in args.depth_steps:
+                rows.append(score(decay, depth_steps))
+                bar.advance(task)
+    best = min(rows, key=lambda r: r["data_step"])  # the first in grid order among equals
+    table = Table(title="cavex constants on the tuning worlds (mean data step, lower is better)")
+    for col in ("decay", "depth steps", "data step", "missions", ""):
+        table.add_column(col, justify="right")
+    for r in rows:
+        table.add_row(f"{r['decay']:g}", f"{r['depth_steps']:g}", f"{r['data_step']:.2f}", str(r["missions"]),
+                      "chosen" if r is best else "")
+    Console().print(table)
+    write_json(args.json, {"format": "cavex-bench-policy/1", "worlds": [list(w) for w in TUNING_WORLDS],
+                           "robots": list(TUNING_ROBOTS), "rows": rows, "chosen": best,
+                           "shipped": {"decay": policy.CAVEX_DECAY, "depth_steps": policy.DEPTH_STEPS},
+                           "wall_seconds": round(time.perf_counter() - began, 1)})
+    print(f"JSON {args.json}; chosen decay {best['decay']:g}, depth steps {best['depth_steps']:g}; "
+          f"shipped {policy.CAVEX_DECAY:g}, {policy.DEPTH_STEPS:g}")
+
+
+if __name__ == "__main__":
+    main()
