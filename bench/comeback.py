@@ -56,7 +56,7 @@ def reference() -> tuple[MissionResult, int]:
     scenario = Scenario.model_validate(SETUP)
     mission = Mission.from_scenario(scenario, resolve_world(scenario))
     result = mission.run()
-    step = mission.exchange_after_walk(2, "r2")
+    step = mission.exchange_step(2, "r2")
     if step is None:
         raise SystemExit("the setup's cycle 2 has no exchange of r2 after its exploration")
     return result, step

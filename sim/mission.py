@@ -206,18 +206,21 @@ class Mission:
         )
 
     # ------------------------------------------------------------- helpers
-    def exchange_after_walk(self, cycle: int, robot: str) -> int | None:
-        """The mission step, as ``cavex run`` counts it, of ``robot``'s first exchange once it rejoined in ``cycle``.
+    def exchange_step(self, cycle: int, robot: str, after_walk: bool = True) -> int | None:
+        """The mission step, as ``cavex run`` counts it, of ``robot``'s first exchange in ``cycle``.
 
-        Where its partners expect it after it explored (None: no such exchange,
-        or no such cycle). ``cavex run`` starts each cycle one step after the
-        last one ended, the simulator at the step it ended.
+        ``after_walk``: its first once it rejoined the post plan (after it
+        explored); else its first of the cycle. None: no such exchange, or no
+        such cycle. ``cavex run`` starts each cycle one step after the last
+        one ended, the simulator at the step it ended.
         """
         if not 1 <= cycle <= len(self.trace.cycles):
             return None
         record, cyc = self.trace.cycles[cycle - 1], self.station.cycles[cycle - 1]
         sch = CycleSchedule(cyc, walks=record.walks)
-        meet = sch.next_exchange(robot, sch.rejoin(robot)) if robot in sch.robots else None
+        if robot not in sch.robots:
+            return None
+        meet = sch.next_exchange(robot, sch.rejoin(robot) if after_walk else 0)
         return None if meet is None else record.start + (record.cycle - 1) + meet
 
     @property

@@ -67,7 +67,8 @@ def test_a_failed_goal_takes_the_diagram_s_error_path_and_the_team_goes_on_witho
     failed = [e for e in r2 if e["kind"] == "body_failed"]
     assert len(failed) == 1 and "goal to" in str(failed[0]["error"]) and said in str(failed[0]["error"])
     path = [str(e["element"]) for e in r2 if e["kind"] == "task" and e.get("task_event") == "finished"]
-    assert path[-2].startswith("Boundary_body_failed_") and path[-1].startswith("End_body_failed_"), \
+    # the boundary ends its workflow (the Exploration Timer's branch may close between them)
+    assert any(p.startswith("Boundary_body_failed_") for p in path[-3:]) and path[-1].startswith("End_body_failed_"), \
         f"the BODY_FAILED boundary ends its workflow: {path[-4:]}"
     if how == "reject":
         assert path[-1] == "End_body_failed_moving"

@@ -79,16 +79,17 @@ BACK_LIMITS = {"max_wall_seconds": MAX_WALL, "lost_after": LOST_AFTER, "grace_st
 
 
 @pytest.fixture(scope="module")
-def fault_free() -> tuple[MissionResult, int]:
+def fault_free() -> tuple[MissionResult, int, int]:
     """The fault-free mission of the comeback tests (the simulator's, which the real stack repeats plan for plan),
-    and the mission step of r2's first exchange after its exploration in cycle 2: where its partners expect it."""
+    the mission step of r2's first exchange after its exploration in cycle 2 (its hand-over, which the base station
+    expects by the latest a walk may end) and that of its first exchange of cycle 2 (taking the plan, at once)."""
     scenario = Scenario.model_validate({"world": "cave30", "seed": 3, "robots": 3, "exploration_steps": 2, "time_scale": 0.02,
                                         "limits": BACK_LIMITS})  # the mission _run runs
     mission = Mission.from_scenario(scenario, resolve_world(scenario))
     result = mission.run()
-    step = mission.exchange_after_walk(2, "r2")
-    assert step is not None
-    return result, step
+    after, first = mission.exchange_step(2, "r2"), mission.exchange_step(2, "r2", after_walk=False)
+    assert after is not None and first is not None
+    return result, after, first
 
 
 def _silence_at(step: int, seconds: float) -> dict[str, Any]:
@@ -102,7 +103,7 @@ def _about(logs: Path, robot: str) -> list[dict[str, Any]]:
 
 
 def test_a_robot_given_up_that_comes_back_costs_little_and_nothing_is_lost(tmp_path: Path, fault_free) -> None:
-    _reference, rejoin = fault_free  # what the comeback costs against it is measured by bench/faults.py
+    _reference, rejoin, _first = fault_free  # what the comeback costs against it is measured by bench/comeback.py
     silence = 2.5 * LOST_AFTER  # its partners give it up after 4.5 s; it is back 5.5 s later
     r, result, logs = _run(tmp_path, "back", limits=BACK_LIMITS, faults=_silence_at(rejoin, silence))
     assert r.returncode == 0, r.stdout + r.stderr
@@ -137,9 +138,9 @@ def test_a_robot_given_up_that_comes_back_costs_little_and_nothing_is_lost(tmp_p
 
 
 def test_a_robot_silent_shorter_than_the_rule_allows_is_suspect_but_never_given_up(tmp_path: Path, fault_free) -> None:
-    _reference, rejoin = fault_free
+    _reference, _rejoin, first = fault_free  # where the base station waits for r2 at once: its ack of the plan
     silence = 2.0  # past the grace (0.54 s), well short of the grace and lost_after (4.54 s)
-    r, result, logs = _run(tmp_path, "suspect", limits=BACK_LIMITS, faults=_silence_at(rejoin, silence))
+    r, result, logs = _run(tmp_path, "suspect", limits=BACK_LIMITS, faults=_silence_at(first, silence))
     assert r.returncode == 0, r.stdout + r.stderr
     about = _about(logs, "r2")
     assert any(e["kind"] == "suspect" for e in about), "the silence fell where the plan expected r2"

@@ -33,6 +33,7 @@ if TYPE_CHECKING:
     from executive.robot.body import Body
     from executive.robot.jobs import ExplorationJob
     from executive.robot.runtime import RobotConfig, RobotRuntime
+    from planner.schedule import CycleSchedule
 
 __all__ = ["MissionContext", "TaskContext"]
 
@@ -107,6 +108,8 @@ class MissionContext(TaskContext, Watcher, Protocol):
     def regrouped(self) -> bool: ...
 
     def regroup_end(self) -> int: ...
+
+    def walks_told(self) -> CycleSchedule: ...
 
     def global_step(self) -> int: ...
 

@@ -243,6 +243,8 @@ def plan_finished(ctx: MissionContext, step: int) -> dict[str, Any]:
             return {"step": ctx.k, "mission_over": False}
         ctx.k += 1
         raise BpmnError("PLAN_NOT_FINISHED", f"step {ctx.k}: driving home after a loss", step=ctx.k)
+    if ctx.is_base and sch.homeward:  # done when the last robot is home, as the labels that arrived tell
+        sch = ctx.walks_told()
     if ctx.k >= (sch.last if ctx.is_base else sch.done_at(ctx.robot)):  # a homeward cycle's robot: once home
         if ctx.is_base:
             ctx.absorb()  # a homeward cycle's end is known now: when the last robot came home

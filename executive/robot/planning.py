@@ -103,6 +103,23 @@ class BasePlanning(RobotState):
         waiting = waiting_since(self, self.planned_at + self.config.heartbeat_interval + self.vigil.grace)
         return {r: at for r, at in waiting.items() if (self.reports[r][1] or 0) < self.absorbed_start}
 
+    def walks_told(self) -> CycleSchedule:
+        """Base station, homeward cycle: its schedule with the walks the labels that arrived tell (it is kept).
+
+        An explorer's label arrives at the step its walk's length sets
+        (:meth:`~planner.schedule.CycleSchedule.walks_from`); once every label
+        is in, the schedule's last step is the cycle's end (the last robot
+        home), and the base station need not wait for the latest one.
+        """
+        assert self.store is not None and self.schedule is not None
+        sch = self.schedule
+        arrived = {label: h.step for label in self.store.labels() if label not in (MASTER, self.robot)
+                   and (h := self.store.holding(label)).step is not None}
+        walks = sch.walks_from(arrived)
+        if walks != sch.walks:
+            self.schedule = sch = CycleSchedule(sch.cycle, sch.start, sch.final, walks)
+        return sch
+
     def absorb(self) -> None:
         """End of a cycle at the base station: merge the fragments received, note where robots are.
 
@@ -120,11 +137,8 @@ class BasePlanning(RobotState):
             stay = settled(self)
             options = {"positions": {r: stay.get(r, self.station.home) for r in self.station.team},
                        "length": self.regroup_end() - self.schedule.start}
-        sch = self.schedule
-        if sch.homeward and not self.regroup:  # when each label arrived tells how long each walk took
-            arrived = {label: h.step for label in received if (h := self.store.holding(label)).step is not None}
-            self.schedule = sch = CycleSchedule(sch.cycle, sch.start, sch.final, sch.walks_from(arrived))
-            options = {"walks": sch.walks}
+        if self.schedule.homeward and not self.regroup:
+            options = {"walks": self.walks_told().walks}
         self.absorbed_at = time.monotonic()
         self.absorbed_start = self.schedule.start
         for d in self.station.absorb(self.schedule.cycle, received, **options):
