@@ -3,19 +3,22 @@
 :func:`pre_problem` is Problem 1 (send explorers to frontiers, spreading
 ``m`` from the base station); :func:`assign_explorers` reads who explores
 where from its plan; :func:`post_problem` is Problem 2 (bring every
-explorer's data to the base station).  Both the whole-network planner
+explorer's data to the base station), which :func:`homeward_plan` answers
+without a solver for a homeward cycle.  Both the whole-network planner
 (:mod:`planner.cycle`) and the clustered one (:mod:`planner.clustering`) pose
 them here.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from planner.check import holdings
-from planner.cycle_plan import Assignment, CyclePlan, MissionState
-from planner.plan import Plan
+from planner.cycle_plan import Assignment, MissionState
+from planner.plan import Communication, Plan, SolverInfo
 from planner.problem import MASTER, Connectivity, Frontier, Problem, Robot
 
-__all__ = ["assign_explorers", "home_when_done", "post_problem", "pre_horizon", "pre_problem", "team_robots"]
+__all__ = ["assign_explorers", "homeward_plan", "post_problem", "pre_horizon", "pre_problem", "team_robots"]
 
 
 def team_robots(state: MissionState) -> list[Robot]:
@@ -102,58 +105,48 @@ def post_problem(state: MissionState, pre: Problem, plan: Plan, explorers: list[
     )
 
 
-def home_when_done(cyc: CyclePlan) -> CyclePlan:
-    """The cycle with every robot the post plan leaves idle away from home driving home within it.
+def homeward_plan(problem: Problem, explorers: Sequence[str], base_robot: str) -> Plan:
+    """Post-exploration of a homeward cycle: every robot drives home, each explorer hands its label over on the way.
 
-    A robot that holds ``m`` may move. Once the post plan no longer needs it
-    (after its last message, and not before its cluster rejoins the post plan,
-    :class:`planner.schedule.CycleSchedule`), it takes a shortest way home, as
-    far as it gets by the post plan's end. Nobody waits for it and no message
-    changes, so the data reach the base station as before and the cycle's
-    timing stays; the next cycle starts with those robots at home, which costs
-    it nothing (the next plan leaves the base at one hop a step either way),
-    and the homing after the last cycle has less to fetch. Returns ``cyc``
-    itself when nothing changes (no post plan, a collision set, nobody idle
-    away from home).
+    ``problem`` is the cycle's post problem (robots where the pre plan leaves
+    them, explorers at their frontiers). Every robot that holds ``m`` and may
+    move takes a shortest way home over the map, without a stop; every
+    explorer sends its label to the base station at the first step at which
+    it stands in the base station's radio range both ways (the
+    acknowledgement comes back), outside any passage. No robot waits for
+    another and no message is between robots, so each robot can start its
+    part as soon as its own walk is done (:class:`planner.schedule.CycleSchedule`)
+    and the plan stays valid: the base station does not move. An explorer with
+    no way into range sends nothing (the checker then finds its label missing).
     """
     from planner.assembly import build_plan
-    from planner.check import check_plan
-    from planner.durations import arc_steps, timed_path
+    from planner.durations import arc_steps, in_passage, timed_path
     from planner.network import shortest_way
 
-    problem, plan = cyc.post.problem, cyc.post.plan
-    if plan is None or problem.collision is not None:
-        return cyc
-    home = next(r.start for r in cyc.pre.problem.robots if r.id == cyc.base_robot)
-    T = plan.horizon
-    rejoin = {r: row.post_plan_step for row in cyc.cluster_timing for r in row.robots}
-    busy: dict[str, int] = {}
-    for c in plan.communications:
-        for r in (c.sender, c.receiver):
-            busy[r] = max(busy.get(r, 0), c.t)
-    succ: dict[str, list[str]] = {v: [] for v in problem.network.ids}
-    pred: dict[str, list[str]] = {v: [] for v in problem.network.ids}
-    for a, b in problem.network.mobility.edges:
+    base = problem.by_id[base_robot]
+    home = base.start
+    net = problem.network
+    succ: dict[str, list[str]] = {v: [] for v in net.ids}
+    pred: dict[str, list[str]] = {v: [] for v in net.ids}
+    for a, b in net.mobility.edges:
         succ[a].append(b)
         pred[b].append(a)
-    moving = {r.id for r in problem.robots if not r.static} & set(problem.masters)
-    steps = arc_steps(problem.network)
-    trajectories = dict(plan.trajectories)
-    changed = False
-    for r in sorted(moving):
-        path = plan.trajectories[r]
-        if path[-1] == home:
-            continue
-        t0 = max(busy.get(r, 0), rejoin.get(r, 0))
-        way = shortest_way(succ, pred, path[t0], home, steps)
-        if way is None or len(way) == 1:
-            continue
-        way = timed_path(way, steps)[: T - t0 + 1]
-        trajectories[r] = path[:t0] + way + [way[-1]] * (T - t0 - len(way) + 1)
-        changed = trajectories[r] != path or changed
-    if not changed:
-        return cyc
-    moved = build_plan(problem, trajectories, list(plan.communications), plan.solver, plan.leaders)
-    if not check_plan(problem, moved).valid:  # pragma: no cover - moves of robots holding m, no message changed
-        return cyc
-    return cyc.model_copy(update={"post": cyc.post.model_copy(update={"plan": moved})})
+    steps = arc_steps(net)
+    masters = set(problem.masters)
+    ways: dict[str, list[str]] = {}
+    for r in problem.robots:
+        way = shortest_way(succ, pred, r.start, home, steps) if r.id in masters and not r.static else None
+        ways[r.id] = timed_path(way, steps) if way is not None else [r.start]
+    T = max(len(w) for w in ways.values()) - 1
+    trajectories = {r: w + [w[-1]] * (T + 1 - len(w)) for r, w in ways.items()}
+    radio = net.communication
+    comms = []
+    for e in explorers:
+        path = trajectories[e]
+        inside = in_passage(path, steps)
+        t = next((t for t, p in enumerate(path) if t not in inside
+                  and (p == home or (radio.has_edge(p, home) and radio.has_edge(home, p)))), None)
+        if t is not None:
+            comms.append(Communication.model_validate({"t": t, "from": e, "to": base.id, "info": e}))
+    comms.sort(key=lambda c: (c.t, c.sender))
+    return build_plan(problem, trajectories, comms, SolverInfo(name="homeward", status="optimal", seconds=0.0))

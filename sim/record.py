@@ -39,7 +39,7 @@ class CycleRecord:
     start: int
     """Mission step at which the cycle began."""
     length: int
-    """Its steps (``timing.post_end``)."""
+    """Its steps (``timing.post_end``; a homeward cycle's until its last robot was home)."""
     pre: int
     exploration: int
     post: int
@@ -53,6 +53,8 @@ class CycleRecord:
     planning_seconds: float
     known_after: int
     frontiers_after: int
+    walks: dict[str, int] = field(default_factory=dict)
+    """A homeward cycle's walks: each explorer's steps until it was back at its frontier for good."""
 
 
 class StepPaths:
