@@ -102,7 +102,7 @@ def run_attacked_mission(tmp: Path) -> None:
     log_dir = tmp / name
     scenario = {"format": "cavex-scenario/1", "name": name, "world": "cave20", "seed": 3, "robots": 3,
                 "time_scale": 0.02, "planner": {"time_limit": 5}, "limits": {"max_wall_seconds": 150},
-                "exploration_steps": 6}  # the mission the rogue's timing was set for (the default budget is 10)
+                "exploration_steps": 1}  # two homeward cycles: long enough for the rogue's replays from 4 s on
     robots = ["base", "r1", "r2", "r3"]
     f = tmp / f"{name}.json"
     f.write_text(json.dumps(scenario))
