@@ -124,7 +124,8 @@ def test_the_live_feed_counts_the_lines_it_leaves_out(hub: str) -> None:  # noqa
         for payload in (b'{"time": Infinity, "kind": "task"}', b"[" * 100_000, b"\xff\xfe",
                         b'{"time": 1798078950.0, "kind": "move_finished", "at": "4"}'):
             robot_side.put(keys.events("r1"), payload)
-        assert wait_until(lambda: len(tl) == 1 and feed.skipped.total == 3, 5), feed.skipped.counts
+        # patience under load (CI13 at load 3-7 had two of the four after 5 s): the test is about what is counted
+        assert wait_until(lambda: len(tl) == 1 and feed.skipped.total == 3, 30), feed.skipped.counts
     assert tl.model.skipped == 3 and strict(json_text(state_view(tl, None)))["skipped"] == 3
     assert any("live r1: 3 line(s) left out" in n for n in feed.skipped.notes())
 
