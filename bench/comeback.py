@@ -2,11 +2,11 @@
 
 Usage (from the repository root)::
 
-    .venv/bin/python bench/comeback.py [--runs 4] [--silence 10] [--json bench/results/comeback.json]
+    .venv/bin/python bench/comeback.py [--runs 4] [--silence 7] [--json bench/results/comeback.json]
 
 The setup is the one of ``tests/test_silent_robot_processes.py`` (issue 20's
-target: a comeback costs at most 1.5x the fault-free steps): cave30, seed 3,
-3 robots, budget 2 (three cycles), ``time_scale`` 0.02, ``lost_after`` 4 s and a short grace.
+target: a comeback costs at most 1.5x the fault-free steps): cave60, seed 3,
+3 robots, budget 1 (four homeward cycles), ``time_scale`` 0.02, ``lost_after`` 4 s and a short grace.
 The fault-free mission is the simulator's (``cavex run`` repeats it plan for
 plan). In each of ``--runs`` missions of ``cavex run`` r2's radio goes silent
 for ``--silence`` seconds from its first exchange after its exploration in
@@ -46,7 +46,7 @@ from sim.scenario import Scenario, resolve_world
 TARGET = 1.5
 """Issue 20: a comeback costs at most this many times the fault-free steps."""
 LIMITS: dict[str, Any] = {"max_wall_seconds": 240, "lost_after": 4.0, "grace_steps": 2, "grace_seconds": 0.5}
-SETUP: dict[str, Any] = {"world": "cave30", "seed": 3, "robots": 3, "exploration_steps": 2, "time_scale": 0.02,
+SETUP: dict[str, Any] = {"world": "cave60", "seed": 3, "robots": 3, "exploration_steps": 1, "time_scale": 0.02,
                          "limits": LIMITS}
 CAVEX = Path(sys.executable).with_name("cavex")
 
@@ -103,7 +103,7 @@ def run(runs: int, silence: float) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=(__doc__ or "").split("\n")[0])
     p.add_argument("--runs", type=int, default=4)
-    p.add_argument("--silence", type=float, default=10.0, help="seconds r2's radio is silent (given up after 4.5 s)")
+    p.add_argument("--silence", type=float, default=7.0, help="seconds r2's radio is silent (given up 4.5 s after it is expected)")
     p.add_argument("--json", type=Path, help="also write the results here")
     args = p.parse_args(argv)
     if args.runs < 1 or args.silence <= 0:

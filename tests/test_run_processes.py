@@ -122,4 +122,5 @@ def test_moves_that_take_their_time_give_the_simulator_s_result(tmp_path: Path) 
     _same_as_the_simulator(tmp_path, "passages", result)
     radio = [json.loads(x) for x in (tmp_path / "passages" / "radio.jsonl").read_text().splitlines()]
     inside = [d for d in radio if str(d.get("receiver_at", "")).startswith("~") or str(d.get("sender_at", "")).startswith("~")]
-    assert inside and all(d["decision"] == "drop" for d in inside)  # inside a passage the radio reaches nobody
+    # inside a passage the radio reaches nobody (a homeward robot sends only its heartbeats there, if one falls due)
+    assert all(d["decision"] == "drop" for d in inside)

@@ -25,13 +25,13 @@ pytestmark = pytest.mark.slow
 CAVEX = Path(sys.executable).with_name("cavex")
 LOST_AFTER = 4.0
 MAX_WALL = 240.0
-SILENT_FROM = 6.0
-"""Seconds of radio time after which r2 is silent for good (the issue's setup)."""
 TEAM = ("base", "r1", "r2", "r3")
+WORLD = "cave60"
+"""Four homeward cycles with budget 1: after r2's silence in cycle 2 the mission lasts long enough for it to come back."""
 
 
 def _run(tmp: Path, name: str, **extra: Any) -> tuple[subprocess.CompletedProcess[str], MissionResult, Path]:
-    scenario = {"format": "cavex-scenario/1", "name": name, "world": "cave30", "seed": 3, "robots": 3, "exploration_steps": 2,
+    scenario = {"format": "cavex-scenario/1", "name": name, "world": WORLD, "seed": 3, "robots": 3, "exploration_steps": 1,
                 "time_scale": 0.02, "limits": {"max_wall_seconds": MAX_WALL, "lost_after": LOST_AFTER}, **extra}
     f = tmp / f"{name}.json"
     f.write_text(json.dumps(scenario))
@@ -42,19 +42,16 @@ def _run(tmp: Path, name: str, **extra: Any) -> tuple[subprocess.CompletedProces
     return r, MissionResult.model_validate_json(out.read_text()), logs
 
 
-def _silence(start: float, end: float) -> dict[str, Any]:
-    return {"seed": 3, "outages": [{"robot": "r2", "start": start, "end": end}]}
-
-
 def _no_process_left(logs: Path) -> None:
     leftover = subprocess.run(["pgrep", "-f", "--", f"--out-dir {logs}"], capture_output=True, text=True)
     assert leftover.stdout.strip() == ""
 
 
-def test_a_radio_silent_robot_is_given_up_and_the_others_complete_the_mission(tmp_path: Path) -> None:
-    r, result, logs = _run(tmp_path, "silent", faults=_silence(SILENT_FROM, 1e6))
+def test_a_radio_silent_robot_is_given_up_and_the_others_complete_the_mission(tmp_path: Path, fault_free) -> None:
+    _reference, rejoin, _first = fault_free  # silent for good from its hand-over in cycle 2: it holds its walk's data
+    r, result, logs = _run(tmp_path, "silent", faults=_silence_at(rejoin, 1e6))
     assert r.returncode == 0, r.stdout + r.stderr
-    assert result.complete and result.locations_known_at_base == result.locations_total == 30
+    assert result.complete and result.locations_known_at_base == result.locations_total == 60
     assert result.wall_seconds < MAX_WALL / 2, "done well before max_wall_seconds"
     assert [d.label for d in result.lost_data] == ["r2"]
     assert "lost for good" in result.lost_data[0].reason
@@ -83,7 +80,7 @@ def fault_free() -> tuple[MissionResult, int, int]:
     """The fault-free mission of the comeback tests (the simulator's, which the real stack repeats plan for plan),
     the mission step of r2's first exchange after its exploration in cycle 2 (its hand-over, which the base station
     expects by the latest a walk may end) and that of its first exchange of cycle 2 (taking the plan, at once)."""
-    scenario = Scenario.model_validate({"world": "cave30", "seed": 3, "robots": 3, "exploration_steps": 2, "time_scale": 0.02,
+    scenario = Scenario.model_validate({"world": WORLD, "seed": 3, "robots": 3, "exploration_steps": 1, "time_scale": 0.02,
                                         "limits": BACK_LIMITS})  # the mission _run runs
     mission = Mission.from_scenario(scenario, resolve_world(scenario))
     result = mission.run()
@@ -104,10 +101,10 @@ def _about(logs: Path, robot: str) -> list[dict[str, Any]]:
 
 def test_a_robot_given_up_that_comes_back_costs_little_and_nothing_is_lost(tmp_path: Path, fault_free) -> None:
     _reference, rejoin, _first = fault_free  # what the comeback costs against it is measured by bench/comeback.py
-    silence = 2.5 * LOST_AFTER  # its partners give it up after 4.5 s; it is back 5.5 s later
+    silence = 1.75 * LOST_AFTER  # the base station gives it up 4.5 s after it expects it; it is back 2.5 s later
     r, result, logs = _run(tmp_path, "back", limits=BACK_LIMITS, faults=_silence_at(rejoin, silence))
     assert r.returncode == 0, r.stdout + r.stderr
-    assert result.complete and result.robots_home and result.locations_known_at_base == 30
+    assert result.complete and result.robots_home and result.locations_known_at_base == 60
     assert result.lost_data == []
     about = _about(logs, "r2")
     given_up = [e for e in about if e["kind"] == "lost"]

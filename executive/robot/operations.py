@@ -237,6 +237,7 @@ def plan_finished(ctx: MissionContext, step: int) -> dict[str, Any]:
             if ctx.is_base:
                 ctx.absorb()
                 if sch.final and finish(ctx):
+                    ctx.mission_ended = True
                     return {"step": ctx.k, "mission_over": True}
             with ctx.lock:
                 ctx.next_start = ctx.regroup_end() + 1 if ctx.is_base else max(sch.end_for(ctx.robot), ctx.global_step()) + 1
@@ -255,6 +256,7 @@ def plan_finished(ctx: MissionContext, step: int) -> dict[str, Any]:
         with ctx.lock:
             assert ctx.schedule is not None
             ctx.next_start = ctx.schedule.end_for(ctx.robot) + 1
+            ctx.mission_ended = ctx.mission_over
         return {"step": ctx.k, "mission_over": ctx.mission_over}
     ctx.k += 1
     raise BpmnError("PLAN_NOT_FINISHED", f"step {ctx.k} of {sch.last}", step=ctx.k)

@@ -91,6 +91,8 @@ class RobotRuntime(Driving, Recovery, BasePlanning):
         self.last_message_at = time.monotonic()
         self.received_plan_at: int | None = None
         self.mission_over = False
+        self.mission_ended = False
+        """Whether this robot ended its mission (the base station: the last plan done, nobody left to plan home)."""
         self.explorer: ExplorationJob | None = None
         self.explore_step = 0
         self.move_job: MoveJob | None = None

@@ -93,6 +93,7 @@ class RobotState:
     last_message_at: float
     received_plan_at: int | None
     mission_over: bool
+    mission_ended: bool
     explorer: ExplorationJob | None
     explore_step: int
     move_job: MoveJob | None

@@ -135,6 +135,7 @@ class Watcher(Protocol):
     courier: Courier | None
     station: BaseStation | None
     lost: set[str]
+    mission_ended: bool
     regroup: bool
     regroup_since: float | None
     longest_planning: float
@@ -347,6 +348,8 @@ def _returned(rt: Watcher, msg: Message) -> None:
         return
     if not isinstance(msg, PositionMessage) or not msg.idle or robot not in station.lost:
         return  # judged when it reports waiting for a plan (it may still be driving home)
+    if rt.mission_ended:
+        return  # too late: the mission is over, and it stays lost (the launcher ends its process)
     if msg.location not in station.known()[0].ids:
         log.warning("%s: %s is back but waits at %s, which is not on the map yet", rt.robot, robot, msg.location)
         return
