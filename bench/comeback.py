@@ -103,7 +103,8 @@ def run(runs: int, silence: float) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=(__doc__ or "").split("\n")[0])
     p.add_argument("--runs", type=int, default=4)
-    p.add_argument("--silence", type=float, default=7.0, help="seconds r2's radio is silent (given up 4.5 s after it is expected)")
+    p.add_argument("--silence", type=float, default=7.0,
+                   help="seconds r2's radio is silent (given up 4.5 s after it is expected)")
     p.add_argument("--json", type=Path, help="also write the results here")
     args = p.parse_args(argv)
     if args.runs < 1 or args.silence <= 0:
