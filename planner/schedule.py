@@ -202,9 +202,10 @@ class CycleSchedule:
         """The explorers' walks, read off the mission steps at which their labels reached the base station.
 
         In a homeward cycle explorer ``e`` hands its label over at post-plan
-        step ``t``, which it executes at cycle step ``start + w + t`` after a
-        walk of ``w`` steps: the step of the label's arrival tells ``w``. Labels
-        not arrived (or cycles not homeward) give nothing.
+        step ``t``, which it executes at cycle step ``a.start + max(1, w) + t``
+        after a walk of ``w`` steps: the step of the label's arrival tells ``w``
+        (a walk of 0 steps reads as 1, which rejoins alike). Labels not arrived
+        (or cycles not homeward) give nothing.
         """
         if not self.homeward:
             return {}
