@@ -9,7 +9,7 @@ from pydantic import Field, model_validator
 from cavex.errors import FieldError
 from planner.validation import ID_PATTERN, Strict, raise_if
 
-__all__ = ["SOLVER_STATUSES", "Communication", "Cost", "Plan", "SolverInfo"]
+__all__ = ["SOLVER_STATUSES", "Communication", "Cost", "Plan", "SolverInfo", "settled_from"]
 
 SOLVER_STATUSES = ("optimal", "time_limit", "feasible", "heuristic")
 
@@ -91,3 +91,11 @@ class Plan(Strict):
     def dump(self) -> dict[str, Any]:
         """The plan as the JSON object of spec section 2."""
         return self.model_dump(by_alias=True, exclude_none=True, mode="json")
+
+
+def settled_from(path: list[str]) -> int:
+    """The step of a trajectory from which it stays where it ends (0 for a robot that never leaves its end)."""
+    t = len(path) - 1
+    while t > 0 and path[t - 1] == path[-1]:
+        t -= 1
+    return t

@@ -49,7 +49,7 @@ from cavex.errors import InvalidPlan, Violation
 from planner.check import holdings
 from planner.cycle_plan import Assignment, CyclePlan
 from planner.durations import arc_steps
-from planner.plan import Communication, Plan
+from planner.plan import Communication, Plan, settled_from
 
 __all__ = ["Activity", "CycleSchedule", "StepMessages"]
 
@@ -185,12 +185,8 @@ class CycleSchedule:
         if not self.homeward:
             return self.last
         assert self.post is not None
-        path = self.post.trajectories[robot]
-        t = len(path) - 1
-        while t > 0 and path[t - 1] == path[-1]:
-            t -= 1
         messages = [self._offset[c.sender] + c.t for c in self.post.communications if robot in (c.sender, c.receiver)]
-        return max([self._offset[robot] + t, *messages])
+        return max([self._offset[robot] + settled_from(self.post.trajectories[robot]), *messages])
 
     def with_walk(self, robot: str, steps: int) -> CycleSchedule:
         """This schedule once explorer ``robot``'s walk is known to have taken ``steps`` (homeward cycles; else itself)."""

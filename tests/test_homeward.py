@@ -50,14 +50,16 @@ def test_the_homeward_post_plan_is_valid_and_only_robots_to_the_base_station_tal
         assert homeward_plan(problem, [a.robot for a in cyc.exploration], cyc.base_robot) == plan
 
 
-def test_an_explorer_rejoins_right_after_its_walk_and_the_cycle_ends_when_the_last_robot_is_home(mission) -> None:
+def _homeward_cycles(mission):
+    """Each homeward cycle of the mission with its explorers' walks."""
     world, sim = mission
-    for cyc in sim.station.cycles:
-        if not cyc.homeward:
-            continue
-        walks = _walks(world, cyc)
+    return [(cyc, _walks(world, cyc)) for cyc in sim.station.cycles if cyc.homeward]
+
+
+def test_an_explorer_rejoins_right_after_its_walk_and_the_cycle_ends_when_the_last_robot_is_home(mission) -> None:
+    for cyc, walks in _homeward_cycles(mission):
         bound, actual = CycleSchedule(cyc), CycleSchedule(cyc, start=7, walks=walks)
-        assert actual.last <= bound.last == cyc.timing.post_end or actual.last <= cyc.timing.post_end
+        assert actual.last <= bound.last <= cyc.timing.post_end  # the timing's latest moments bound the cycle
         home = cyc.post.problem.by_id[cyc.base_robot].start
         for r in actual.robots:
             a = cyc.explorer(r)
@@ -77,11 +79,7 @@ def test_an_explorer_rejoins_right_after_its_walk_and_the_cycle_ends_when_the_la
 
 
 def test_the_base_station_tells_each_walk_from_when_its_label_arrived(mission) -> None:
-    world, sim = mission
-    for cyc in sim.station.cycles:
-        if not cyc.homeward:
-            continue
-        walks = _walks(world, cyc)
+    for cyc, walks in _homeward_cycles(mission):
         actual = CycleSchedule(cyc, start=40, walks=walks)
         arrived = {label: 40 + k for label, k in actual.arrivals(cyc.base_robot).items()}
         told = actual.walks_from(arrived)
@@ -92,11 +90,8 @@ def test_the_base_station_tells_each_walk_from_when_its_label_arrived(mission) -
 
 
 def test_messages_run_on_their_senders_clocks(mission) -> None:
-    world, sim = mission
-    for cyc in sim.station.cycles:
-        if not cyc.homeward:
-            continue
-        s = CycleSchedule(cyc, walks=_walks(world, cyc))
+    for cyc, walks in _homeward_cycles(mission):
+        s = CycleSchedule(cyc, walks=walks)
         got = sorted((k, c.sender, c.receiver, c.info) for k in range(s.last + 1) for c in s.messages(k).communications)
         pre = sorted((c.t, c.sender, c.receiver, c.info) for c in cyc.pre.plan.communications)
         post = sorted((s.post_offset(c.sender) + c.t, c.sender, c.receiver, c.info) for c in cyc.post.plan.communications)

@@ -49,7 +49,7 @@ from planner.cycle import plan_cycle
 from planner.cycle_plan import CyclePlan, MissionState, Phase, StateFrontier, StateRobot, Timing
 from planner.homing import homecoming
 from planner.network import Network, location_order
-from planner.plan import Plan
+from planner.plan import Plan, settled_from
 from planner.schedule import CycleSchedule
 
 __all__ = [
@@ -133,15 +133,7 @@ def plan_moves(cyc: CyclePlan) -> int:
 
 def _last_arrival(plan: Plan, home: str) -> int:
     """Plan step from which every robot that ends at ``home`` stays there (0 if nobody moves home)."""
-    last = 0
-    for path in plan.trajectories.values():
-        if path[-1] != home:
-            continue
-        t = len(path) - 1
-        while t > 0 and path[t - 1] == home:
-            t -= 1
-        last = max(last, t)
-    return last
+    return max((settled_from(path) for path in plan.trajectories.values() if path[-1] == home), default=0)
 
 
 class BaseStation:
