@@ -72,7 +72,7 @@ def _run_and_report(scn: Any, scenario_file: Path, base_dir: Optional[Path], log
         write_json(json_out, result)
     console.print(
         f"{result.world}: {result.locations_known_at_base}/{result.locations_total} locations at base, "
-        f"complete={result.complete}, robots home={result.robots_home}, {result.cycles} cycles, {result.steps} steps, "
+        f"complete={result.complete}, robots home={result.robots_home}, {result.cycles} cycle(s), {result.steps} steps, "
         f"home at step {result.home_step}, "
         f"planning {result.planning_seconds_total:.1f} s, wall {result.wall_seconds:.1f} s; logs in {log_dir}",
         highlight=False, soft_wrap=True,
