@@ -25,6 +25,7 @@ __all__ = [
     "ROBOTS",
     "SEED",
     "SOLVER",
+    "SWAP_TIMEOUT",
     "TIME_LIMIT",
     "TIME_SCALE",
 ]
@@ -79,3 +80,6 @@ PLAN_WAIT_STEPS = 48
 TIME_SCALE = 0.01
 """Wall seconds per simulated second: a step of the world's ``step_seconds`` takes that times this on the wall clock
 (a scenario's ``time_scale``, ``cavex world --time-scale``, the demo, the ROS 2 stand-in alone on a world)."""
+
+SWAP_TIMEOUT = 30.0
+"""Seconds a round of the explorers' swaps waits for a silent peer before it goes on without it (:mod:`sim.rounds`)."""

@@ -18,6 +18,7 @@ from cavex.errors import ExecutiveError, TransportError
 from executive.comm.store import MapFragment
 from executive.robot.body import BodyContext
 from planner.network import CommunicationEdge, Location, MobilityEdge, Network
+from sim.positions import PositionHistory, inside_passage
 from sim.world_client import WorldClient, wait_for_world
 
 __all__ = ["SimulatedBody", "WorldBody", "sighting", "world_body"]
@@ -66,14 +67,19 @@ class SimulatedBody:
         step_seconds: float = 0.0,
         positions: dict[str, str] | None = None,
         lock: threading.Lock | None = None,
+        history: PositionHistory | None = None,
     ) -> None:
         self.network = network
         self.robot = robot
         self.step_seconds = step_seconds
         self.positions = positions if positions is not None else {}
         self.lock = lock or threading.Lock()
+        self.history = history
+        """Where the robot stood at each step, when given: the in-process team's radio rounds read it."""
         with self.lock:
             self.positions[robot] = start
+        if history is not None and history.latest(robot) is None:
+            history.record(robot, 0, start)
         self.moves = 0
 
     def position(self) -> str:
@@ -86,6 +92,12 @@ class SimulatedBody:
             return
         if not self.network.mobility.has_edge(here, to):
             raise ExecutiveError(f"robot {self.robot!r} cannot drive from {here!r} to {to!r}: no mobility edge")
+        if self.history is not None and step is not None:
+            steps: int = self.network.mobility[here][to].get("steps", 1)
+            self.history.record(self.robot, step, here)
+            if steps > 1:
+                self.history.record(self.robot, step + 1, inside_passage(self.robot))
+            self.history.record(self.robot, step + steps, to)
         if self.step_seconds > 0:
             time.sleep(self.step_seconds)
         with self.lock:

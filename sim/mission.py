@@ -28,7 +28,8 @@ In a homeward cycle (the ``cavex`` policy) steps 3 and 4 overlap: each robot
 runs its part of the post plan (drive home, hand its label over) as soon as
 its own walk, or its part of the pre plan, is done, by the schedule the
 robots run (:class:`planner.schedule.CycleSchedule` with the walks), and the
-cycle ends when the last robot is home.
+cycle ends when the last robot is home. Its explorers swap maps as they
+explore (:mod:`sim.field`, *Swaps* in :mod:`executive.robot.exploration`).
 
 When the base station stops exploring (no frontier left, ``max_cycles``, or
 no progress) its last plan brings every robot home (:mod:`planner.homing`).
@@ -69,6 +70,7 @@ from cavex import defaults
 from cavex.errors import ExecutiveError, FieldError, InvalidInput, InvalidPlan, Violation
 from executive.robot.base_station import BaseStation, mission_seconds, plan_moves
 from executive.robot.exploration import Exploration, explore
+from sim.field import explore_together
 from sim.sensing import WorldSensing
 from executive.robot.policy import POLICIES, Policy
 from executive.comm.store import MapFragment, union_fragments
@@ -292,11 +294,8 @@ class Mission:
         )
         frontier_ids = [f.location for f in problem.frontiers]
         planned = CycleSchedule(cyc)
-        walks = [
-            explore(self.sensing, a.robot, a.frontier, a.index, a.steps, known=problem.network, frontiers=frontier_ids,
-                    group=planned.group(a.robot))
-            for a in cyc.exploration
-        ]
+        walks = explore_together(self.sensing, self.world.network, cyc.exploration, problem.network, frontier_ids,
+                                 {a.robot: planned.group(a.robot) for a in cyc.exploration}, swaps=planned.homeward)
         schedule = CycleSchedule(cyc, walks={w.robot: w.end for w in walks})  # a homeward cycle's robots do not wait
         self.schedule = schedule
         paths = schedule.paths({w.robot: w.path for w in walks})

@@ -25,6 +25,11 @@ directly under the same lock. It serves, per robot (see
     where the robot is (``*`` answers one reply per robot).
 ``cavex/<m>/world/info``
     world name, base, ``step_seconds``, ``time_scale``, seconds per move, robots.
+``cavex/<m>/world/swap/<robot>``
+    a round of the explorers' in-field swaps (:mod:`sim.rounds`): payload
+    ``{"step": k, "peers": {robot: first step}, "swap": {...}}``, answered
+    with the JSON list of the swaps the robot hears at step ``k`` once the
+    round is ready; ``{"step": k, "leave": true}`` says its walk has ended.
 
 and publishes a :class:`~sim.positions.PositionReport` on
 ``cavex/<m>/pos/<robot>`` whenever a robot joins, starts a move or arrives.
@@ -57,6 +62,7 @@ from executive.robot.checkpoint import CheckpointFile
 from planner.validation import ID_PATTERN
 from sim.positions import PositionHistory, PositionReport, inside_passage
 from sim.radio import Radio, RadioFaults
+from sim.rounds import SwapRounds
 from sim.timers import Timers
 from sim.world_client import WorldClient, WorldRefused, wait_for_world
 
@@ -145,6 +151,8 @@ class WorldService:
         self.time_scale = time_scale
         self.lock = threading.RLock()
         self.history = PositionHistory(self.lock)
+        self.rounds = SwapRounds(self.history, world.network, self.lock)
+        self._ticking = False
         self._moving: dict[str, _Move] = {}
         self._timers = Timers(f"world-moves-{mission}")
         self._closed = False
@@ -174,6 +182,7 @@ class WorldService:
                 declare(self.keys.world("sense", "*"), self._on_sense),
                 declare(self.keys.world("position", "*"), self._on_position),
                 declare(self.keys.world("info"), self._on_info),
+                declare(self.keys.world("swap", "*"), self._on_swap),
             ]
             if join_on_liveliness:
                 self._declared.append(
@@ -292,6 +301,7 @@ class WorldService:
                 self.history.record(robot, step + 1, inside_passage(robot))
             self.history.record(robot, step + steps, to)
             self._save()
+            self._timers.call_later(0, self.rounds.check)  # a round may have waited on where it is now
             if self.move_seconds <= 0:
                 report = PositionReport(robot=robot, location=to, step=step + steps)
                 self._publish(report)
@@ -392,6 +402,48 @@ class WorldService:
         if report is not None:
             with query:
                 query.reply(query.key_expr, report.model_dump_json())
+
+    def _on_swap(self, query: zenoh.Query) -> None:
+        try:
+            robot = self._robot_of(query)
+            body = self._body(query)
+            step = body.get("step")
+            if not isinstance(step, int) or isinstance(step, bool) or step < 0:
+                raise _Refusal(f"swap needs a whole step >= 0, got {step!r}")
+            if body.get("leave") is True:
+                self.rounds.leave(robot, step)
+                with query:
+                    query.reply(query.key_expr, b"[]")
+                return
+            peers, swap = body.get("peers"), body.get("swap")
+            if not isinstance(peers, dict) or not all(isinstance(v, int) for v in peers.values()) or not isinstance(swap, dict):
+                raise _Refusal('swap needs {"step": k, "peers": {robot: step}, "swap": {...}} or {"step": k, "leave": true}')
+        except _Refusal as exc:
+            with query:
+                query.reply_err(str(exc))
+            return
+
+        def answer(heard: list[dict[str, Any]]) -> None:
+            with query:
+                query.reply(query.key_expr, json.dumps(heard))
+
+        self.rounds.post(robot, step, peers, swap, answer)
+        self._tick()
+
+    def _tick(self) -> None:
+        """While posts wait for their round, look again every second (a silent peer's timeout)."""
+        with self.lock:
+            if self._ticking or not self.rounds.waiting():
+                return
+            self._ticking = True
+
+        def again() -> None:
+            with self.lock:
+                self._ticking = False
+            self.rounds.check()
+            self._tick()
+
+        self._timers.call_later(1.0, again)
 
     def _on_sense(self, query: zenoh.Query) -> None:
         with query:

@@ -61,6 +61,9 @@ def test_mission_over_zenoh_gives_the_simulator_s_result(tmp_path: Path, policy:
     ran = _same_as_the_simulator(tmp_path, "calm", result)
     budgets = {a.steps for c in ran for a in c.exploration}  # the scenario's exploration_steps is 6
     assert budgets == {6} if policy == "paper" else min(budgets) > 6
+    swapped = [line for r in ("r1", "r2", "r3") for line in (tmp_path / "calm" / f"{r}.jsonl").read_text().splitlines()
+               if '"swapped"' in line]
+    assert bool(swapped) == (policy == "cavex"), "homeward explorers swap in the world's rounds; the paper's do not"
     # no process is left behind
     leftover = subprocess.run(["pgrep", "-f", "--", f"--out-dir {tmp_path}"], capture_output=True, text=True)
     assert leftover.stdout.strip() == ""

@@ -32,6 +32,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from types import TracebackType
+from typing import Any
 
 from cavex.errors import DecodeError, TransportError
 from executive.comm.messages import BROADCAST, Message, decode, encode
@@ -144,6 +145,22 @@ class Transport(ABC):
     @abstractmethod
     def _send_bytes(self, receiver: str, data: bytes) -> None:
         """Put encoded bytes on the air for ``receiver`` (a robot id or ``"*"``)."""
+
+    # -------------------------------------------------------------- rounds
+    holds_rounds = False
+    """Whether :meth:`swap_round` reaches the radio's rounds of in-field swaps (:mod:`sim.rounds`)."""
+
+    def swap_round(self, step: int, peers: dict[str, int], swap: dict[str, Any]) -> list[dict[str, Any]]:
+        """Post this robot's swap for ``step`` to the radio's round; returns the swaps heard there.
+
+        Only a transport that :attr:`holds_rounds` can; an explorer on any
+        other walks without swaps.
+        """
+        raise TransportError(f"transport of {self.robot!r} holds no rounds of swaps")
+
+    def leave_rounds(self, step: int) -> None:
+        """This robot's walk has ended: no round waits for it from ``step`` on."""
+        raise TransportError(f"transport of {self.robot!r} holds no rounds of swaps")
 
     # ----------------------------------------------------------- receiving
     def on_receive(self, callback: Callback | None) -> None:
@@ -328,8 +345,9 @@ class InMemoryNetwork:
         self._stopping = False
 
     # ------------------------------------------------------------ members
-    def attach(self, robot: str, mission: str | None = None) -> InMemoryTransport:
-        """A new transport for ``robot`` on this network.
+    def attach(self, robot: str, mission: str | None = None,
+               kind: Callable[[InMemoryNetwork, str, str | None], InMemoryTransport] | None = None) -> InMemoryTransport:
+        """A new transport for ``robot`` on this network (made by ``kind``, default :class:`InMemoryTransport`).
 
         Raises
         ------
@@ -340,7 +358,7 @@ class InMemoryNetwork:
             old = self._robots.get(robot)
             if old is not None and not old.closed:
                 raise TransportError(f"robot {robot!r} is already attached to this network")
-            transport = InMemoryTransport(self, robot, mission)
+            transport = (kind or InMemoryTransport)(self, robot, mission)
             self._robots[robot] = transport
             return transport
 

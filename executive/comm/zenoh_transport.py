@@ -49,6 +49,7 @@ in a process's main thread so that SIGINT and SIGTERM close it too.
 from __future__ import annotations
 
 import contextlib
+import json
 import logging
 import queue
 import signal
@@ -56,9 +57,11 @@ import threading
 import time
 from collections.abc import Callable, Iterable
 from types import FrameType
+from typing import Any
 
 import zenoh
 
+from cavex.defaults import SWAP_TIMEOUT
 from cavex.errors import TransportError
 from executive.comm.keys import BROADCAST_CHUNK, PREFIX, MissionKeys, check_id
 from executive.comm.messages import Message
@@ -197,6 +200,36 @@ class ZenohTransport(Transport):
     def send_raw(self, receiver: str, data: bytes) -> None:
         """Publish bytes as they are (no encoding, no checks): for tests of the radio's decoding."""
         self._send_bytes(receiver, bytes(data))
+
+    # -------------------------------------------------------------- rounds
+    holds_rounds = True
+
+    def swap_round(self, step: int, peers: dict[str, int], swap: dict[str, Any]) -> list[dict[str, Any]]:
+        """Post to the world's round of ``step`` (``cavex/<m>/world/swap/<robot>``), asking again while it is down."""
+        heard: list[dict[str, Any]] = json.loads(self._round({"step": step, "peers": peers, "swap": swap}))
+        return heard
+
+    def leave_rounds(self, step: int) -> None:
+        self._round({"step": step, "leave": True})
+
+    def _round(self, body: dict[str, Any]) -> bytes:
+        deadline = time.monotonic() + 2 * SWAP_TIMEOUT
+        payload = json.dumps(body).encode()
+        while True:
+            try:
+                for reply in self.session.get(self.keys.world("swap", self.robot), payload=payload,
+                                              timeout=SWAP_TIMEOUT + 5):
+                    if reply.ok is not None:
+                        answer: bytes = reply.ok.payload.to_bytes()
+                        return answer
+                    raise TransportError(f"robot {self.robot!r}: the world refused a swap: "
+                                         f"{reply.err.payload.to_string() if reply.err is not None else '?'}")
+            except zenoh.ZError as exc:
+                if time.monotonic() > deadline:
+                    raise TransportError(f"robot {self.robot!r}: swap failed: {zenoh_message(exc)}") from None
+            if time.monotonic() > deadline:
+                raise TransportError(f"robot {self.robot!r}: no world answers the swaps of step {body['step']}")
+            time.sleep(0.2)
 
     # ----------------------------------------------------------- receiving
     def recv(self, timeout: float | None = 0.0) -> Message | None:

@@ -10,10 +10,11 @@ from __future__ import annotations
 import logging
 import threading
 from collections.abc import Callable
+from typing import Any
 
 from cavex.errors import BodyFailure, CavexError, ExecutiveError
 from executive.comm.store import MapFragment
-from executive.robot.exploration import Explorer
+from executive.robot.exploration import Explorer, Swap
 from executive.robot.jobs import ExplorationJob, MoveJob, sighting
 from executive.robot.state import RobotState
 from planner.network import first_move
@@ -179,9 +180,14 @@ class Driving(RobotState):
         assert sch is not None
         problem = sch.cycle.pre.problem
         frontiers = [f.location for f in problem.frontiers]
-        sightings, moves = list(job.sightings), list(job.moves)
+        sightings, moves, heard = list(job.sightings), list(job.moves), list(job.swaps)
+        swaps = sch.homeward and self.transport.holds_rounds  # the walk swaps where the radio holds rounds (sim.rounds)
+        mine = sch.cycle.explorer(self.robot)
+        assert mine is not None
+        peers = {a.robot: sch.global_step(a.start) for a in sch.cycle.exploration if a.robot != self.robot}
         try:
-            walker = Explorer(self.robot, job.frontier, job.index, job.budget, problem.network, frontiers, sch.group(self.robot))
+            walker = Explorer(self.robot, job.frontier, job.index, job.budget, problem.network, frontiers, sch.group(self.robot),
+                              swaps=swaps, start=mine.start)
             self.explore_step = job.start_step
             while True:
                 if walker.needs_sighting:
@@ -196,6 +202,8 @@ class Driving(RobotState):
                         walker.see(sighting(fragment, walker.position))
                 if walker.done or (sch.homeward and walker.settled):  # homeward: it heads home at once
                     break
+                if swaps:
+                    walker.hear(Swap.from_json(h) for h in self._round(job, heard, walker, peers))
                 here = walker.position
                 nxt = walker.step()
                 if nxt != here:
@@ -215,11 +223,26 @@ class Driving(RobotState):
                         self._moved(job, len(job.moves) - 1)
                     self.event("explored", at=nxt)
                 self.explore_step += walker.last_steps  # a move through a long passage takes several
+            if swaps:
+                self.transport.leave_rounds(self.explore_step)
             job.result = walker.result()
         except BaseException as exc:  # reported by the host loop
             job.error = exc
         job.done = True
         self.wake.set()
+
+    def _round(self, job: ExplorationJob, heard: list[list[dict[str, Any]]], walker: Explorer,
+               peers: dict[str, int]) -> list[dict[str, Any]]:
+        """This step's swaps: replayed from the job's log, or heard in the radio's round (then logged)."""
+        if heard:
+            return heard.pop(0)
+        got = self.transport.swap_round(self.explore_step, peers, walker.swap().to_json())
+        with self.lock:
+            job.swaps.append(got)
+        self.save()
+        if got:
+            self.event("swapped", step=self.explore_step, heard=[str(h.get("robot")) for h in got])
+        return got
 
     def _moved(self, job: ExplorationJob, i: int) -> None:
         with self.lock:

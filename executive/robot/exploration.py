@@ -56,6 +56,23 @@ exploring a sibling's share again. Without it (the paper's Algorithm 1) a
 robot done with its branch explores the others too. The walk is deterministic: the same map, frontier, index and budget give
 the same path.
 
+*Swaps.* In a homeward cycle the explorers also talk while they explore
+(``swaps``). At every step, after sensing, each tells the explorers its radio
+reaches, directly or relayed by explorers in range, what it knows
+(:class:`Swap`: its map beyond the carried one, own and heard, and the latest
+claim of every robot it knows of) and takes in theirs (:meth:`Explorer.hear`).
+The robots heard together then know the same, so each computes the same
+share-out (:meth:`Explorer.step`): over the open locations (known, not
+explored) that no robot out of earshot claims, the closest pair of a robot
+and a location first, then the next closest of the rest. Each claims its
+location and heads there; a robot left without one heads for the nearest
+location another claims, where new ones open; with nothing open it goes back
+to its frontier and its walk ends. A claim heard from a robot out of earshot
+keeps others away until it is due (the claimant would stand there by then),
+and is taken as explored after that. A robot carries home what it heard as
+well as what it saw: its fragment is the map it knows. Groups and the fork
+rule play no part under swaps.
+
 The robot records what it saw as a :class:`~executive.comm.store.MapFragment` under
 its own label: every location sensed from (``explored``), every location seen
 (``locations``, with coordinates), the incident edges, and as ``frontiers`` the
@@ -73,7 +90,7 @@ from cavex.errors import ExecutiveError, FieldError, InvalidInput
 from executive.comm.store import MapFragment
 from planner.network import CommunicationEdge, Location, MobilityEdge, Network, distances_to, location_order, shortest_way
 
-__all__ = ["Exploration", "Explorer", "Fork", "Sensing", "Sighting", "explore", "location_order"]
+__all__ = ["Claim", "Exploration", "Explorer", "Fork", "Sensing", "Sighting", "Swap", "explore", "location_order"]
 
 
 @dataclass(frozen=True)
@@ -98,6 +115,39 @@ class Sensing(Protocol):
     def sense(self, location: str) -> Sighting:
         """What a robot standing at ``location`` sees."""
         ...
+
+
+Claim = tuple[int, str, int]
+"""A robot's claim: the cycle step it was made, the location claimed ("" for none), the step it is due there."""
+
+
+@dataclass(frozen=True)
+class Swap:
+    """What an exploring robot tells the teammates its radio reaches, directly or through others, at one step.
+
+    ``known`` is its map beyond the one the cycle plan carried, its own and
+    what it heard, with every location explored that it knows of; ``claims``
+    has each robot's latest claim that it knows of, its own among them.
+    """
+
+    robot: str
+    at: str
+    """Where it stands."""
+    known: MapFragment
+    claims: dict[str, Claim]
+
+    def to_json(self) -> dict[str, object]:
+        """The swap as JSON, for a radio."""
+        return {"robot": self.robot, "at": self.at, "known": self.known.model_dump(mode="json", exclude_defaults=True),
+                "claims": {r: list(c) for r, c in sorted(self.claims.items())}}
+
+    @classmethod
+    def from_json(cls, data: dict[str, object]) -> Swap:
+        """Read :meth:`to_json`'s output back."""
+        claims = data.get("claims", {})
+        assert isinstance(claims, dict)
+        return cls(robot=str(data["robot"]), at=str(data["at"]), known=MapFragment.model_validate(data["known"]),
+                   claims={str(r): (int(t), str(x), int(d)) for r, (t, x, d) in claims.items()})
 
 
 @dataclass(frozen=True)
@@ -157,10 +207,16 @@ class _Map:
                     self._arc(a, b, e.steps)
             open_ = set(frontiers)
             self.explored = {lid for lid in known.ids if lid not in open_}
+        self.carried = set(known.ids) if known is not None else set()
         self.sensed: list[str] = []
         self.seen: dict[str, Location] = {}
         self.mobility: dict[tuple[str, str, bool], MobilityEdge] = {}
         self.communication: dict[tuple[str, str, bool], CommunicationEdge] = {}
+        self.heard: dict[str, Location] = {}
+        """Locations known only from teammates' swaps (:meth:`merge`): used to decide, never reported as seen."""
+        self.heard_edges: dict[tuple[str, str, bool], MobilityEdge] = {}
+        self.heard_links: dict[tuple[str, str, bool], CommunicationEdge] = {}
+        self.heard_explored: set[str] = set()
 
     def _arc(self, a: str, b: str, steps: int = 1) -> None:
         if steps > 1:
@@ -184,9 +240,63 @@ class _Map:
         for c in s.communication_edges:
             self.communication.setdefault((c.u, c.v, c.oneway), c)
 
+    def merge(self, known: MapFragment) -> bool:
+        """Add what a teammate knows (:class:`Swap`); True if anything was new."""
+        before = len(self.explored), len(self.heard), len(self.heard_edges)
+        for loc in known.locations:
+            if loc.id not in self.seen:
+                self.heard.setdefault(loc.id, loc)
+        for e in known.mobility_edges:
+            key = (e.u, e.v, e.oneway)
+            if key not in self.mobility and key not in self.heard_edges:
+                self.heard_edges[key] = e
+                for a, b in e.arcs():
+                    self._arc(a, b, e.steps)
+        for c in known.communication_edges:
+            if (c.u, c.v, c.oneway) not in self.communication:
+                self.heard_links.setdefault((c.u, c.v, c.oneway), c)
+        self.heard_explored.update(x for x in known.explored if x not in self.explored)
+        self.explored.update(known.explored)
+        return (len(self.explored), len(self.heard), len(self.heard_edges)) != before
+
+    def knowledge(self, robot: str) -> MapFragment:
+        """Everything known beyond the carried map, own and heard: what a :class:`Swap` carries."""
+        locs = {**self.heard, **self.seen}
+        ids = sorted((x for x in locs if x not in self.carried), key=location_order)
+        edges = {**self.heard_edges, **self.mobility}
+        links = {**self.heard_links, **self.communication}
+        return MapFragment(
+            robot=robot,
+            locations=[locs[x] for x in ids],
+            mobility_edges=[e for e in edges.values() if not (e.u in self.carried and e.v in self.carried)],
+            communication_edges=[c for c in links.values() if not (c.u in self.carried and c.v in self.carried)],
+            explored=sorted((x for x in self.explored if x not in self.carried), key=location_order),
+        )
+
+    def carried_fragment(self, robot: str) -> MapFragment:
+        """What the robot carries home under swaps: what it saw and what it heard (it mules its teammates' data)."""
+        locs = {**self.heard, **self.seen}
+        ids = sorted(locs, key=location_order)
+        return MapFragment(
+            robot=robot,
+            locations=[locs[x] for x in ids],
+            mobility_edges=list({**self.heard_edges, **self.mobility}.values()),
+            communication_edges=list({**self.heard_links, **self.communication}.values()),
+            frontiers=[x for x in ids if x not in self.explored],
+            explored=list(dict.fromkeys([*self.sensed, *sorted(self.heard_explored, key=location_order)])),
+        )
+
+    def open(self) -> list[str]:
+        """Every location known, own or heard, that nobody known has explored."""
+        return sorted((x for x in (*self.seen, *self.heard) if x not in self.explored), key=location_order)
+
     def distances_to(self, target: str) -> dict[str, int]:
         """Fewest steps from every known location to ``target`` (each move taking its steps)."""
         return distances_to(self.pred, target, self.steps)
+
+    def distances_from(self, source: str) -> dict[str, int]:
+        """Fewest steps from ``source`` to every known location it can reach."""
+        return distances_to(self.succ, source, {(b, a): k for (a, b), k in self.steps.items()})
 
     def move_steps(self, a: str, b: str) -> int:
         """How many steps the move from ``a`` to ``b`` takes."""
@@ -230,6 +340,12 @@ class Explorer:
         How many robots were sent to ``frontier`` together, who split its
         forks among them for good (module docstring, *Groups*); 0: the
         paper's split by index alone.
+    swaps
+        Whether the robot swaps maps and claims with the teammates its radio
+        reaches and decides with them (module docstring, *Swaps*;
+        :meth:`swap`, :meth:`hear`); ``group`` then plays no part.
+    start
+        The cycle step at which the walk begins: the clock of its claims.
 
     Raises
     ------
@@ -247,6 +363,8 @@ class Explorer:
         known: Network | None = None,
         frontiers: Iterable[str] = (),
         group: int = 0,
+        swaps: bool = False,
+        start: int = 0,
     ) -> None:
         errors = []
         if group and not 0 <= index < group:
@@ -272,6 +390,12 @@ class Explorer:
         self._group = group
         self._theirs: set[str] = set()
         """Successors that a sibling of the group took at a fork (with ``group``): never this robot's choice."""
+        self._swaps = swaps
+        self._start = start
+        self._claims: dict[str, Claim] = {}
+        """Each robot's latest claim that this one knows of, its own among them."""
+        self._team: dict[str, str] = {self.robot: frontier}
+        """The robots heard this step and where they stand, this one among them (:meth:`hear`)."""
         self._sensed_here = False
         self._settled_at: int | None = None
         self.path = [frontier]
@@ -330,6 +454,30 @@ class Explorer:
         self._home = self._map.distances_to(self.frontier)
         self._sensed_here = True
 
+    def swap(self) -> Swap:
+        """What this robot tells the teammates its radio reaches now (after :meth:`see`, before :meth:`hear`)."""
+        return Swap(self.robot, self.position, self._map.knowledge(self.robot), dict(self._claims))
+
+    def hear(self, swaps: Iterable[Swap]) -> None:
+        """Take in this step's swaps of the teammates the radio carried here, before deciding (:meth:`step`).
+
+        Their maps join this robot's (to decide with; its own fragment keeps
+        only what it saw itself), each robot's latest claim wins, and the
+        robots heard decide the next moves together (*Swaps*).
+        """
+        new = False
+        self._team = {self.robot: self.position}
+        for sw in swaps:
+            if sw.robot == self.robot:
+                continue
+            self._team[sw.robot] = sw.at
+            new |= self._map.merge(sw.known)
+            for r, claim in sw.claims.items():
+                if r != self.robot and claim[0] > self._claims.get(r, (-1, "", 0))[0]:
+                    self._claims[r] = claim
+        if new:
+            self._home = self._map.distances_to(self.frontier)
+
     def step(self) -> str:
         """Decide the next step (module docstring) and take it; returns the location to be at next.
 
@@ -342,6 +490,8 @@ class Explorer:
             raise ExecutiveError(f"robot {self.robot!r} has spent its exploration budget of {self.steps} steps")
         if self.needs_sighting:
             raise ExecutiveError(f"robot {self.robot!r} must sense at {self.position!r} before it moves on")
+        if self._swaps:
+            return self._take(self.position if self.settled else self._together())
         world, home, stack, here = self._map, self._home, self._stack, self.position
         left = self.steps - self.t
         cost = world.move_steps
@@ -379,6 +529,73 @@ class Explorer:
         self._sensed_here = nxt in world.explored
         return nxt
 
+    def _together(self) -> str:
+        """The next location under swaps (*Swaps*): the robots heard this step share out the open locations.
+
+        Every robot heard this step knows what this one knows, so each
+        computes the same split: over the open locations that no robot out of
+        earshot claims (and is not yet due at), take the closest pair of a
+        robot and a location, then the next closest of the rest, and so on
+        (ties by robot, then location, order). A robot left without one heads
+        for the nearest location claimed by another, without claiming it,
+        where new ones are likely to open; with nothing open at all it heads
+        back to its frontier.
+        """
+        world, here, now = self._map, self.position, self._start + self.t
+        left = self.steps - self.t
+        home = self._home
+        away = {r: c for r, c in self._claims.items() if r not in self._team and c[1]}
+        taken = {x for _, x, _ in away.values()}
+        due = {x for _, x, d in away.values() if d < now}
+        open_ = [x for x in world.open() if x not in due]
+        free = [x for x in open_ if x not in taken]
+        mine: str | None = None
+        done: set[str] = set()
+        if free:
+            reach = {r: world.distances_from(at) for r, at in sorted(self._team.items(), key=lambda kv: location_order(kv[0]))}
+            pairs = sorted(
+                ((d[x], location_order(r), location_order(x), r, x) for r, d in reach.items() for x in free
+                 if x in d and (r != self.robot or d[x] + home.get(x, left + 1) <= left)),
+            )
+            busy: set[str] = set()
+            for _, _, _, r, x in pairs:
+                if r in busy or x in done:
+                    continue
+                busy.add(r)
+                done.add(x)
+                if r == self.robot:
+                    mine = x
+                    break
+        if mine is not None:
+            if self._claims.get(self.robot, (0, "", 0))[1] != mine:
+                self._claims[self.robot] = (now, mine, now + reach[self.robot][mine])
+            return self._towards(mine)
+        self._claims[self.robot] = (now, "", now)
+        still = set(world.open())
+        mates = {x for x in done | {c[1] for r, c in self._claims.items() if r != self.robot} if x in still}
+        dist = world.distances_from(here)
+        follow = sorted((dist[x], location_order(x), x) for x in mates
+                        if x in dist and x != here and dist[x] + home.get(x, left + 1) <= left)
+        if follow:
+            return self._towards(follow[0][2])
+        return here if here == self.frontier else self._towards(self.frontier)
+
+    def _towards(self, target: str) -> str:
+        way = shortest_way(self._map.succ, self._map.pred, self.position, target, self._map.steps)
+        assert way is not None and len(way) > 1, f"no known way from {self.position} to {target}"
+        return way[1]
+
+    def _take(self, nxt: str) -> str:
+        """Make the move to ``nxt`` (or wait, at ``nxt == position``) that the swap rule chose."""
+        world, here = self._map, self.position
+        if nxt == here and self._settled_at is None:
+            self._settled_at = self.t
+        self.last_steps = world.move_steps(here, nxt) if nxt != here else 1
+        self.path += [here] * (self.last_steps - 1) + [nxt]
+        self._sensed_here = nxt in world.explored
+        self._team = {self.robot: nxt}
+        return nxt
+
     def _share(self, here: str, choices: tuple[str, ...]) -> tuple[str, ...]:
         """The choices at ``here`` that are this robot's while its group of siblings splits there (``group``).
 
@@ -403,8 +620,8 @@ class Explorer:
         return mine
 
     def fragment(self) -> MapFragment:
-        """What the robot has seen so far, as a map fragment under its own label."""
-        return self._map.fragment(self.robot)
+        """What the robot has seen so far, as a map fragment under its own label (under swaps, what it heard too)."""
+        return self._map.carried_fragment(self.robot) if self._swaps else self._map.fragment(self.robot)
 
     def result(self) -> Exploration:
         """The exploration so far: path, fragment, fork decisions."""
@@ -458,3 +675,4 @@ def _shortest(world: _Map, source: str, target: str) -> list[str]:
     way = shortest_way(world.succ, world.pred, source, target, world.steps)
     assert way is not None, f"no known way from {source} to {target}"  # the walker only asks for ways it has driven
     return way
+

@@ -88,7 +88,7 @@ class RobotHost:
         if ex is not None and kinds & {"explore", "return"}:
             rt.start_exploring(ExplorationJob(
                 frontier=ex["frontier"], index=int(ex["index"]), budget=int(ex["budget"]), start_step=int(ex["start_step"]),
-                sightings=list(ex["sightings"]), moves=[list(m) for m in ex["moves"]],
+                sightings=list(ex["sightings"]), moves=[list(m) for m in ex["moves"]], swaps=list(ex.get("swaps", [])),
             ))
 
     def start(self) -> None:

@@ -32,9 +32,10 @@ def sighting(seen: MapFragment, location: str) -> Sighting:
 class ExplorationJob:
     """An exploration running on its worker thread, with the log that lets a restart replay it.
 
-    ``sightings`` (``{"at", "seen"}``) and ``moves`` (``[to, step, done]``) are
-    what the walk sensed and drove so far; Algorithm 1 is deterministic, so a
-    new walker fed the same sightings takes the same moves.
+    ``sightings`` (``{"at", "seen"}``), ``moves`` (``[to, step, done]``) and
+    ``swaps`` are what the walk sensed, drove and heard so far; Algorithm 1 is
+    deterministic, so a new walker fed the same sightings and swaps takes the
+    same moves.
     """
 
     frontier: str
@@ -44,13 +45,15 @@ class ExplorationJob:
     thread: threading.Thread | None = None
     sightings: list[dict[str, Any]] = field(default_factory=list)
     moves: list[list[Any]] = field(default_factory=list)
+    swaps: list[list[dict[str, Any]]] = field(default_factory=list)
+    """Under swaps: what the walk heard at each of its rounds, in order."""
     result: Exploration | None = None
     error: BaseException | None = None
     done: bool = False
 
     def log(self) -> dict[str, Any]:
         return {"frontier": self.frontier, "index": self.index, "budget": self.budget, "start_step": self.start_step,
-                "sightings": list(self.sightings), "moves": [list(m) for m in self.moves]}
+                "sightings": list(self.sightings), "moves": [list(m) for m in self.moves], "swaps": list(self.swaps)}
 
 
 @dataclass

@@ -1,0 +1,173 @@
+"""In-field swaps: explorers that hear each other share the open locations, carry each other's data, and the
+world's rounds give every robot process what the simulator's lockstep field gives it."""
+
+from __future__ import annotations
+
+import threading
+from collections import Counter
+from typing import Any
+
+from executive.robot.exploration import Explorer, Swap, location_order
+from planner.cycle_plan import Assignment
+from planner.network import CommunicationEdge, Location, MobilityEdge, Network
+from sim.cave import generate_cave
+from sim.field import explore_together
+from sim.positions import PositionHistory
+from sim.rounds import SwapRounds
+from sim.sensing import WorldSensing
+from sim.world import World
+
+# 0 - 1 - 2; at 2 three branches a, b, c; each x1 - x2, and at x2 a fork into x3 and x4
+TREE = [("0", "1"), ("1", "2")] + [
+    e for x in "abc" for e in ((("2", f"{x}1")), (f"{x}1", f"{x}2"), (f"{x}2", f"{x}3"), (f"{x}2", f"{x}4"))
+]
+
+
+def _world(edges: list[tuple[str, str]], comm: list[tuple[str, str]] | None = None) -> World:
+    ids = sorted({v for e in edges for v in e}, key=location_order)
+    locs = [Location(id=v, xy=(float(i), 0.0)) for i, v in enumerate(ids)]
+    mob = [MobilityEdge(u=a, v=b) for a, b in edges]
+    com = [CommunicationEdge(u=a, v=b) for a, b in (edges if comm is None else comm)]
+    return World(format="cavex-world/1", name="hand-made", base="0",
+                 network=Network(locations=locs, mobility_edges=mob, communication_edges=com))
+
+
+def _entrance(world: World) -> Network:
+    xy = {loc.id: loc.xy for loc in world.network.locations}
+    return Network(locations=[Location(id="0", xy=xy["0"]), Location(id="1", xy=xy["1"])],
+                   mobility_edges=[MobilityEdge(u="0", v="1")])
+
+
+def _walks(world: World, robots: int, steps: int = 30) -> dict[str, Any]:
+    team = [Assignment(robot=f"r{i + 1}", frontier="1", index=i, start=0, steps=steps) for i in range(robots)]
+    walks = explore_together(WorldSensing(world), world.network, team, _entrance(world), ["1"],
+                             {a.robot: robots for a in team})
+    return {w.robot: w for w in walks}
+
+
+def _sensed_by(walks: dict[str, Any]) -> Counter[str]:
+    """How many robots stood at and sensed each location (not what they heard)."""
+    count: Counter[str] = Counter()
+    for w in walks.values():
+        count.update(set(w.path[: w.end + 1]))
+    return count
+
+
+def test_robots_that_hear_each_other_head_for_different_branches() -> None:
+    walks = _walks(_world(TREE), 3)
+    firsts = {w.path[3] for w in walks.values()}  # 1 -> 2 -> x1 -> x2 (each branch's fork)
+    assert firsts == {"a2", "b2", "c2"}
+    for w in walks.values():
+        assert w.path[0] == w.path[w.end] == "1", "each walk ends back at its frontier"
+
+
+def test_what_a_robot_heard_comes_home_with_it() -> None:
+    walks = _walks(_world(TREE), 3)
+    everything = {v for e in TREE for v in e}
+    for w in walks.values():
+        assert {x for x in w.fragment.explored} | {"0"} >= everything - {"0"}, w.robot
+        assert not w.fragment.frontiers
+    assert any(_sensed_by(walks)[x] == 1 for x in ("a3", "b3", "c3")), "each leaf needs one robot only"
+
+
+def test_robots_in_earshot_share_out_and_a_claim_out_of_earshot_keeps_a_robot_out() -> None:
+    world = _world(TREE)
+    me = Explorer("r2", "1", 0, 30, _entrance(world), ["1"], swaps=True)
+    sensing = WorldSensing(world)
+    me.see(sensing.sense("1"))
+    assert me.step() == "2"
+    me.see(sensing.sense("2"))
+    me.hear([Swap("r1", "2", me.swap().known, {"r1": (1, "c1", 9)})])
+    # r1 is in earshot: its claim gives way to the share-out both compute, the closest pairs in robot order
+    assert me.step() == "b1"
+    # out of earshot: r9 claimed b1 and c1 (two robots), due at step 9; r2 keeps out of both
+    you = Explorer("r2", "1", 0, 30, _entrance(world), ["1"], swaps=True)
+    you.see(sensing.sense("1"))
+    you.step()
+    you.see(sensing.sense("2"))
+    you.hear([Swap("r8", "1", you.swap().known, {"r8": (1, "b1", 9), "r9": (1, "c1", 9)})])
+    you.hear([])  # r8 is out of earshot now; its claims stand
+    assert you.step() == "a1"
+
+
+def test_a_swap_reads_back_from_json() -> None:
+    world = _world(TREE)
+    me = Explorer("r1", "1", 0, 30, _entrance(world), ["1"], swaps=True)
+    me.see(WorldSensing(world).sense("1"))
+    me.step()
+    sw = me.swap()
+    back = Swap.from_json(sw.to_json())
+    assert back == sw
+
+
+def test_without_swaps_the_field_is_plain_algorithm_1() -> None:
+    world = _world(TREE)
+    team = [Assignment(robot=f"r{i + 1}", frontier="1", index=i, start=0, steps=14) for i in range(3)]
+    plain = explore_together(WorldSensing(world), world.network, team, _entrance(world), ["1"], {}, swaps=False)
+    assert [w.path for w in plain] != [w.path for w in _walks(world, 3, 14).values()]
+
+
+def test_swaps_cover_a_generated_cave_in_fewer_steps_than_walking_alone() -> None:
+    world = generate_cave(60, seed=2)
+    net = world.network
+    known = Network(locations=[loc for loc in net.locations if loc.id in ("0", "1")],
+                    mobility_edges=[e for e in net.mobility_edges if {e.u, e.v} == {"0", "1"}])
+    team = [Assignment(robot=f"r{i + 1}", frontier="1", index=i, start=0, steps=200) for i in range(4)]
+    args = (WorldSensing(world), net, team, known, ["1"], {a.robot: 4 for a in team})
+    together = explore_together(*args)
+    alone = explore_together(*args, swaps=False)
+    assert all(not w.fragment.frontiers for w in together), "everything is explored, and each knows it"
+    assert max(w.end for w in together) < max(w.end for w in alone)
+
+
+# ------------------------------------------------------------------ the world's rounds
+def _rounds(positions: dict[str, list[tuple[int, str]]], edges: list[tuple[str, str]],
+            timeout: float = 30.0) -> SwapRounds:
+    lock = threading.RLock()
+    history = PositionHistory(lock)
+    for robot, track in positions.items():
+        for step, loc in track:
+            history.record(robot, step, loc)
+    return SwapRounds(history, _world(edges).network, lock, timeout=timeout)
+
+
+LINE = [("0", "1"), ("1", "2"), ("2", "3"), ("3", "4"), ("4", "5")]
+
+
+def test_a_round_waits_for_every_peer_then_gives_the_swaps_in_reach() -> None:
+    rounds = _rounds({"r1": [(0, "1")], "r2": [(0, "2")], "r3": [(0, "5")]}, LINE)
+    got: dict[str, list[dict[str, Any]]] = {}
+    peers = {"r1": 0, "r2": 0, "r3": 0}
+    rounds.post("r1", 0, peers, {"robot": "r1"}, lambda h: got.setdefault("r1", h))
+    rounds.post("r2", 0, peers, {"robot": "r2"}, lambda h: got.setdefault("r2", h))
+    assert got == {}, "r3 has not posted for step 0"
+    rounds.post("r3", 0, peers, {"robot": "r3"}, lambda h: got.setdefault("r3", h))
+    assert got == {"r1": [{"robot": "r2"}], "r2": [{"robot": "r1"}], "r3": []}
+
+
+def test_relayed_swaps_reach_along_a_chain_of_explorers() -> None:
+    rounds = _rounds({"r1": [(0, "1")], "r2": [(0, "2")], "r3": [(0, "3")]}, LINE)
+    got: dict[str, list[dict[str, Any]]] = {}
+    peers = {"r1": 0, "r2": 0, "r3": 0}
+    for r in ("r1", "r2", "r3"):
+        rounds.post(r, 0, peers, {"robot": r}, lambda h, r=r: got.setdefault(r, h))
+    assert got["r1"] == [{"robot": "r2"}, {"robot": "r3"}]
+
+
+def test_a_round_does_not_wait_for_a_peer_inside_a_move_a_later_walk_or_one_that_left() -> None:
+    rounds = _rounds({"r1": [(0, "1"), (3, "1")], "r2": [(0, "2"), (1, "in-passage"), (4, "3")],
+                      "r3": [(0, "4")], "r4": [(0, "5")]}, LINE)
+    got: list[list[dict[str, Any]]] = []
+    rounds.leave("r4", 2)
+    rounds.post("r1", 3, {"r2": 0, "r3": 7, "r4": 0}, {"robot": "r1"}, got.append)
+    assert got == [[]], "r2 is inside a move across step 3, r3 begins at 7, r4 left at 2"
+
+
+def test_a_silent_peer_is_given_up_after_the_timeout_and_taken_back_when_it_posts() -> None:
+    rounds = _rounds({"r1": [(0, "1")], "r2": [(0, "2")]}, LINE, timeout=0.0)
+    got: list[list[dict[str, Any]]] = []
+    rounds.post("r1", 0, {"r2": 0}, {"robot": "r1"}, got.append)
+    rounds.check()
+    assert got == [[]] and rounds.left["r2"] == 0
+    rounds.post("r2", 1, {"r1": 0}, {"robot": "r2"}, got.append)
+    assert "r2" not in rounds.left
