@@ -378,6 +378,10 @@ class Radio:
             window.append((now, nbytes))
             return True
 
+    def out(self, sender: str, receiver: str, step: int | None) -> bool:
+        """Whether a scheduled outage cuts ``sender`` off from ``receiver`` now, at mission step ``step``."""
+        return self._outage(sender, receiver, self.clock() - self._t0, step) is not None
+
     def _outage(self, sender: str, receiver: str, seconds: float, step: int | None) -> Outage | None:
         return self.faults.outage(sender, receiver, seconds, step) if self.faults.outages else None
 

@@ -19,11 +19,13 @@ radio, holds one *round* per step:
   the simulator;
 * an explorer whose walk has ended says so (:meth:`SwapRounds.leave`).
 
-A peer that stays silent for ``timeout`` seconds (a dead process) is taken
-to have left, until it posts again; the answer then goes out without it. So
+A peer whose process is down (its liveliness token went) is not waited for
+until it is up again, and one that stays silent for ``timeout`` seconds is
+taken to have left, until it posts again; the answer then goes out without it. So
 a crash can change what survivors hear, as it would in the field, but a
-fault-free run hears what the simulator hears. The radio's drawn faults
-(loss, delays, outages) do not apply to swaps: a round is judged by range.
+fault-free run hears what the simulator hears. Of the radio's faults, a
+round keeps to its scheduled outages (a silent robot is silent here too);
+the drawn ones (loss, delays, duplicates, fading) do not apply to swaps.
 """
 
 from __future__ import annotations
@@ -63,12 +65,16 @@ class SwapRounds:
     lock
         the world's lock (the history's).
     timeout
-        :data:`SWAP_TIMEOUT` unless given.
+        :data:`~cavex.defaults.SWAP_TIMEOUT` unless given.
+    out
+        whether a scheduled outage cuts a sender off from a receiver at a step
+        (:meth:`sim.radio.Radio.out`); default: none.
     """
 
     def __init__(self, history: PositionHistory, network: Network, lock: threading.RLock,
-                 timeout: float = SWAP_TIMEOUT) -> None:
+                 timeout: float = SWAP_TIMEOUT, out: Callable[[str, str, int], bool] | None = None) -> None:
         self.history = history
+        self.out = out
         self.network = network
         self.lock = lock
         self.timeout = timeout
@@ -76,6 +82,8 @@ class SwapRounds:
         """step -> robot -> the swap it posted for that step."""
         self.left: dict[str, int] = {}
         """robot -> the step from which it is out of the field (its walk ended, or it fell silent)."""
+        self.gone: set[str] = set()
+        """Robots whose process is down (their liveliness token went): no round waits for them until they are back."""
         self._waits: list[_Wait] = []
 
     def post(self, robot: str, step: int, peers: Mapping[str, int], swap: dict[str, Any],
@@ -83,6 +91,7 @@ class SwapRounds:
         """``robot`` posts its swap for ``step``; ``answer`` gets the swaps it hears, once the round is ready."""
         with self.lock:
             self.posts.setdefault(step, {})[robot] = swap
+            self.gone.discard(robot)
             if self.left.get(robot, step + 1) <= step:
                 del self.left[robot]  # a robot taken for gone is back
             self._waits.append(_Wait(robot, step, {p: s for p, s in peers.items() if p != robot}, answer))
@@ -93,6 +102,17 @@ class SwapRounds:
         with self.lock:
             self.left[robot] = min(step, self.left.get(robot, step))
         self.check()
+
+    def down(self, robot: str) -> None:
+        """``robot``'s process is down: rounds go on without it until it is back (:meth:`up`, or a post)."""
+        with self.lock:
+            self.gone.add(robot)
+        self.check()
+
+    def up(self, robot: str) -> None:
+        """``robot``'s process is up again."""
+        with self.lock:
+            self.gone.discard(robot)
 
     def check(self) -> None:
         """Answer every round that is ready, and give up on peers silent for longer than the timeout."""
@@ -122,7 +142,7 @@ class SwapRounds:
         out = []
         posted = self.posts.get(w.step, {})
         for p, begins in w.peers.items():
-            if p in posted or begins > w.step or self.left.get(p, w.step + 1) <= w.step:
+            if p in posted or p in self.gone or begins > w.step or self.left.get(p, w.step + 1) <= w.step:
                 continue
             latest = self.history.latest(p)
             if latest is not None and latest[0] > w.step and p not in posted:
@@ -139,7 +159,7 @@ class SwapRounds:
         while todo:
             q = todo.pop()
             for r, loc in at.items():
-                if r not in got and in_range(self.network, loc, at[q]):
+                if r not in got and in_range(self.network, loc, at[q]) and not (self.out and self.out(r, q, w.step)):
                     got.add(r)
                     todo.append(r)
         return [posted[r] for r in sorted(got - {w.robot})]

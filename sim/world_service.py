@@ -151,7 +151,6 @@ class WorldService:
         self.time_scale = time_scale
         self.lock = threading.RLock()
         self.history = PositionHistory(self.lock)
-        self.rounds = SwapRounds(self.history, world.network, self.lock)
         self._ticking = False
         self._moving: dict[str, _Move] = {}
         self._timers = Timers(f"world-moves-{mission}")
@@ -175,6 +174,7 @@ class WorldService:
             seed=radio_seed,
             capacity_window=time_scale,  # one simulated second of radio time
         )
+        self.rounds = SwapRounds(self.history, world.network, self.lock, out=self.radio.out)
         try:
             declare = session.declare_queryable
             self._declared += [
@@ -473,12 +473,15 @@ class WorldService:
             query.reply(self.keys.world("info"), json.dumps(self.info()))
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
+        robot = self.keys.last_chunk(str(sample.key_expr))
         if sample.kind == zenoh.SampleKind.PUT:
-            robot = self.keys.last_chunk(str(sample.key_expr))
+            self.rounds.up(robot)
             try:
                 self.place(robot)
             except ValueError as exc:
                 log.warning("world ignored liveliness token %s: %s", sample.key_expr, exc)
+        else:  # its process is down: the explorers' rounds go on without it
+            self.rounds.down(robot)
 
     # ------------------------------------------------------------ lifetime
     def close(self) -> None:

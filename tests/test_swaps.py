@@ -171,3 +171,15 @@ def test_a_silent_peer_is_given_up_after_the_timeout_and_taken_back_when_it_post
     assert got == [[]] and rounds.left["r2"] == 0
     rounds.post("r2", 1, {"r1": 0}, {"robot": "r2"}, got.append)
     assert "r2" not in rounds.left
+
+
+def test_a_round_goes_on_without_a_peer_whose_process_is_down_or_cut_off_by_an_outage() -> None:
+    rounds = _rounds({"r1": [(0, "1")], "r2": [(0, "2")], "r3": [(0, "2")]}, LINE)
+    rounds.out = lambda sender, receiver, step: sender == "r3"  # r3 is silent: nobody hears it
+    got: dict[str, list[dict[str, Any]]] = {}
+    peers = {"r1": 0, "r2": 0, "r3": 0}
+    rounds.post("r1", 0, peers, {"robot": "r1"}, lambda h: got.setdefault("r1", h))
+    rounds.post("r3", 0, peers, {"robot": "r3"}, lambda h: got.setdefault("r3", h))
+    assert got == {}, "r2 is up and has not posted"
+    rounds.down("r2")
+    assert got == {"r1": [], "r3": [{"robot": "r1"}]}

@@ -186,6 +186,9 @@ class BaseStation:
         self.clusters = clusters
         self.planner = planner
         self.fragments: list[MapFragment] = []
+        self.came: dict[str, MapFragment] = {}
+        """Each label's latest fragment, news or not: what reached the base station from that robot
+        (a robot that carries its teammates' data home may bring nothing new of its own)."""
         self.positions: dict[str, str] = {r: home for r in [robot, *self.team]}
         self.cycles: list[CyclePlan] = []
         """The exploration cycles planned so far (the homing plan is not one)."""
@@ -337,7 +340,8 @@ class BaseStation:
         """Everything the base station got under ``robot``'s label."""
         from executive.comm.store import union_fragments
 
-        return union_fragments(robot, [f for f in self.fragments if f.robot == robot])
+        return union_fragments(robot, [f for f in self.fragments if f.robot == robot]
+                               + ([self.came[robot]] if robot in self.came else []))
 
     # ------------------------------------------------------------- end of a cycle
     def absorb(
@@ -366,6 +370,8 @@ class BaseStation:
         got: list[Delivery] = []
         for label in sorted(received, key=location_order):
             fragment = received[label]
+            if label != self.robot:
+                self.came[label] = fragment
             if label == self.robot or not self.news(fragment):
                 continue
             self.fragments.append(fragment)
@@ -409,6 +415,7 @@ class BaseStation:
         """Everything the base station knows and decided, as JSON data (for checkpoints)."""
         return {
             "fragments": [f.model_dump(mode="json") for f in self.fragments],
+            "came": {r: f.model_dump(mode="json") for r, f in self.came.items()},
             "positions": self.positions,
             "cycles": [c.model_dump(mode="json", by_alias=True) for c in self.cycles],
             "homing": self.homing.model_dump(mode="json", by_alias=True) if self.homing is not None else None,
@@ -428,6 +435,7 @@ class BaseStation:
     def restore(self, data: Mapping[str, Any]) -> None:
         """Take the state :meth:`snapshot` saved."""
         self.fragments = [MapFragment.model_validate(f) for f in data["fragments"]]
+        self.came = {str(r): MapFragment.model_validate(f) for r, f in data.get("came", {}).items()}
         self.positions = dict(data["positions"])
         self.cycles = [CyclePlan.model_validate(c) for c in data["cycles"]]
         self.homing = CyclePlan.model_validate(data["homing"]) if data.get("homing") is not None else None
