@@ -142,8 +142,9 @@ class SwapRounds:
         out = []
         posted = self.posts.get(w.step, {})
         for p, begins in w.peers.items():
-            if p in posted or p in self.gone or begins > w.step or self.left.get(p, w.step + 1) <= w.step:
-                continue
+            left = self.left.get(p)
+            if p in posted or p in self.gone or begins > w.step or (left is not None and begins <= left <= w.step):
+                continue  # (a leave before its walk began was an earlier walk's)
             latest = self.history.latest(p)
             if latest is not None and latest[0] > w.step and p not in posted:
                 continue  # its history is past the step without a decision there: inside a move across it

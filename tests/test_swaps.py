@@ -183,3 +183,13 @@ def test_a_round_goes_on_without_a_peer_whose_process_is_down_or_cut_off_by_an_o
     assert got == {}, "r2 is up and has not posted"
     rounds.down("r2")
     assert got == {"r1": [], "r3": [{"robot": "r1"}]}
+
+
+def test_a_leave_of_an_earlier_walk_does_not_release_a_later_round() -> None:
+    rounds = _rounds({"r1": [(0, "1"), (20, "1")], "r2": [(0, "2"), (20, "2")]}, LINE)
+    rounds.leave("r2", 9)  # r2's walk of cycle 1 ended at step 9
+    got: list[list[dict[str, Any]]] = []
+    rounds.post("r1", 20, {"r2": 20}, {"robot": "r1"}, got.append)  # both walk again from step 20
+    assert got == [], "r1 waits for r2's swap of step 20"
+    rounds.post("r2", 20, {"r1": 20}, {"robot": "r2"}, got.append)
+    assert sorted(map(len, got)) == [1, 1]
