@@ -62,7 +62,7 @@ FRONTIER_MARGIN = 20.0
 PAPER_DECAY = 0.4
 """The paper's decay of a frontier's reward per robot already there (the k-th earns ``reward * decay**(k-1)``)."""
 
-CAVEX_DECAY = 0.8
+CAVEX_DECAY = 0.7
 """``cavex``'s decay: its robots start each cycle at home and share a frontier's forks, so more go to each.
 
 Picked with :data:`DEPTH_STEPS` by the tuning protocol's objective on its worlds (``bench/policy.py``)."""
@@ -70,11 +70,11 @@ Picked with :data:`DEPTH_STEPS` by the tuning protocol's objective on its worlds
 DEPTH_SHARE = 0.75
 """``cavex``: the budget's part that grows with depth, as a share of the farthest frontier's moves from the base."""
 
-DEPTH_STEPS = 12
+DEPTH_STEPS = 6
 """``cavex``: the budget's part that does not grow with depth, in multiples of ``exploration_steps``.
 
 A homeward walk ends when it is done, so the budget only bounds the longest one; with the default
-``exploration_steps`` of 10 this part is 120 steps. Picked with :data:`CAVEX_DECAY` by the tuning protocol's
+``exploration_steps`` of 10 this part is 60 steps. Picked with :data:`CAVEX_DECAY` by the tuning protocol's
 objective (the mean data step) on its worlds, never the comparison's (``bench/policy.py``)."""
 
 
