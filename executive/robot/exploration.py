@@ -1,10 +1,12 @@
-"""Communication-free exploration beyond a frontier: Algorithm 1 of the mission cycle.
+"""Exploration beyond a frontier: Algorithm 1 of the mission cycle, and the explorers' swaps.
 
 A robot that the cycle plan sends to frontier ``f`` with index ``i`` and a
-budget of ``steps`` explores on its own, without any radio, and is back at
-``f`` when the budget ends, so the post-exploration plan can collect its data
-from there. Robots sent to the same frontier carry different indices and split
-at forks, without talking to each other.
+budget of ``steps`` explores, and is back at ``f`` when the budget ends, so
+the post-exploration plan can collect its data from there. Under the paper's
+Algorithm 1 it explores on its own, without any radio: robots sent to the
+same frontier carry different indices and split at forks, without talking to
+each other. In a homeward cycle the explorers talk while they explore
+(*Swaps*, at the end).
 
 Definitions (what :func:`explore` does, step by step):
 

@@ -12,9 +12,10 @@ so ``cavex run`` and ``cavex sim`` decide alike):
   explorer's walk ends when it is back at its frontier for good, not when
   its budget does; it then drives home at once and hands its data to the
   base station as soon as it is in range; every other robot drives home as
-  soon as its part of the pre plan is done. Explorers sent to one frontier
-  split its forks among them for good, so a robot done with its share comes
-  home instead of exploring a sibling's again. The next cycle starts when
+  soon as its part of the pre plan is done. The explorers swap maps in the
+  field: at every step the ones whose radios reach each other share out the
+  open locations, and each carries home what it heard
+  (:mod:`executive.robot.exploration`, *Swaps*). The next cycle starts when
   the last robot is home. The budget is only the longest a walk may take:
   it grows with the farthest frontier's depth (:func:`exploration_budget`),
   so each cycle explores about as far again as the frontier already is.
