@@ -96,12 +96,16 @@ class RobotHost:
         self.engine.start({"action_timer": f"PT{cfg.step_seconds:.3f}S", "exploration_timer": "PT0S"})
 
     def run(self, timeout: float | None = None) -> bool:
-        """Run until the mission ends (True) or ``timeout`` seconds pass (False)."""
+        """Run until the mission ends (True) or ``timeout`` seconds pass (False).
+
+        It ends when the workflow does, or when the robot ends its mission on
+        its own while it waits for a plan (:meth:`RobotRuntime.end_alone`).
+        """
         if not self.engine.started:
             self.start()
         deadline = None if timeout is None else time.monotonic() + timeout
         wake = self.runtime.wake
-        while not self.engine.is_completed():
+        while not self.engine.is_completed() and self.runtime.ended_alone is None:  # (or it ended its mission alone)
             if self.stop.is_set() or (deadline is not None and time.monotonic() > deadline):
                 return False
             if self.step():

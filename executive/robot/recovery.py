@@ -59,6 +59,7 @@ class Recovery(RobotState):
                 "regroup": self.regroup,
                 "gave_up": self.gave_up,
                 "home_location": self.home_location,
+                "ended_alone": self.ended_alone,
             }
 
     def save(self) -> None:
@@ -93,6 +94,8 @@ class Recovery(RobotState):
             self.gave_up = data.get("gave_up")
             self.regroup_since = time.monotonic() if self.regroup else None
             self.home_location = data.get("home_location")
+            self.ended_alone = data.get("ended_alone")
+            self.mission_ended = self.ended_alone is not None
             if self.station is not None and data.get("station") is not None:
                 self.station.restore(data["station"])
             if data.get("store") is not None:

@@ -41,7 +41,7 @@ from executive.robot.jobs import ExplorationJob, MoveJob
 from executive.robot.planning import BasePlanning
 from executive.robot.recovery import Recovery
 from executive.robot.state import RobotConfig
-from executive.robot.vigil import Vigil, check_ins, handover, hear, keep_watch
+from executive.robot.vigil import MissionOver, Vigil, check_ins, handover, hear, keep_watch
 from planner.problem import MASTER
 
 if TYPE_CHECKING:  # a robot loads these when it first needs them: the base station's planning, a cycle plan's models
@@ -93,6 +93,8 @@ class RobotRuntime(Driving, Recovery, BasePlanning):
         self.mission_over = False
         self.mission_ended = False
         """Whether this robot ended its mission (the base station: the last plan done, nobody left to plan home)."""
+        self.ended_alone: str | None = None
+        """Why this robot ended its mission without the base station's word (:func:`~executive.robot.vigil.home_after_last_plan`)."""
         self.explorer: ExplorationJob | None = None
         self.explore_step = 0
         self.move_job: MoveJob | None = None
@@ -320,17 +322,40 @@ class RobotRuntime(Driving, Recovery, BasePlanning):
             quiet = min(cfg.quiet_heartbeat_interval, cfg.lost_after / 3)
             self._next_heartbeat = now + (max(cfg.heartbeat_interval, quiet) if self.quiet() else cfg.heartbeat_interval)
             self.report()
-        for loss in keep_watch(self):
-            self.lose(set(loss.robots), loss.reason)
+        for decision in keep_watch(self):
+            if isinstance(decision, MissionOver):
+                self.end_alone(decision.reason)
+            else:
+                self.lose(set(decision.robots), decision.reason)
+
+    def end_alone(self, reason: str) -> None:
+        """End this robot's mission on its own: home after the mission's last plan, no word of the base station.
+
+        The host loop then leaves the workflow where it waits
+        (:meth:`~executive.robot.host.RobotHost.run`), and the process ends
+        as one whose mission completed.
+        """
+        with self.lock:
+            self.ended_alone = reason
+            self.mission_ended = True
+            self.event("mission_ended", cycle=self.cycle, at=self.here(), reason=reason)
+            log.warning("%s: mission ended at %s (%s)", self.robot, self.here(), reason)
+
+    def here(self) -> str:
+        """Where this robot stands, as its body last said (without asking it again when it keeps that)."""
+        return getattr(self.body, "last_known", None) or self.body.position()
+
+    def walking_home(self) -> bool:
+        """Whether a drive home of this robot's own is under way (:meth:`~executive.robot.driving.Driving.walk_home`)."""
+        return self.home_walk is not None and self.home_walk.is_alive()
 
     def report(self) -> None:
         """Broadcast one position report: where this robot is, whether it waits for a plan, what it gave up."""
         if self.factory is None:
             return
         try:
-            idle = self.schedule is None and not (self.home_walk is not None and self.home_walk.is_alive())
-            here = getattr(self.body, "last_known", None) or self.body.position()
-            self.transport.send(self.factory.position(here, self.global_step(), idle=idle, lost=sorted(self.lost),
+            idle = self.schedule is None and not self.walking_home()
+            self.transport.send(self.factory.position(self.here(), self.global_step(), idle=idle, lost=sorted(self.lost),
                                                       gave_up=self.gave_up))
         except CavexError as exc:  # no radio for a moment; the next report will do
             log.debug("%s: position report not sent: %s", self.robot, exc)
@@ -369,7 +394,7 @@ class RobotRuntime(Driving, Recovery, BasePlanning):
                 self.schedule is None
                 and not self.regroup
                 and (self.courier is None or self.courier.done)
-                and not (self.home_walk is not None and self.home_walk.is_alive())
+                and not self.walking_home()
             )
 
     def until_heartbeat(self) -> float:

@@ -94,6 +94,7 @@ class RobotState:
     received_plan_at: int | None
     mission_over: bool
     mission_ended: bool
+    ended_alone: str | None
     explorer: ExplorationJob | None
     explore_step: int
     move_job: MoveJob | None
@@ -153,3 +154,7 @@ class RobotState:
         def resume_move(self, to: str, origin: str, step: int) -> None: ...
 
         def walk_home(self) -> None: ...
+
+        def here(self) -> str: ...
+
+        def walking_home(self) -> bool: ...

@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
-__all__ = ["Loss", "Verdict", "Vigil"]
+__all__ = ["Loss", "MissionOver", "Verdict", "Vigil"]
 
 
 @dataclass(frozen=True)
@@ -23,6 +23,19 @@ class Loss:
     """
 
     robots: frozenset[str]
+    reason: str
+
+
+@dataclass(frozen=True)
+class MissionOver:
+    """A decision of vigil's: this robot ends its mission on its own, for ``reason``.
+
+    See :func:`~executive.robot.vigil.home_after_last_plan`.
+
+    The runtime acts on it (:meth:`~executive.robot.runtime.RobotRuntime.end_alone`): no plan will
+    come, and nobody is left to hand anything to.
+    """
+
     reason: str
 
 

@@ -63,7 +63,9 @@ the base station holds on until every one arrived. That is the base
 station's last expected contact: a robot that never comes home is judged by
 the same rule, before the base station ends the mission, and a survivor that
 gave the last plan up is planned home again (those that checked in are done:
-:func:`checked_in`).
+:func:`checked_in`). A robot that gave the last plan up and waits at home
+with no word of the base station for as long as it waits for any plan ends
+its own mission (:func:`home_after_last_plan`): the base station's is over.
 """
 
 from __future__ import annotations
@@ -73,7 +75,7 @@ from collections.abc import Callable, Iterable, Iterator
 from typing import TYPE_CHECKING, Any, Protocol
 
 from executive.comm.messages import Message, PositionMessage
-from executive.robot.suspicion import Loss, Verdict, Vigil
+from executive.robot.suspicion import Loss, MissionOver, Verdict, Vigil
 from planner.plan import Communication
 from planner.problem import MASTER
 
@@ -84,6 +86,7 @@ if TYPE_CHECKING:  # and planner.check when a plan comes: a robot loads the cycl
 
 __all__ = [
     "Loss",
+    "MissionOver",
     "PlanWait",
     "Verdict",
     "Vigil",
@@ -97,6 +100,7 @@ __all__ = [
     "hear",
     "held_by",
     "hold_up",
+    "home_after_last_plan",
     "keep_watch",
     "partners",
     "plan_overdue",
@@ -135,7 +139,9 @@ class Watcher(Protocol):
     courier: Courier | None
     station: BaseStation | None
     lost: set[str]
+    mission_over: bool
     mission_ended: bool
+    home_location: str | None
     regroup: bool
     regroup_since: float | None
     longest_planning: float
@@ -145,6 +151,10 @@ class Watcher(Protocol):
     def config(self) -> PlanWait: ...
 
     def event(self, kind: str, **fields: Any) -> None: ...
+
+    def here(self) -> str: ...
+
+    def walking_home(self) -> bool: ...
 
 
 # ------------------------------------------------------------------ the runtime's side
@@ -156,10 +166,10 @@ def expectations(rt: Watcher) -> dict[str, float]:
     return {r: ex.started_at for r in ex.awaited()}
 
 
-def keep_watch(rt: Watcher) -> Iterator[Loss]:
+def keep_watch(rt: Watcher) -> Iterator[Loss | MissionOver]:
     """One look at the team (each turn of the host loop, under the runtime's lock): log suspicions, decide losses.
 
-    A generator: the caller acts on each :class:`Loss` before the next is judged.
+    A generator: the caller acts on each :class:`Loss` (or :class:`MissionOver`) before the next is judged.
     """
     v = rt.vigil
     now = rt.clock()
@@ -186,7 +196,9 @@ def keep_watch(rt: Watcher) -> Iterator[Loss]:
         yield Loss(frozenset(stalled),
                    "heard, but the exchange the plan expected with it never completed (the radio may carry one way only)")
     overdue = plan_overdue(rt, now)
-    if overdue is not None:
+    if overdue is not None and home_after_last_plan(rt):
+        yield MissionOver(f"{overdue}, home after the mission's last plan: the base station's mission is over")
+    elif overdue is not None:
         yield Loss(frozenset(), overdue)
 
 
@@ -275,10 +287,12 @@ def plan_overdue(rt: Watcher, now: float) -> str | None:
     hears it. It names nobody lost: it cannot tell whose radio failed. The
     wait counts from the last word of the base station itself: a robot in
     its range hears its reports while it plans (however long that takes on a
-    loaded machine), and has no reason to leave.
+    loaded machine), and has no reason to leave. After the mission's last
+    plan the wait counts on during a drive home of its own, so that, home, the
+    robot ends its mission once no word comes (:func:`home_after_last_plan`).
     """
     v, cfg = rt.vigil, rt.config
-    if rt.schedule is not None or rt.regroup or rt.is_base or rt.courier is None:
+    if rt.schedule is not None or (rt.regroup and not rt.mission_over) or rt.is_base or rt.courier is None:
         v.plan_since = None
         return None
     if v.plan_since is None:
@@ -290,6 +304,27 @@ def plan_overdue(rt: Watcher, now: float) -> str | None:
         return None
     v.plan_since = None
     return f"no plan for cycle {rt.cycle} within {due:.3g} s of waiting"
+
+
+def home_after_last_plan(rt: Watcher) -> bool:
+    """Whether ``rt`` waits for a plan at home after the mission's last plan: once its wait is overdue, its mission ends.
+
+    A robot waits for a plan after the mission's last one only if it gave
+    that plan up (a loss, or the base station silent at its check-in). It has
+    driven home and offered the base station what it holds
+    (:func:`~executive.robot.operations.handed_home`), and its reports say
+    that it waits at home: a base station still up counts it home (its
+    check-in arrived) or plans it home once more, a plan it takes. When its
+    wait is overdue with no word of the base station all that while
+    (:func:`plan_overdue`), the base station has ended its mission or is gone
+    (bench/chaos.py seed 3: killed between its check-in and the checkpoint of
+    the acknowledgement, the robot restarted after the base station had ended,
+    and waited for ever). Nothing is left to wait for: it ends its own
+    (:class:`MissionOver`).
+    """
+    home = rt.home_location
+    return (not rt.is_base and rt.mission_over and rt.schedule is None and home is not None and rt.here() == home
+            and not rt.walking_home())
 
 
 def hear(rt: Watcher, msg: Message) -> Iterator[Loss]:
