@@ -13,6 +13,7 @@ The base station hands it the last plan and then is gone (its mission over): no
 acknowledgement, no report ever comes. r1 must end its mission, at home, having
 reported that it waits (a base station still up would count it home, not lost).
 While the base station is heard it must wait on instead: it plans, or lingers.
+And a base station still up counts such a robot home, or plans it home again: never lost.
 """
 
 from __future__ import annotations
@@ -24,9 +25,12 @@ from typing import NamedTuple
 import pytest
 
 from executive.comm.messages import InfoMessage, Message, MessageFactory, PositionMessage
+from executive.comm.store import union_fragments
 from executive.comm.transport import InMemoryNetwork
 from executive.robot.host import RobotHost
+from executive.robot.operations import plan_finished
 from executive.robot.runtime import RobotConfig, RobotRuntime
+from executive.robot.vigil import checked_in
 from planner.cycle_plan import CyclePlan, Phase, Timing
 from planner.homing import homecoming
 from sim.body import SimulatedBody
@@ -135,3 +139,40 @@ def test_a_robot_that_still_hears_the_base_station_waits_on(last_plan: LastPlan)
     assert not _ended(rt) and not host.engine.is_completed(), "a base station that is heard may still plan it home"
     n = _turns(host, clock, last_plan.net, 800)  # silent again
     assert _ended(rt) and n * TURN < 100, "it ends once the base station is silent for the wait for a plan"
+
+
+def test_a_base_station_still_up_counts_home_a_robot_that_gave_the_last_plan_up() -> None:
+    """The other side: r2 gave the last plan up (it lost the base station while that restarted), and says from home
+    that it waits. The base station does not give it up: it plans it home once more (a plan r2 takes, waiting), and
+    counts r1, whose check-in arrived, done."""
+    world = generate_cave(12, seed=3)
+    net = InMemoryNetwork()
+    cfg = RobotConfig(robot="base", mission="m1", team=TEAM, lost_after=LOST_AFTER, grace_steps=0, grace_seconds=GRACE)
+    rt = RobotRuntime(cfg, net.attach("base", "m1"), SimulatedBody(world.network, "base", world.base), clock=Clock())
+    try:
+        rt.initial_knowledge(list(TEAM))
+        home = homecoming(world.network, dict.fromkeys(TEAM, world.base), {"base"}, {"base"}, world.base)
+        T = home.plan.horizon
+        last = CyclePlan(name="m1", cycle=3, base_robot="base", pre=Phase(problem=home.problem, plan=home.plan),
+                         exploration=[], post=Phase(problem=home.problem, plan=None),
+                         timing=Timing(pre_end=T, exploration_start=T, exploration_end=T, post_start=T, post_end=T))
+        with rt.lock:
+            rt.new_cycle(3, 40)
+            rt.adopt({"plan": last.model_dump(mode="json", by_alias=True), "start": 40, "final": True})
+            assert rt.schedule is not None
+            rt.k = rt.schedule.last
+            rt.begin_exchange()  # the check-ins
+        step = rt.global_step()
+        r1, r2 = MessageFactory("m1", "r1"), MessageFactory("m1", "r2")
+        rt.on_message(r1.info("base", "r1", union_fragments("r1", []).model_dump(mode="json"), step=step))
+        assert checked_in(rt) == {"r1"}
+        for _ in range(2):  # it gave the plan up and waits at home (its reports since the base station regrouped count)
+            rt.on_message(r2.position(world.base, step, idle=True, lost=["base"], gave_up=3))
+        assert rt.regroup, "r2 gave the last plan up: so does the base station"
+        assert plan_finished(rt, rt.k) == {"step": rt.k, "mission_over": False}
+        assert rt.station is not None
+        assert rt.station.finished == ["r1"] and rt.station.team == ["r2"] and not rt.station.lost
+        again = rt.plan()
+        assert again["final"] and "r2" in again["plan"]["pre"]["plan"]["trajectories"] and not again["lost"]
+    finally:
+        net.close()
