@@ -224,13 +224,26 @@ def _robot_logs(run: Path, team: list[str]) -> dict[str, list[dict[str, Any]]]:
 
 
 def heard_by(radio: list[dict[str, Any]]) -> dict[tuple[str, str], list[float]]:
-    """``(sender, receiver)`` -> the wall times at which the radio delivered a copy (forwarded, plus its delay)."""
-    out: dict[tuple[str, str], list[float]] = {}
+    """``(sender, receiver)`` -> the wall times at which the radio delivered a sign of life (forwarded, plus its delay).
+
+    A sign of life is what a robot counts as one (:meth:`~executive.robot.runtime.RobotRuntime.on_message`): a
+    copy numbered above every copy delivered before from that sender to that receiver. A re-send, a duplicate, a
+    late copy or the rogue's replay of an old message (seed 12: the rogue replayed r4's messages, killed for good,
+    through the radio) is none, and neither is a forgery (numbered from :data:`ROGUE_SEQ`).
+    """
+    copies: dict[tuple[str, str], list[tuple[float, int]]] = {}
     for d in radio:
         if d.get("decision") == "forward" and d.get("sender") and d.get("receiver") and "time" in d:
-            out.setdefault((d["sender"], d["receiver"]), []).append(float(d["time"]) + float(d.get("delay") or 0.0))
-    for times in out.values():
-        times.sort()
+            seq = -1 if d.get("seq") is None else int(d["seq"])
+            if seq < ROGUE_SEQ:
+                copies.setdefault((d["sender"], d["receiver"]), []).append((float(d["time"]) + float(d.get("delay") or 0.0), seq))
+    out: dict[tuple[str, str], list[float]] = {}
+    for pair, got in copies.items():
+        newest, times = -2, out.setdefault(pair, [])
+        for at, seq in sorted(got):
+            if seq > newest or seq < 0:
+                newest = max(newest, seq)
+                times.append(at)
     return out
 
 
