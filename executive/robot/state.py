@@ -121,6 +121,7 @@ class RobotState:
     gave_up: int | None
     regroup_since: float | None
     reports: dict[str, tuple[str, int | None, bool, float]]
+    base_gave_up: int | None
     last_network: Any
     home_location: str | None
     home_walk: threading.Thread | None

@@ -146,6 +146,7 @@ class Watcher(Protocol):
     regroup_since: float | None
     longest_planning: float
     reports: dict[str, tuple[str, int | None, bool, float]]
+    base_gave_up: int | None
 
     @property
     def config(self) -> PlanWait: ...
@@ -287,7 +288,13 @@ def plan_overdue(rt: Watcher, now: float) -> str | None:
     hears it. It names nobody lost: it cannot tell whose radio failed. The
     wait counts from the last word of the base station itself: a robot in
     its range hears its reports while it plans (however long that takes on a
-    loaded machine), and has no reason to leave. After the mission's last
+    loaded machine), and has no reason to leave. Not so while the base
+    station's reports say that it regroups after a cycle this robot finished
+    without hearing of the loss: it waits for every survivor's report, and
+    this robot, waiting where the plan left it, may be out of its range,
+    hearing it only through a relay (bench/chaos.py seed 12: a rogue replayed
+    the base station's reports, fresh to a robot parked out of range; it
+    waited on, and was given up at ``regroup_timeout``). After the mission's last
     plan the wait counts on during a drive home of its own, so that, home, the
     robot ends its mission once no word comes (:func:`home_after_last_plan`).
     """
@@ -299,7 +306,10 @@ def plan_overdue(rt: Watcher, now: float) -> str | None:
         v.plan_since = now
     planning = min(cfg.time_limit, 2 * rt.longest_planning)  # what planning took so far, with a margin
     due = cfg.plan_wait_cycles * (planning + cfg.plan_wait_steps * cfg.step_seconds) + v.grace + v.lost_after
-    since = max(v.plan_since, v.heard_at.get(cfg.base_robot, v.plan_since))  # the base station is there: it plans
+    heard = v.heard_at.get(cfg.base_robot, v.plan_since)  # the base station is there: it plans
+    if rt.base_gave_up is not None and rt.base_gave_up < rt.cycle:
+        heard = v.plan_since  # it waits for the survivors of a cycle this robot finished: for this one too, unheard
+    since = max(v.plan_since, heard)
     if now - since < due:
         return None
     v.plan_since = None
