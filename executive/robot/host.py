@@ -47,6 +47,8 @@ class RobotHost:
 
         saved = checkpoint.load() if checkpoint is not None else None
         self._underway: dict[str, Any] | None = None
+        self._walked: ExplorationJob | None = None
+        """A restart's exploration walk that had ended before the Exploration Timer did: :meth:`_return` replays it."""
         if saved is not None:
             try:
                 self.engine = RobotEngine.restore(
@@ -85,11 +87,15 @@ class RobotHost:
             else:
                 rt.drive(job, lambda: rt.resume_move(job.to, job.origin, job.step))
         ex = underway.get("exploring")
-        if ex is not None and kinds & {"explore", "return"}:
-            rt.start_exploring(ExplorationJob(
+        if ex is not None:
+            walk = ExplorationJob(
                 frontier=ex["frontier"], index=int(ex["index"]), budget=int(ex["budget"]), start_step=int(ex["start_step"]),
                 sightings=list(ex["sightings"]), moves=[list(m) for m in ex["moves"]],
-            ))
+            )
+            if kinds & {"explore", "return"}:
+                rt.start_exploring(walk)
+            else:  # the walk had ended, its timer not (bench/chaos.py seed 20): Transit to Return Node replays it
+                self._walked = walk
 
     def start(self) -> None:
         cfg = self.runtime.config
@@ -227,6 +233,10 @@ class RobotHost:
         """Transit to Return Node: wait for the walk to end, drive to the frontier if it is not there, store the data."""
         rt = self.runtime
         job = rt.explorer
+        if job is None and self._walked is not None:  # restarted between the walk's end and the timer's
+            rt.start_exploring(self._walked)  # its log replayed: no move, no sensing again
+            self._walked = None
+            return False
         try:
             if job is None or not job.done or not rt.move_finished():
                 return False
