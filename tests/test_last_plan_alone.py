@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import pytest
 
@@ -33,8 +33,10 @@ from executive.robot.runtime import RobotConfig, RobotRuntime
 from executive.robot.vigil import checked_in
 from planner.cycle_plan import CyclePlan, Phase, Timing
 from planner.homing import homecoming
+from planner.problem import MASTER
 from sim.body import SimulatedBody
 from sim.cave import generate_cave
+from sim.world import World
 
 TEAM = ("base", "r1", "r2")
 GRACE, LOST_AFTER = 1.0, 3.0
@@ -76,20 +78,23 @@ def last_plan() -> Iterator[LastPlan]:
     host = RobotHost(rt)
     host.start()
     _turns(host, clock, net, 50, until=lambda: any(t.info.get("kind") == "plan" for t in host.engine.pending()))
-    # the last plan: everybody is home already, so it has no step to drive; its last step is the check-ins
-    home = homecoming(world.network, dict.fromkeys(TEAM, world.base), {"base"}, {"base"}, world.base)
-    T = home.plan.horizon
-    last = CyclePlan(name="m1", cycle=rt.cycle, base_robot="base", pre=Phase(problem=home.problem, plan=home.plan),
-                     exploration=[], post=Phase(problem=home.problem, plan=None),
-                     timing=Timing(pre_end=T, exploration_start=T, exploration_end=T, post_start=T, post_end=T))
     base = MessageFactory("m1", "base")
-    payload = {"plan": last.model_dump(mode="json", by_alias=True), "start": rt.next_start, "final": True}
-    rt.on_message(base.plan("r1", payload, step=rt.next_start))
+    rt.on_message(base.plan("r1", _last_plan(world, rt.cycle, rt.next_start), step=rt.next_start))
     assert rt.schedule is not None and rt.schedule.final
     try:
         yield LastPlan(rt, host, clock, heard, base, net)
     finally:
         net.close()
+
+
+def _last_plan(world: World, cycle: int, start: int) -> dict[str, Any]:
+    """The mission's last plan: everybody is home already, so it has no step to drive; its last step is the check-ins."""
+    home = homecoming(world.network, dict.fromkeys(TEAM, world.base), {"base"}, {"base"}, world.base)
+    T = home.plan.horizon
+    last = CyclePlan(name="m1", cycle=cycle, base_robot="base", pre=Phase(problem=home.problem, plan=home.plan),
+                     exploration=[], post=Phase(problem=home.problem, plan=None),
+                     timing=Timing(pre_end=T, exploration_start=T, exploration_end=T, post_start=T, post_end=T))
+    return {"plan": last.model_dump(mode="json", by_alias=True), "start": start, "final": True}
 
 
 def _turns(host: RobotHost, clock: Clock, net: InMemoryNetwork, n: int, *, until: Callable[[], bool] = lambda: False,
@@ -174,5 +179,29 @@ def test_a_base_station_still_up_counts_home_a_robot_that_gave_the_last_plan_up(
         assert rt.station.finished == ["r1"] and rt.station.team == ["r2"] and not rt.station.lost
         again = rt.plan()
         assert again["final"] and "r2" in again["plan"]["pre"]["plan"]["trajectories"] and not again["lost"]
+    finally:
+        net.close()
+
+
+def test_a_robot_restarted_as_it_took_the_last_plan_knows_it_is_the_last() -> None:
+    """Found by bench/chaos.py (seed 20): r2 was killed as it received the last plan, after m was stored and saved but
+    before it was adopted. Restarted, it took the 'mission over' of the plan before (no) over the plan it held: it ran
+    the last plan as any, and then waited for a next one for ever."""
+    world = generate_cave(12, seed=3)
+    net = InMemoryNetwork()
+    try:
+        cfg = RobotConfig(robot="r1", mission="m1", team=TEAM)
+        rt = RobotRuntime(cfg, net.attach("r1", "m1"), SimulatedBody(world.network, "r1", world.base))
+        with rt.lock:
+            rt.new_cycle(4, 60)
+            assert rt.store is not None
+            rt.store.add(MASTER, _last_plan(world, 4, 60), source="base", step=60)  # stored (and saved), not adopted yet
+            saved = rt.snapshot()
+        assert saved["schedule"] is None and not saved["mission_over"]
+        rt.transport.close()
+        again = RobotRuntime(cfg, net.attach("r1", "m1"), SimulatedBody(world.network, "r1", world.base))
+        again.restore(saved)
+        assert again.schedule is not None and again.schedule.final
+        assert again.mission_over, "the plan it holds is the mission's last"
     finally:
         net.close()

@@ -117,5 +117,8 @@ class Recovery(RobotState):
                 if data.get("schedule") is None:  # m was stored (and saved) just before it was adopted
                     held = next(h for h in self.store.snapshot().holdings if h.label == MASTER)
                     self.received_plan_at = adopted.cycle_step(held.step) if held.step is not None else 0
-            self.mission_over = bool(data.get("mission_over", self.mission_over))
+            if self.schedule is None or data.get("schedule") is not None:  # (the base station's finish() may have said no)
+                self.mission_over = bool(data.get("mission_over", self.mission_over))
+            # else m was saved just before it was adopted: its plan says whether it is the last (bench/chaos.py seed 20:
+            # a robot restarted so ran the last plan as any, and waited for a next one for ever)
             return {"move": data.get("move"), "exploring": data.get("exploring")}
