@@ -80,3 +80,23 @@ def test_a_drive_of_its_own_after_a_restart_starts_at_the_step_the_world_has_the
         assert service.history.records("r1")[-1] == (3, "D")
     finally:
         radio.close()
+
+
+def test_a_plan_move_made_before_the_restart_and_run_again_costs_no_step(world: World) -> None:
+    """Found by bench/chaos.py (seed 26): r2 was killed as its plan's first move began; the world made it. Restarted
+    at the same plan step, it ran the move again (a move done: it stood there already), but counted its step once more:
+    each later move, and then its exploration, came a step behind the plan, and the world refused the walk's first move."""
+    service, c = world
+    c.move("B", 0)  # the process that was killed: the plan's move of step 0, A -> B, made by the world
+    rt, radio = _restarted(c)
+    try:
+        with rt.lock:
+            rt.restarts, rt.busy_until = 1, 1  # what its checkpoint says: the move had begun
+        rt.start_move("B", "A")  # the plan's step 0 again, after the restart
+        _wait(rt)
+        rt.next_start = 1  # the plan's step 1
+        rt.start_move("C", "B")
+        _wait(rt)
+        assert service.history.records("r1")[-2:] == [(1, "B"), (2, "C")], "step 1's move leaves at step 1, as planned"
+    finally:
+        radio.close()

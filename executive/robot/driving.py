@@ -43,7 +43,13 @@ class Driving(RobotState):
         else:
             # a move off the plan (driving home after a loss) leaves once the last one has arrived
             step = max(self.global_step(), self.busy_until, self.body_step())
-        self.busy_until = step + steps
+        if self.explorer is None and self.restarts and self.body.position() == to:
+            # made before a restart (killed as it began: the checkpoint had it begun, the world made it): run again, it
+            # is a move done, which arrived when the world says (bench/chaos.py seed 26: counted again, it put every
+            # later move a step behind the plan, and the world refused the exploration's first)
+            self.busy_until = max(self.global_step(), self.body_step())
+        else:
+            self.busy_until = step + steps
         self.event("move_started", to=to, step=self.global_step())
         self.drive(MoveJob(to=to, origin=origin, step=step), lambda: self.body.move(to, step))
 
