@@ -64,15 +64,17 @@ def test_a_robot_waiting_counts_its_wait_from_the_last_word_of_the_base_station(
     rt.vigil.heard_at["base"] = now - 1000.0
     assert plan_overdue(rt, now) is not None
     rt.vigil.plan_since = now - 1000.0
-    rt.vigil.heard_at["base"] = now - 1.0  # the base station's report a second ago: it is there, planning
+    rt.on_message(MessageFactory("m1", "base", first_seq=50).position("0", 0, idle=True))  # it is there, planning
     rt.vigil.heard_at["r2"] = now - 1000.0
-    assert plan_overdue(rt, now) is None
+    assert plan_overdue(rt, rt.clock()) is None
 
 
 def test_a_robot_waiting_does_not_count_the_word_of_a_base_station_that_regroups_after_the_cycle_it_finished(waiting) -> None:
     """Found by bench/chaos.py (seed 12): r1 finished cycle 2 parked out of the base station's range, never hearing of
     r4's loss. The base station gave cycle 2 up and waited for every survivor's report; a rogue replayed its reports,
-    fresh to r1, which took them for a base station planning, waited on, and was given up at regroup_timeout."""
+    fresh to r1, which took them for a base station planning, waited on, and was given up at regroup_timeout. (In
+    the replay the rogue's round-robin brought r1 reports of the base station following the plan of cycle 2, from before
+    the loss: no word of planning either.)"""
     rt = waiting.rt
     with rt.lock:
         rt.new_cycle(3, rt.next_start)  # it finished cycle 2, and waits for the plan of cycle 3
@@ -82,6 +84,9 @@ def test_a_robot_waiting_does_not_count_the_word_of_a_base_station_that_regroups
     rt.on_message(base.position("0", 40, idle=False, lost=["r4"], gave_up=2))  # still in cycle 2, regrouping
     assert rt.vigil.silence("base", rt.clock()) < 1.0, "it is heard"
     assert plan_overdue(rt, rt.clock()) is not None, "but it waits for the survivors, this one too: drive home"
+    rt.vigil.plan_since = now - 1000.0
+    rt.on_message(base.position("0", 30, idle=False))  # (a relayed report from before the loss: following the plan)
+    assert plan_overdue(rt, rt.clock()) is not None, "a base station following a plan does not plan this robot's"
     rt.vigil.plan_since = now - 1000.0
     rt.on_message(base.position("0", 40, idle=True, lost=["r4"], gave_up=2))  # it plans cycle 3 now
     assert plan_overdue(rt, rt.clock()) is None, "a base station planning is worth waiting for"

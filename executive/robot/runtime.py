@@ -141,8 +141,8 @@ class RobotRuntime(Driving, Recovery, BasePlanning):
         self.regroup_since: float | None = None
         self.reports: dict[str, tuple[str, int | None, bool, float]] = {}
         """Teammates' last position reports: location, step, idle (waiting for a plan), when received."""
-        self.base_gave_up: int | None = None
-        """The cycle the base station's newest report says it gave up and still regroups (not planning yet), else None."""
+        self.base_planning_at: float | None = None
+        """When (on :attr:`clock`) the base station last reported that it plans (waits for a plan): a fresh report."""
         self.last_network: Any = None
         """The map of the last plan this robot held (to find its way home on known locations)."""
         self.home_location: str | None = None
@@ -243,8 +243,8 @@ class RobotRuntime(Driving, Recovery, BasePlanning):
                 self.newest_seq[msg.sender] = msg.seq
                 if isinstance(msg, PositionMessage):
                     self.reports[msg.sender] = (msg.location, msg.step, msg.idle, now)
-                    if msg.sender == self.config.base_robot:
-                        self.base_gave_up = None if msg.idle else msg.gave_up
+                    if msg.sender == self.config.base_robot and msg.idle:
+                        self.base_planning_at = self.clock()
                 for loss in hear(self, msg):
                     self.lose(set(loss.robots), loss.reason)
             if isinstance(msg, PositionMessage):

@@ -121,7 +121,7 @@ class RobotState:
     gave_up: int | None
     regroup_since: float | None
     reports: dict[str, tuple[str, int | None, bool, float]]
-    base_gave_up: int | None
+    base_planning_at: float | None
     last_network: Any
     home_location: str | None
     home_walk: threading.Thread | None

@@ -146,7 +146,7 @@ class Watcher(Protocol):
     regroup_since: float | None
     longest_planning: float
     reports: dict[str, tuple[str, int | None, bool, float]]
-    base_gave_up: int | None
+    base_planning_at: float | None
 
     @property
     def config(self) -> PlanWait: ...
@@ -286,15 +286,15 @@ def plan_overdue(rt: Watcher, now: float) -> str | None:
     the planner's time limit, plus ``plan_wait_steps`` steps),
     the grace and ``lost_after`` more, it drives home, where the base station
     hears it. It names nobody lost: it cannot tell whose radio failed. The
-    wait counts from the last word of the base station itself: a robot in
-    its range hears its reports while it plans (however long that takes on a
-    loaded machine), and has no reason to leave. Not so while the base
-    station's reports say that it regroups after a cycle this robot finished
-    without hearing of the loss: it waits for every survivor's report, and
-    this robot, waiting where the plan left it, may be out of its range,
-    hearing it only through a relay (bench/chaos.py seed 12: a rogue replayed
-    the base station's reports, fresh to a robot parked out of range; it
-    waited on, and was given up at ``regroup_timeout``). After the mission's last
+    wait counts from the base station's last report that it plans (waits for
+    a plan itself): a robot in its range hears those while it plans (however
+    long that takes on a loaded machine), and has no reason to leave. Any
+    other word of it is no reason to stay: following a plan, or regrouping
+    after a cycle this robot finished without hearing of the loss, it does
+    not plan this robot's next cycle, and may be waiting for this robot's
+    report (bench/chaos.py seed 12: a rogue replayed the base station's
+    messages to r1, parked out of range, which took them for a base station
+    planning, waited on, and was given up at ``regroup_timeout``). After the mission's last
     plan the wait counts on during a drive home of its own, so that, home, the
     robot ends its mission once no word comes (:func:`home_after_last_plan`).
     """
@@ -306,10 +306,10 @@ def plan_overdue(rt: Watcher, now: float) -> str | None:
         v.plan_since = now
     planning = min(cfg.time_limit, 2 * rt.longest_planning)  # what planning took so far, with a margin
     due = cfg.plan_wait_cycles * (planning + cfg.plan_wait_steps * cfg.step_seconds) + v.grace + v.lost_after
-    heard = v.heard_at.get(cfg.base_robot, v.plan_since)  # the base station is there: it plans
-    if rt.base_gave_up is not None and rt.base_gave_up < rt.cycle:
-        heard = v.plan_since  # it waits for the survivors of a cycle this robot finished: for this one too, unheard
-    since = max(v.plan_since, heard)
+    # the base station is there, planning; home after the last plan, any word of it will do: it may count this robot
+    # in or plan it home again whatever it does meanwhile (regroup after another loss, say)
+    there = v.heard_at.get(cfg.base_robot) if home_after_last_plan(rt) else rt.base_planning_at
+    since = max(v.plan_since, there if there is not None else v.plan_since)
     if now - since < due:
         return None
     v.plan_since = None
