@@ -94,6 +94,7 @@ class RobotState:
     received_plan_at: int | None
     mission_over: bool
     mission_ended: bool
+    ended_alone: str | None
     explorer: ExplorationJob | None
     explore_step: int
     move_job: MoveJob | None
@@ -120,6 +121,7 @@ class RobotState:
     gave_up: int | None
     regroup_since: float | None
     reports: dict[str, tuple[str, int | None, bool, float]]
+    base_planning_at: float | None
     last_network: Any
     home_location: str | None
     home_walk: threading.Thread | None
@@ -153,3 +155,7 @@ class RobotState:
         def resume_move(self, to: str, origin: str, step: int) -> None: ...
 
         def walk_home(self) -> None: ...
+
+        def here(self) -> str: ...
+
+        def walking_home(self) -> bool: ...

@@ -63,7 +63,9 @@ the base station holds on until every one arrived. That is the base
 station's last expected contact: a robot that never comes home is judged by
 the same rule, before the base station ends the mission, and a survivor that
 gave the last plan up is planned home again (those that checked in are done:
-:func:`checked_in`).
+:func:`checked_in`). A robot that gave the last plan up and waits at home
+with no word of the base station for as long as it waits for any plan ends
+its own mission (:func:`home_after_last_plan`): the base station's is over.
 """
 
 from __future__ import annotations
@@ -73,7 +75,7 @@ from collections.abc import Callable, Iterable, Iterator
 from typing import TYPE_CHECKING, Any, Protocol
 
 from executive.comm.messages import Message, PositionMessage
-from executive.robot.suspicion import Loss, Verdict, Vigil
+from executive.robot.suspicion import Loss, MissionOver, Verdict, Vigil
 from planner.plan import Communication
 from planner.problem import MASTER
 
@@ -84,6 +86,7 @@ if TYPE_CHECKING:  # and planner.check when a plan comes: a robot loads the cycl
 
 __all__ = [
     "Loss",
+    "MissionOver",
     "PlanWait",
     "Verdict",
     "Vigil",
@@ -97,6 +100,7 @@ __all__ = [
     "hear",
     "held_by",
     "hold_up",
+    "home_after_last_plan",
     "keep_watch",
     "partners",
     "plan_overdue",
@@ -135,16 +139,23 @@ class Watcher(Protocol):
     courier: Courier | None
     station: BaseStation | None
     lost: set[str]
+    mission_over: bool
     mission_ended: bool
+    home_location: str | None
     regroup: bool
     regroup_since: float | None
     longest_planning: float
     reports: dict[str, tuple[str, int | None, bool, float]]
+    base_planning_at: float | None
 
     @property
     def config(self) -> PlanWait: ...
 
     def event(self, kind: str, **fields: Any) -> None: ...
+
+    def here(self) -> str: ...
+
+    def walking_home(self) -> bool: ...
 
 
 # ------------------------------------------------------------------ the runtime's side
@@ -156,10 +167,10 @@ def expectations(rt: Watcher) -> dict[str, float]:
     return {r: ex.started_at for r in ex.awaited()}
 
 
-def keep_watch(rt: Watcher) -> Iterator[Loss]:
+def keep_watch(rt: Watcher) -> Iterator[Loss | MissionOver]:
     """One look at the team (each turn of the host loop, under the runtime's lock): log suspicions, decide losses.
 
-    A generator: the caller acts on each :class:`Loss` before the next is judged.
+    A generator: the caller acts on each :class:`Loss` (or :class:`MissionOver`) before the next is judged.
     """
     v = rt.vigil
     now = rt.clock()
@@ -186,7 +197,9 @@ def keep_watch(rt: Watcher) -> Iterator[Loss]:
         yield Loss(frozenset(stalled),
                    "heard, but the exchange the plan expected with it never completed (the radio may carry one way only)")
     overdue = plan_overdue(rt, now)
-    if overdue is not None:
+    if overdue is not None and home_after_last_plan(rt):
+        yield MissionOver(f"{overdue}, home after the mission's last plan: the base station's mission is over")
+    elif overdue is not None:
         yield Loss(frozenset(), overdue)
 
 
@@ -273,23 +286,55 @@ def plan_overdue(rt: Watcher, now: float) -> str | None:
     the planner's time limit, plus ``plan_wait_steps`` steps),
     the grace and ``lost_after`` more, it drives home, where the base station
     hears it. It names nobody lost: it cannot tell whose radio failed. The
-    wait counts from the last word of the base station itself: a robot in
-    its range hears its reports while it plans (however long that takes on a
-    loaded machine), and has no reason to leave.
+    wait counts from the base station's last report that it plans (waits for
+    a plan itself): a robot in its range hears those while it plans (however
+    long that takes on a loaded machine), and has no reason to leave. Any
+    other word of it is no reason to stay: following a plan, or regrouping
+    after a cycle this robot finished without hearing of the loss, it does
+    not plan this robot's next cycle, and may be waiting for this robot's
+    report (bench/chaos.py seed 12: a rogue replayed the base station's
+    messages to r1, parked out of range, which took them for a base station
+    planning, waited on, and was given up at ``regroup_timeout``). After the mission's last
+    plan the wait counts on during a drive home of its own, so that, home, the
+    robot ends its mission once no word comes (:func:`home_after_last_plan`).
     """
     v, cfg = rt.vigil, rt.config
-    if rt.schedule is not None or rt.regroup or rt.is_base or rt.courier is None:
+    if rt.schedule is not None or (rt.regroup and not rt.mission_over) or rt.is_base or rt.courier is None:
         v.plan_since = None
         return None
     if v.plan_since is None:
         v.plan_since = now
     planning = min(cfg.time_limit, 2 * rt.longest_planning)  # what planning took so far, with a margin
     due = cfg.plan_wait_cycles * (planning + cfg.plan_wait_steps * cfg.step_seconds) + v.grace + v.lost_after
-    since = max(v.plan_since, v.heard_at.get(cfg.base_robot, v.plan_since))  # the base station is there: it plans
+    # the base station is there, planning; home after the last plan, any word of it will do: it may count this robot
+    # in or plan it home again whatever it does meanwhile (regroup after another loss, say)
+    there = v.heard_at.get(cfg.base_robot) if home_after_last_plan(rt) else rt.base_planning_at
+    since = max(v.plan_since, there if there is not None else v.plan_since)
     if now - since < due:
         return None
     v.plan_since = None
     return f"no plan for cycle {rt.cycle} within {due:.3g} s of waiting"
+
+
+def home_after_last_plan(rt: Watcher) -> bool:
+    """Whether ``rt`` waits for a plan at home after the mission's last plan: once its wait is overdue, its mission ends.
+
+    A robot waits for a plan after the mission's last one only if it gave
+    that plan up (a loss, or the base station silent at its check-in). It has
+    driven home and offered the base station what it holds
+    (:func:`~executive.robot.operations.handed_home`), and its reports say
+    that it waits at home: a base station still up counts it home (its
+    check-in arrived) or plans it home once more, a plan it takes. When its
+    wait is overdue with no word of the base station all that while
+    (:func:`plan_overdue`), the base station has ended its mission or is gone
+    (bench/chaos.py seed 3: killed between its check-in and the checkpoint of
+    the acknowledgement, the robot restarted after the base station had ended,
+    and waited for ever). Nothing is left to wait for: it ends its own
+    (:class:`MissionOver`).
+    """
+    home = rt.home_location
+    return (not rt.is_base and rt.mission_over and rt.schedule is None and home is not None and rt.here() == home
+            and not rt.walking_home())
 
 
 def hear(rt: Watcher, msg: Message) -> Iterator[Loss]:
