@@ -8,34 +8,12 @@ import pytest
 
 from cavex.errors import ExecutiveError, InvalidInput
 from executive.robot.exploration import Explorer, explore, location_order
-from planner.network import CommunicationEdge, Location, MobilityEdge, Network
+from hand_made import TREE
+from hand_made import entrance as _entrance
+from hand_made import world as _world
 from sim.cave import generate_cave
 from sim.sensing import WorldSensing
 from sim.world import World
-
-
-def _world(
-    edges: list[tuple[str, str]], comm: list[tuple[str, str]] | None = None, oneway: set[tuple[str, str]] = frozenset()
-) -> World:
-    ids = sorted({v for e in edges for v in e}, key=location_order)
-    locs = [Location(id=v, xy=(float(i), 0.0)) for i, v in enumerate(ids)]
-    mob = [MobilityEdge(u=a, v=b, oneway=(a, b) in oneway) for a, b in edges]
-    com = [CommunicationEdge(u=a, v=b) for a, b in (comm if comm is not None else edges)]
-    return World(format="cavex-world/1", name="hand-made", base="0",
-                 network=Network(locations=locs, mobility_edges=mob, communication_edges=com))
-
-
-def _entrance(world: World) -> Network:
-    """The base map a robot carries: the base and frontier 1, with the edge between them."""
-    xy = {loc.id: loc.xy for loc in world.network.locations}
-    return Network(locations=[Location(id="0", xy=xy["0"]), Location(id="1", xy=xy["1"])],
-                   mobility_edges=[MobilityEdge(u="0", v="1")])
-
-
-# 0 - 1 - 2; at 2 three branches a, b, c; each x1 - x2, and at x2 a fork into x3 and x4
-TREE = [("0", "1"), ("1", "2")] + [
-    e for x in "abc" for e in ((("2", f"{x}1")), (f"{x}1", f"{x}2"), (f"{x}2", f"{x}3"), (f"{x}2", f"{x}4"))
-]
 
 
 def _run(world: World, index: int, steps: int, robot: str = "r1"):

@@ -7,35 +7,18 @@ import threading
 from collections import Counter
 from typing import Any
 
-from executive.robot.exploration import Explorer, Swap, location_order
+from executive.robot.exploration import Explorer, Swap
+from hand_made import TREE
+from hand_made import entrance as _entrance
+from hand_made import world as _world
 from planner.cycle_plan import Assignment
-from planner.network import CommunicationEdge, Location, MobilityEdge, Network
+from planner.network import Network
 from sim.cave import generate_cave
 from sim.field import explore_together
 from sim.positions import PositionHistory
 from sim.rounds import SwapRounds
 from sim.sensing import WorldSensing
 from sim.world import World
-
-# 0 - 1 - 2; at 2 three branches a, b, c; each x1 - x2, and at x2 a fork into x3 and x4
-TREE = [("0", "1"), ("1", "2")] + [
-    e for x in "abc" for e in ((("2", f"{x}1")), (f"{x}1", f"{x}2"), (f"{x}2", f"{x}3"), (f"{x}2", f"{x}4"))
-]
-
-
-def _world(edges: list[tuple[str, str]], comm: list[tuple[str, str]] | None = None) -> World:
-    ids = sorted({v for e in edges for v in e}, key=location_order)
-    locs = [Location(id=v, xy=(float(i), 0.0)) for i, v in enumerate(ids)]
-    mob = [MobilityEdge(u=a, v=b) for a, b in edges]
-    com = [CommunicationEdge(u=a, v=b) for a, b in (edges if comm is None else comm)]
-    return World(format="cavex-world/1", name="hand-made", base="0",
-                 network=Network(locations=locs, mobility_edges=mob, communication_edges=com))
-
-
-def _entrance(world: World) -> Network:
-    xy = {loc.id: loc.xy for loc in world.network.locations}
-    return Network(locations=[Location(id="0", xy=xy["0"]), Location(id="1", xy=xy["1"])],
-                   mobility_edges=[MobilityEdge(u="0", v="1")])
 
 
 def _walks(world: World, robots: int, steps: int = 30) -> dict[str, Any]:
