@@ -7,7 +7,7 @@ import threading
 from collections import Counter
 from typing import Any
 
-from executive.robot.exploration import Explorer, Swap
+from executive.robot.exploration import Explorer, Swap, news
 from hand_made import TREE
 from hand_made import entrance as _entrance
 from hand_made import world as _world
@@ -71,6 +71,34 @@ def test_robots_in_earshot_share_out_and_a_claim_out_of_earshot_keeps_a_robot_ou
     you.hear([Swap("r8", "1", you.swap().known, {"r8": (1, "b1", 9), "r9": (1, "c1", 9)})])
     you.hear([])  # r8 is out of earshot now; its claims stand
     assert you.step() == "a1"
+
+
+def test_a_walk_that_hears_the_news_of_each_round_walks_as_one_that_heard_the_round() -> None:
+    world = generate_cave(60, seed=2)
+    net = world.network
+    known = Network(locations=[loc for loc in net.locations if loc.id in ("0", "1")],
+                    mobility_edges=[e for e in net.mobility_edges if {e.u, e.v} == {"0", "1"}])
+    sensing = WorldSensing(world)
+    team = {r: Explorer(r, "1", i, 200, known, ["1"], swaps=True) for i, r in enumerate(("r1", "r2", "r3"))}
+    twin = Explorer("r1", "1", 0, 200, known, ["1"], swaps=True)  # r1 again, fed each round's news only
+    heard_any = False
+    while not any(w.done or w.settled for w in team.values()):
+        for w in (*team.values(), twin):
+            if w.needs_sighting:
+                w.see(sensing.sense(w.position))
+        told = {r: w.swap() for r, w in team.items()}
+        assert twin.swap() == told["r1"]
+        for r, w in team.items():  # everyone hears everyone, wherever they are
+            w.hear(told[q] for q in team if q != r)
+        compact = news([told["r2"], told["r3"]], twin.swap().known)
+        heard_any |= bool(compact[0].known.locations)
+        twin.hear(compact)
+        assert twin.swap() == team["r1"].swap()
+        for w in team.values():
+            w.step()
+        twin.step()
+        assert twin.path == team["r1"].path
+    assert heard_any and len(twin.path) > 10
 
 
 def test_a_swap_reads_back_from_json() -> None:

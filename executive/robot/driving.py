@@ -14,7 +14,7 @@ from typing import Any
 
 from cavex.errors import BodyFailure, CavexError, ExecutiveError
 from executive.comm.store import MapFragment
-from executive.robot.exploration import Explorer, Swap
+from executive.robot.exploration import Explorer, Swap, news
 from executive.robot.jobs import ExplorationJob, MoveJob, sighting
 from executive.robot.state import RobotState
 from planner.network import first_move
@@ -209,7 +209,7 @@ class Driving(RobotState):
                 if walker.done or (sch.homeward and walker.settled):  # homeward: it heads home at once
                     break
                 if swaps:
-                    walker.hear(Swap.from_json(h) for h in self._round(job, heard, walker, peers))
+                    walker.hear(self._round(job, heard, walker, peers))
                 here = walker.position
                 nxt = walker.step()
                 if nxt != here:
@@ -238,16 +238,17 @@ class Driving(RobotState):
         self.wake.set()
 
     def _round(self, job: ExplorationJob, heard: list[list[dict[str, Any]]], walker: Explorer,
-               peers: dict[str, int]) -> list[dict[str, Any]]:
-        """This step's swaps: replayed from the job's log, or heard in the radio's round (then logged)."""
+               peers: dict[str, int]) -> list[Swap]:
+        """This step's swaps: replayed from the job's log, or heard in the radio's round (then logged, as news)."""
         if heard:
-            return heard.pop(0)
-        got = self.transport.swap_round(self.explore_step, peers, walker.swap().to_json())
+            return [Swap.from_json(h) for h in heard.pop(0)]
+        mine = walker.swap()
+        got = [Swap.from_json(h) for h in self.transport.swap_round(self.explore_step, peers, mine.to_json())]
         with self.lock:
-            job.swaps.append(got)
-        self.save()
-        if got:
-            self.event("swapped", step=self.explore_step, heard=[str(h.get("robot")) for h in got])
+            job.swaps.append([sw.to_json() for sw in news(got, mine.known)])
+        if got:  # a round that brought nothing is saved with the next move (and heard alike if asked again)
+            self.save()
+            self.event("swapped", step=self.explore_step, heard=[sw.robot for sw in got])
         return got
 
     def _moved(self, job: ExplorationJob, i: int) -> None:

@@ -92,7 +92,7 @@ from cavex.errors import ExecutiveError, FieldError, InvalidInput
 from executive.comm.store import MapFragment
 from planner.network import CommunicationEdge, Location, MobilityEdge, Network, distances_to, location_order, shortest_way
 
-__all__ = ["Claim", "Exploration", "Explorer", "Fork", "Sensing", "Sighting", "Swap", "explore", "location_order"]
+__all__ = ["Claim", "Exploration", "Explorer", "Fork", "Sensing", "Sighting", "Swap", "explore", "location_order", "news"]
 
 
 @dataclass(frozen=True)
@@ -150,6 +150,41 @@ class Swap:
         assert isinstance(claims, dict)
         return cls(robot=str(data["robot"]), at=str(data["at"]), known=MapFragment.model_validate(data["known"]),
                    claims={str(r): (int(t), str(x), int(d)) for r, (t, x, d) in claims.items()})
+
+
+def news(heard: Iterable[Swap], known: MapFragment) -> list[Swap]:
+    """What ``heard`` tells a robot that knows ``known`` (its own swap's), as swaps that :meth:`Explorer.hear` takes alike.
+
+    The first carries the heard maps' union less what the robot knew and
+    every claim; each further one only who stood where. Hearing is a union,
+    so the robot ends in the same state; a walk's log keeps this instead of
+    every teammate's whole map at every step.
+    """
+    heard = list(heard)
+    if not heard:
+        return []
+    ids = {loc.id for loc in known.locations}
+    arcs = {(e.u, e.v, e.oneway) for e in known.mobility_edges}
+    links = {(c.u, c.v, c.oneway) for c in known.communication_edges}
+    done = set(known.explored)
+    locs: dict[str, Location] = {}
+    mob: dict[tuple[str, str, bool], MobilityEdge] = {}
+    com: dict[tuple[str, str, bool], CommunicationEdge] = {}
+    explored: set[str] = set()
+    claims: dict[str, Claim] = {}
+    for sw in heard:
+        locs.update((x.id, x) for x in sw.known.locations if x.id not in ids)
+        mob.update(((e.u, e.v, e.oneway), e) for e in sw.known.mobility_edges if (e.u, e.v, e.oneway) not in arcs)
+        com.update(((c.u, c.v, c.oneway), c) for c in sw.known.communication_edges if (c.u, c.v, c.oneway) not in links)
+        explored.update(x for x in sw.known.explored if x not in done)
+        for r, c in sw.claims.items():
+            if c[0] > claims.get(r, (-1, "", 0))[0]:
+                claims[r] = c
+    first, *rest = heard
+    delta = MapFragment(robot=first.robot, locations=[locs[x] for x in sorted(locs, key=location_order)],
+                        mobility_edges=list(mob.values()), communication_edges=list(com.values()),
+                        explored=sorted(explored, key=location_order))
+    return [Swap(first.robot, first.at, delta, claims), *(Swap(sw.robot, sw.at, MapFragment(robot=sw.robot), {}) for sw in rest)]
 
 
 @dataclass(frozen=True)
