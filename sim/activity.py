@@ -219,6 +219,13 @@ def _clocked(labels: Sequence[str], step_seconds: float, at: Mapping[int, float]
             else:
                 runs.append((now, now + length, what))
             now += length
+    last = sum(seconds for t, seconds in at.items() if t >= len(labels))  # a plan solved after the last step (the homing)
+    if last > 0 and labels:
+        what = "home" if labels[-1] == "home" else "waiting for a plan"
+        if runs and runs[-1][2] == what:
+            runs[-1] = (runs[-1][0], now + last, what)
+        else:
+            runs.append((now, now + last, what))
     return runs
 
 

@@ -155,6 +155,9 @@ def test_on_the_mission_clock_every_plan_waited_for_is_waiting_for_a_plan(tmp_pa
     got = on_clock({"r1": ["moving", "exploring", "home"], "r2": ["moving", "moving", "moving"]}, 2.0, [(0, 1.5), (2, 3.0)])
     assert got["r1"] == [(0.0, 1.5, "waiting for a plan"), (1.5, 3.5, "moving"), (3.5, 5.5, "exploring"), (5.5, 10.5, "home")]
     assert got["r2"][-2:] == [(5.5, 8.5, "waiting for a plan"), (8.5, 10.5, "moving")]
+    after = on_clock({"r1": ["moving", "home"], "r2": ["moving", "moving"]}, 1.0, [(2, 0.5)])  # the homing plan, solved last
+    assert after == {"r1": [(0.0, 1.0, "moving"), (1.0, 2.5, "home")],
+                     "r2": [(0.0, 2.0, "moving"), (2.0, 2.5, "waiting for a plan")]}
     result, events, png = tmp_path / "r.json", tmp_path / "e.jsonl", tmp_path / "t.png"
     runner = CliRunner()
     assert runner.invoke(app, ["sim", "--world", "cave12", "--robots", "2", "--json", str(result),
