@@ -117,7 +117,10 @@ class MissionWorld(Motion):
         with self._asking:  # one question at a time: a second caller waits for the answer instead of asking again
             at = self.at
             if at not in self._seen:
-                self._seen[at] = self.client.sense()
+                view = self.client.sense()
+                self._seen[str(view["location"])] = view  # filed where the world says it stands, which a move
+                if view["location"] != at:  # that just ended may have changed before ``at`` did
+                    return view
             return self._seen[at]
 
     def drive(self, to: str, step: int) -> None:
