@@ -250,7 +250,7 @@ class _Map:
         self.mobility: dict[tuple[str, str, bool], MobilityEdge] = {}
         self.communication: dict[tuple[str, str, bool], CommunicationEdge] = {}
         self.heard: dict[str, Location] = {}
-        """Locations known only from teammates' swaps (:meth:`merge`): used to decide, never reported as seen."""
+        """Locations known only from teammates' swaps (:meth:`merge`), kept apart from what the robot saw itself."""
         self.heard_edges: dict[tuple[str, str, bool], MobilityEdge] = {}
         self.heard_links: dict[tuple[str, str, bool], CommunicationEdge] = {}
         self.heard_explored: set[str] = set()
@@ -498,9 +498,9 @@ class Explorer:
     def hear(self, swaps: Iterable[Swap]) -> None:
         """Take in this step's swaps of the teammates the radio carried here, before deciding (:meth:`step`).
 
-        Their maps join this robot's (to decide with; its own fragment keeps
-        only what it saw itself), each robot's latest claim wins, and the
-        robots heard decide the next moves together (*Swaps*).
+        Their maps join this robot's (it decides with them, and carries them
+        home in its fragment), each robot's latest claim wins, and the robots
+        heard decide the next moves together (*Swaps*).
         """
         new = False
         self._team = {self.robot: self.position}
@@ -559,12 +559,7 @@ class Explorer:
             self._stack = _shortest(world, self.frontier, nxt)
         else:
             nxt = here
-            if self._settled_at is None:
-                self._settled_at = self.t
-        self.last_steps = cost(here, nxt) if nxt != here else 1
-        self.path += [here] * (self.last_steps - 1) + [nxt]  # inside a passage the path lists where it left
-        self._sensed_here = nxt in world.explored
-        return nxt
+        return self._take(nxt)
 
     def _together(self) -> str:
         """The next location under swaps (*Swaps*): the robots heard this step share out the open locations.
@@ -623,12 +618,12 @@ class Explorer:
         return way[1]
 
     def _take(self, nxt: str) -> str:
-        """Make the move to ``nxt`` (or wait, at ``nxt == position``) that the swap rule chose."""
+        """Make the decided move to ``nxt``, or wait (``nxt`` is where it stands: a walk waits only once it is done)."""
         world, here = self._map, self.position
         if nxt == here and self._settled_at is None:
             self._settled_at = self.t
         self.last_steps = world.move_steps(here, nxt) if nxt != here else 1
-        self.path += [here] * (self.last_steps - 1) + [nxt]
+        self.path += [here] * (self.last_steps - 1) + [nxt]  # inside a passage the path lists where it left
         self._sensed_here = nxt in world.explored
         self._team = {self.robot: nxt}
         return nxt
