@@ -14,7 +14,6 @@ from typing import Any
 
 import zenoh
 
-from cavex.defaults import SWAP_TIMEOUT
 from cavex.errors import TransportError, WorldRefused
 from executive.comm.keys import MissionKeys
 from executive.comm.zenoh_config import zenoh_message
@@ -86,17 +85,6 @@ class WorldClient:
         timeout = float(info.get("longest_move_seconds", info["move_seconds"])) + self.timeout
         payload = json.dumps({"to": to, "step": step}).encode()
         self._get("move", self.keys.world("move", self.robot), payload, timeout=timeout)
-
-    def swap(self, step: int, peers: dict[str, int], swap: dict[str, Any]) -> list[dict[str, Any]]:
-        """Post this robot's swap for ``step`` (:mod:`sim.rounds`); returns the swaps it hears, once the round is ready."""
-        payload = json.dumps({"step": step, "peers": peers, "swap": swap}).encode()
-        heard: list[dict[str, Any]] = json.loads(
-            self._get("swap", self.keys.world("swap", self.robot), payload, timeout=SWAP_TIMEOUT + self.timeout)[0])
-        return heard
-
-    def leave(self, step: int) -> None:
-        """This robot's walk has ended: no round waits for it from ``step`` on."""
-        self._get("swap", self.keys.world("swap", self.robot), json.dumps({"step": step, "leave": True}).encode())
 
     def sense(self) -> dict[str, Any]:
         """The neighbourhood this robot sees where it stands (see :meth:`WorldService.sense`).
