@@ -14,7 +14,6 @@ import threading
 from dataclasses import dataclass, field
 from typing import Any
 
-from cavex.defaults import SWAP_TIMEOUT
 from cavex.errors import ExecutiveError
 from executive.comm.transport import Faults, InMemoryNetwork, InMemoryTransport
 from executive.robot.host import RobotHost
@@ -87,7 +86,7 @@ def run_team(
     positions: dict[str, str] = {}
     lock = threading.Lock()
     history = PositionHistory(threading.RLock())
-    rounds = SwapRounds(history, world, history.lock, timeout=SWAP_TIMEOUT)
+    rounds = SwapRounds(history, world, history.lock)
     ids = ["base"] + [f"r{i}" for i in range(1, robots + 1)]
     hosts: dict[str, RobotHost] = {}
     logs: dict[str, io.StringIO] = {}

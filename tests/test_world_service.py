@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import json
 import signal
 import subprocess
 import sys
@@ -220,3 +221,37 @@ def test_cavex_hub_and_world_commands_serve_and_stop_on_signals(tmp_path) -> Non
             if p.poll() is None:
                 p.kill()
                 p.wait()
+
+
+def _swap(w: Setup, robot: str, body: dict[str, object]) -> list[object]:
+    """One swap query as a robot's transport asks it: the answer, or the world's refusal as WorldRefused."""
+    out: list[object] = []
+    for reply in w.robot_session.get(w.keys.world("swap", robot), payload=json.dumps(body).encode(), timeout=10.0):
+        if reply.ok is None:
+            raise WorldRefused(robot, "swap", reply.err.payload.to_string() if reply.err is not None else "?")
+        out.append(json.loads(reply.ok.payload.to_bytes()))
+    return out
+
+
+def test_a_round_of_swaps_over_zenoh_answers_each_explorer_with_the_other_s(w: Setup) -> None:
+    w.world.place("r2")
+    got: dict[str, list[object]] = {}
+    other = threading.Thread(target=lambda: got.setdefault("r2", _swap(w, "r2", {"step": 0, "peers": {"r1": 0},
+                                                                                   "swap": {"robot": "r2"}})))
+    other.start()
+    got["r1"] = _swap(w, "r1", {"step": 0, "peers": {"r2": 0}, "swap": {"robot": "r1"}})
+    other.join(10.0)
+    assert got == {"r1": [[{"robot": "r2"}]], "r2": [[{"robot": "r1"}]]}
+    assert _swap(w, "r1", {"step": 1, "leave": True}) == [[]]
+
+
+@pytest.mark.parametrize("body, reason", [
+    ({"step": -1, "leave": True}, "swap needs a whole step >= 0"),
+    ({"step": 0, "peers": ["r2"], "swap": {}}, 'swap needs {"step": k, "peers"'),
+    ({"step": 0, "peers": {"r2": 0}}, 'swap needs {"step": k, "peers"'),
+])
+def test_a_malformed_swap_is_refused_and_says_why(w: Setup, body: dict[str, object], reason: str) -> None:
+    with pytest.raises(WorldRefused) as info:
+        _swap(w, "r1", body)
+    assert reason in info.value.reason
+    assert w.world.rounds.waiting() == 0 and not w.world.rounds.posts
