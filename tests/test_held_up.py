@@ -20,8 +20,7 @@ from executive.comm.messages import MessageFactory
 from executive.comm.transport import InMemoryNetwork
 from executive.robot.runtime import RobotConfig, RobotRuntime
 from executive.robot.vigil import keep_watch
-from planner.cycle_plan import CyclePlan, Phase, Timing
-from planner.homing import homecoming
+from last_plan import at_the_check_ins
 from planner.network import CommunicationEdge, Location, MobilityEdge, Network
 from sim.body import SimulatedBody
 
@@ -63,17 +62,7 @@ def _station(positions: dict[str, str]) -> Iterator[Station]:
     rt = RobotRuntime(cfg, net_radio.attach("base", "m1"), SimulatedBody(net, "base", "0"), clock=clock)
     try:
         rt.initial_knowledge(list(TEAM))
-        home = homecoming(net, {"base": "0", **positions}, {"base"}, {"base"}, "0")
-        T = home.plan.horizon
-        last = CyclePlan(name="m1", cycle=3, base_robot="base", pre=Phase(problem=home.problem, plan=home.plan),
-                         exploration=[], post=Phase(problem=home.problem, plan=None),
-                         timing=Timing(pre_end=T, exploration_start=T, exploration_end=T, post_start=T, post_end=T))
-        with rt.lock:
-            rt.new_cycle(3, 40)
-            rt.adopt({"plan": last.model_dump(mode="json", by_alias=True), "start": 40, "final": True})
-            assert rt.schedule is not None
-            rt.k = rt.schedule.last
-            rt.begin_exchange()  # the check-ins: the base station expects every robot of the plan now
+        at_the_check_ins(rt, net, {"base": "0", **positions}, "0")  # the base station expects every robot of the plan now
         yield rt, clock
     finally:
         net_radio.close()

@@ -31,6 +31,7 @@ from executive.robot.host import RobotHost
 from executive.robot.operations import plan_finished
 from executive.robot.runtime import RobotConfig, RobotRuntime
 from executive.robot.vigil import checked_in
+from last_plan import at_the_check_ins
 from planner.cycle_plan import CyclePlan, Phase, Timing
 from planner.homing import homecoming
 from planner.problem import MASTER
@@ -156,17 +157,7 @@ def test_a_base_station_still_up_counts_home_a_robot_that_gave_the_last_plan_up(
     rt = RobotRuntime(cfg, net.attach("base", "m1"), SimulatedBody(world.network, "base", world.base), clock=Clock())
     try:
         rt.initial_knowledge(list(TEAM))
-        home = homecoming(world.network, dict.fromkeys(TEAM, world.base), {"base"}, {"base"}, world.base)
-        T = home.plan.horizon
-        last = CyclePlan(name="m1", cycle=3, base_robot="base", pre=Phase(problem=home.problem, plan=home.plan),
-                         exploration=[], post=Phase(problem=home.problem, plan=None),
-                         timing=Timing(pre_end=T, exploration_start=T, exploration_end=T, post_start=T, post_end=T))
-        with rt.lock:
-            rt.new_cycle(3, 40)
-            rt.adopt({"plan": last.model_dump(mode="json", by_alias=True), "start": 40, "final": True})
-            assert rt.schedule is not None
-            rt.k = rt.schedule.last
-            rt.begin_exchange()  # the check-ins
+        at_the_check_ins(rt, world.network, dict.fromkeys(TEAM, world.base), world.base)  # the check-ins
         step = rt.global_step()
         r1, r2 = MessageFactory("m1", "r1"), MessageFactory("m1", "r2")
         rt.on_message(r1.info("base", "r1", union_fragments("r1", []).model_dump(mode="json"), step=step))
