@@ -110,6 +110,8 @@ def test_row1_the_stream_sends_strict_json(folder: Path) -> None:
 
 
 def test_the_live_feed_counts_the_lines_it_leaves_out(hub: str) -> None:  # noqa: F811
+    import zenoh
+
     from executive.comm.keys import MissionKeys
     from monitor.live import LiveFeed
     from monitor.logs import MissionModel
@@ -123,7 +125,9 @@ def test_the_live_feed_counts_the_lines_it_leaves_out(hub: str) -> None:  # noqa
         time.sleep(0.3)  # the subscription reaches the router
         for payload in (b'{"time": Infinity, "kind": "task"}', b"[" * 100_000, b"\xff\xfe",
                         b'{"time": 1798078950.0, "kind": "move_finished", "at": "4"}'):
-            robot_side.put(keys.events("r1"), payload)
+            # BLOCK: the default (DROP) may drop the small lines queued behind the 100 kB one under load,
+            # as the robots' own event lines may be; this test is about what the feed counts, not the queue
+            robot_side.put(keys.events("r1"), payload, congestion_control=zenoh.CongestionControl.BLOCK)
         # patience under load (CI13 at load 3-7 had two of the four after 5 s): the test is about what is counted
         assert wait_until(lambda: len(tl) == 1 and feed.skipped.total == 3, 30), feed.skipped.counts
     assert tl.model.skipped == 3 and strict(json_text(state_view(tl, None)))["skipped"] == 3
