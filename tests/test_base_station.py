@@ -14,6 +14,7 @@ from planner.check import check_plan
 from planner.cycle import plan_cycle
 from planner.homing import homecoming
 from planner.network import CommunicationEdge, Location, MobilityEdge, Network
+from planner.schedule import CycleSchedule
 from sim.cave import generate_cave
 from sim.mission import MissionResult
 from sim.sensing import WorldSensing
@@ -71,6 +72,25 @@ def test_cycles_follow_without_gaps_and_deliveries_date_from_the_plan() -> None:
     assert got and all(cyc.timing.post_start <= d.step <= length for d in got)
     assert station.steps == max(d.step for d in got)
     assert station.absorb(cyc, found) == []  # nothing new the second time
+
+
+def test_the_first_copy_of_news_to_come_home_is_the_delivery() -> None:
+    """Under swaps robots carry each other's data: the label that came first delivers it, not the first by name."""
+    world = generate_cave(12, seed=3)
+    station = BaseStation("base", ["r1", "r2"], world.base, exploration_steps=4, time_limit=10)
+    sensing = WorldSensing(world)
+    station.sense(explore(sensing, "base", world.base, 0, 0).fragment)
+    cyc = station.next_cycle()
+    assert sorted(a.robot for a in cyc.exploration) == ["r1", "r2"]
+    problem = cyc.pre.problem
+    a = cyc.exploration[0]
+    walk = explore(sensing, "r1", a.frontier, 0, 6, known=problem.network, frontiers=[f.location for f in problem.frontiers])
+    same = {r: walk.fragment.model_copy(update={"robot": r}) for r in ("r1", "r2")}  # r2 heard all r1 saw
+    walks = {"r1": 9, "r2": 1}  # r2 was back first
+    arrival = CycleSchedule(cyc, walks=walks).arrivals("base")
+    assert arrival["r2"] < arrival["r1"]
+    got = station.absorb(cyc, same, walks=walks)
+    assert [d.label for d in got] == ["r2"] and station.steps == got[0].step == arrival["r2"]
 
 
 def test_learning_nothing_for_a_while_sends_everyone_home() -> None:

@@ -368,14 +368,19 @@ class BaseStation:
         arrival = schedule.arrivals(self.robot)
         steps = schedule.last if length is None else length
         got: list[Delivery] = []
-        for label in sorted(received, key=location_order):
+
+        def came_at(label: str) -> int:
+            return min(arrival.get(label, schedule.last), length or schedule.last)
+
+        # in the order the labels came: under swaps robots carry each other's data, and the first copy is the news
+        for label in sorted(received, key=lambda x: (came_at(x), location_order(x))):
             fragment = received[label]
             if label != self.robot:
                 self.came[label] = fragment
             if label == self.robot or not self.news(fragment):
                 continue
             self.fragments.append(fragment)
-            got.append(Delivery(label, cyc.cycle, self.clock + min(arrival.get(label, schedule.last), length or schedule.last)))
+            got.append(Delivery(label, cyc.cycle, self.clock + came_at(label)))
         got.sort(key=lambda d: (d.step, location_order(d.label)))
         self.deliveries += got
         last = cyc.post.plan if cyc.post.plan is not None else cyc.pre.plan
