@@ -25,7 +25,6 @@ __all__ = [
     "ROBOTS",
     "SEED",
     "SOLVER",
-    "SWAP_RESTART_GRACE",
     "SWAP_TIMEOUT",
     "TIME_LIMIT",
     "TIME_SCALE",
@@ -84,9 +83,3 @@ TIME_SCALE = 0.01
 
 SWAP_TIMEOUT = 30.0
 """Seconds a round of the explorers' swaps waits for a silent peer before it goes on without it (:mod:`sim.rounds`)."""
-
-SWAP_RESTART_GRACE = 10.0
-"""Seconds an explorers' swap round waits for a teammate whose process went down, to be restarted.
-
-A robot killed and restarted within them hears and is heard as if nothing happened (its checkpoint replays
-the rounds it had done), so the mission is the one the simulator runs; after them the round goes on without it."""

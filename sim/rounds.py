@@ -19,15 +19,11 @@ radio, holds one *round* per step:
   the simulator;
 * an explorer whose walk has ended says so (:meth:`SwapRounds.leave`).
 
-A peer whose process is down (its liveliness token went) is waited for
-``restart`` seconds (:data:`~cavex.defaults.SWAP_RESTART_GRACE`): a robot
-restarted by then replays the rounds it had done from its checkpoint and
-posts the next, so a short crash changes nothing anybody hears. After that
-it is not waited for until it is up again, and one that stays silent for
-``timeout`` seconds is taken to have left, until it posts again; the answer
-then goes out without it. So a long outage of a process can change what
-survivors hear, as it would in the field, but a fault-free run, or one whose
-crashes were short, hears what the simulator hears. Of the radio's faults, a
+A peer whose process is down (its liveliness token went) is not waited for
+until it is up again, and one that stays silent for ``timeout`` seconds is
+taken to have left, until it posts again; the answer then goes out without it. So
+a crash can change what survivors hear, as it would in the field, but a
+fault-free run hears what the simulator hears. Of the radio's faults, a
 round keeps to its scheduled outages (a silent robot is silent here too);
 the drawn ones (loss, delays, duplicates, fading) do not apply to swaps.
 """
@@ -40,7 +36,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from cavex.defaults import SWAP_RESTART_GRACE, SWAP_TIMEOUT
+from cavex.defaults import SWAP_TIMEOUT
 from planner.network import Network
 from sim.positions import PositionHistory
 from sim.radio import in_range
@@ -70,29 +66,24 @@ class SwapRounds:
         the world's lock (the history's).
     timeout
         :data:`~cavex.defaults.SWAP_TIMEOUT` unless given.
-    restart
-        :data:`~cavex.defaults.SWAP_RESTART_GRACE` unless given.
     out
         whether a scheduled outage cuts a sender off from a receiver at a step
         (:meth:`sim.radio.Radio.out`); default: none.
     """
 
     def __init__(self, history: PositionHistory, network: Network, lock: threading.RLock,
-                 timeout: float = SWAP_TIMEOUT, out: Callable[[str, str, int], bool] | None = None,
-                 restart: float = SWAP_RESTART_GRACE) -> None:
+                 timeout: float = SWAP_TIMEOUT, out: Callable[[str, str, int], bool] | None = None) -> None:
         self.history = history
         self.out = out
         self.network = network
         self.lock = lock
         self.timeout = timeout
-        self.restart = restart
         self.posts: dict[int, dict[str, dict[str, Any]]] = {}
         """step -> robot -> the swap it posted for that step."""
         self.left: dict[str, int] = {}
         """robot -> the step from which it is out of the field (its walk ended, or it fell silent)."""
-        self.gone: dict[str, float] = {}
-        """Robots whose process is down (their liveliness token went), and since when (``time.monotonic``):
-        rounds wait ``restart`` seconds for them, then go on without them until they are back."""
+        self.gone: set[str] = set()
+        """Robots whose process is down (their liveliness token went): no round waits for them until they are back."""
         self._waits: list[_Wait] = []
 
     def post(self, robot: str, step: int, peers: Mapping[str, int], swap: dict[str, Any],
@@ -100,7 +91,7 @@ class SwapRounds:
         """``robot`` posts its swap for ``step``; ``answer`` gets the swaps it hears, once the round is ready."""
         with self.lock:
             self.posts.setdefault(step, {})[robot] = swap
-            self.gone.pop(robot, None)
+            self.gone.discard(robot)
             if self.left.get(robot, step + 1) <= step:
                 del self.left[robot]  # a robot taken for gone is back
             self._waits.append(_Wait(robot, step, {p: s for p, s in peers.items() if p != robot}, answer))
@@ -113,15 +104,15 @@ class SwapRounds:
         self.check()
 
     def down(self, robot: str) -> None:
-        """``robot``'s process is down: after ``restart`` seconds rounds go on without it until it is back."""
+        """``robot``'s process is down: rounds go on without it until it is back (:meth:`up`, or a post)."""
         with self.lock:
-            self.gone.setdefault(robot, time.monotonic())
+            self.gone.add(robot)
         self.check()
 
     def up(self, robot: str) -> None:
         """``robot``'s process is up again."""
         with self.lock:
-            self.gone.pop(robot, None)
+            self.gone.discard(robot)
 
     def check(self) -> None:
         """Answer every round that is ready, and give up on peers silent for longer than the timeout."""
@@ -129,7 +120,7 @@ class SwapRounds:
         with self.lock:
             now = time.monotonic()
             for w in list(self._waits):
-                missing = self._missing(w, now)
+                missing = self._missing(w)
                 if missing and now - w.since > self.timeout:
                     for p in missing:
                         self.left[p] = min(w.step, self.left.get(p, w.step))
@@ -146,14 +137,13 @@ class SwapRounds:
         with self.lock:
             return len(self._waits)
 
-    def _missing(self, w: _Wait, now: float) -> list[str]:
+    def _missing(self, w: _Wait) -> list[str]:
         """The peers the round of ``w`` still waits for."""
         out = []
-        gone = {p for p, since in self.gone.items() if now - since >= self.restart}
         posted = self.posts.get(w.step, {})
         for p, begins in w.peers.items():
             left = self.left.get(p)
-            if p in posted or p in gone or begins > w.step or (left is not None and begins <= left <= w.step):
+            if p in posted or p in self.gone or begins > w.step or (left is not None and begins <= left <= w.step):
                 continue  # (a leave before its walk began was an earlier walk's)
             latest = self.history.latest(p)
             if latest is not None and latest[0] > w.step and p not in posted:

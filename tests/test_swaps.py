@@ -133,13 +133,13 @@ def test_swaps_cover_a_generated_cave_in_fewer_steps_than_walking_alone() -> Non
 
 # ------------------------------------------------------------------ the world's rounds
 def _rounds(positions: dict[str, list[tuple[int, str]]], edges: list[tuple[str, str]],
-            timeout: float = 30.0, restart: float = 10.0) -> SwapRounds:
+            timeout: float = 30.0) -> SwapRounds:
     lock = threading.RLock()
     history = PositionHistory(lock)
     for robot, track in positions.items():
         for step, loc in track:
             history.record(robot, step, loc)
-    return SwapRounds(history, _world(edges).network, lock, timeout=timeout, restart=restart)
+    return SwapRounds(history, _world(edges).network, lock, timeout=timeout)
 
 
 LINE = [("0", "1"), ("1", "2"), ("2", "3"), ("3", "4"), ("4", "5")]
@@ -185,7 +185,7 @@ def test_a_silent_peer_is_given_up_after_the_timeout_and_taken_back_when_it_post
 
 
 def test_a_round_goes_on_without_a_peer_whose_process_is_down_or_cut_off_by_an_outage() -> None:
-    rounds = _rounds({"r1": [(0, "1")], "r2": [(0, "2")], "r3": [(0, "2")]}, LINE, restart=0.0)
+    rounds = _rounds({"r1": [(0, "1")], "r2": [(0, "2")], "r3": [(0, "2")]}, LINE)
     rounds.out = lambda sender, receiver, step: sender == "r3"  # r3 is silent: nobody hears it
     got: dict[str, list[dict[str, Any]]] = {}
     peers = {"r1": 0, "r2": 0, "r3": 0}
@@ -194,20 +194,6 @@ def test_a_round_goes_on_without_a_peer_whose_process_is_down_or_cut_off_by_an_o
     assert got == {}, "r2 is up and has not posted"
     rounds.down("r2")
     assert got == {"r1": [], "r3": [{"robot": "r1"}]}
-
-
-def test_a_round_waits_for_a_peer_restarted_within_the_grace_and_hears_it() -> None:
-    """A short crash changes nothing anybody hears (CI: a killed explorer's teammates decided without it)."""
-    rounds = _rounds({"r1": [(0, "1")], "r2": [(0, "2")]}, LINE, restart=60.0)
-    got: dict[str, list[dict[str, Any]]] = {}
-    peers = {"r1": 0, "r2": 0}
-    rounds.post("r1", 0, peers, {"robot": "r1"}, lambda h: got.setdefault("r1", h))
-    rounds.down("r2")
-    rounds.check()
-    assert got == {}, "r2 is down, but may be back within the grace"
-    rounds.up("r2")
-    rounds.post("r2", 0, peers, {"robot": "r2"}, lambda h: got.setdefault("r2", h))
-    assert got == {"r1": [{"robot": "r2"}], "r2": [{"robot": "r1"}]}
 
 
 def test_a_leave_of_an_earlier_walk_does_not_release_a_later_round() -> None:
