@@ -74,7 +74,11 @@ def test_killed_robots_resume_and_the_mission_ends_as_without_crashes(tmp_path: 
 
 
 def test_killed_robots_resume_under_the_default_policy(tmp_path: Path) -> None:
-    """Under the default policy (homeward cycles, two on cave20 with budget 1) killed robots resume too."""
+    """Under the default policy (homeward cycles, two on cave20 with budget 1) killed robots resume too.
+
+    The mission need not be the simulator's: a robot down while it explores misses its swap rounds, and its
+    teammates decide without it (a round does not wait for a robot that is down: they would look lost).
+    """
     scenario = {
         "format": "cavex-scenario/1", "name": "crashy-cavex", "world": "cave20", "seed": 3, "robots": 3, "exploration_steps": 1,
         "time_scale": 0.02, "planner": {"time_limit": 30}, "limits": {"max_wall_seconds": 240},
@@ -87,10 +91,17 @@ def test_killed_robots_resume_under_the_default_policy(tmp_path: Path) -> None:
     f = tmp_path / "crashy-cavex.json"
     f.write_text(json.dumps(scenario))
     log_dir, out = tmp_path / "logs", tmp_path / "result.json"
-    result = _run(f, log_dir, out)
+    _run(f, log_dir, out)  # complete, every robot home, nothing lost
     assert {e["robot"] for e in events(log_dir / "launcher.jsonl") if e["kind"] == "killed"} == {"base", "r1", "r3"}
     _assert_resumed_once(log_dir, ("base", "r1", "r3"))
-    _assert_executed_as_planned_and_simulated(f, log_dir, result)
+    # r1 was down while it explored: the swap rounds of that time went on without it (sim/rounds.py), as the radio
+    # would in the field, so its teammates may have walked otherwise than in the fault-free simulator; what the
+    # plans said was done as they said, and nothing was lost (_run)
+    _assert_executed_as_planned(log_dir)
+    r1 = events(log_dir / "r1.jsonl")
+    i = next(i for i, e in enumerate(r1) if e["kind"] == "restored")
+    assert any(e["kind"] == "explored" for e in r1[i:]), "r1 went on exploring after its restart"
+    _assert_no_leftover(log_dir)
 
 
 def _run(f: Path, log_dir: Path, out: Path) -> MissionResult:
@@ -109,8 +120,8 @@ def _assert_resumed_once(log_dir: Path, robots: tuple[str, ...]) -> None:
         assert json.loads((log_dir / f"{robot}.summary.json").read_text())["restarts"] == 1
 
 
-def _assert_executed_as_planned_and_simulated(f: Path, log_dir: Path, result: MissionResult) -> None:
-    # every cycle as executed, across the restarts, is valid and is what was planned
+def _assert_executed_as_planned(log_dir: Path) -> None:
+    """Every cycle as executed, across the restarts, is valid and is what was planned."""
     team = json.loads((log_dir / "manifest.json").read_text())["team"]
     summaries = {rid: json.loads((log_dir / f"{rid}.summary.json").read_text()) for rid in team}
     records = [(rid, s["trace"], s["sent"]) for rid, s in sorted(summaries.items())]
@@ -121,8 +132,15 @@ def _assert_executed_as_planned_and_simulated(f: Path, log_dir: Path, result: Mi
                 assert report.valid, (cyc.cycle, report.violations)
                 assert executed.trajectories == phase.plan.trajectories, cyc.cycle
 
+
+def _assert_no_leftover(log_dir: Path) -> None:
+    leftover = subprocess.run(["pgrep", "-f", "--", f"--out-dir {log_dir}"], capture_output=True, text=True)
+    assert leftover.stdout.strip() == ""
+
+
+def _assert_executed_as_planned_and_simulated(f: Path, log_dir: Path, result: MissionResult) -> None:
+    _assert_executed_as_planned(log_dir)
     # nothing lost, nothing applied twice: the very mission the fault-free simulator runs
     scn, base_dir = load_scenario(f)
     assert comparable(result) == comparable(Mission.from_scenario(scn, resolve_world(scn, base_dir)).run())
-    leftover = subprocess.run(["pgrep", "-f", "--", f"--out-dir {log_dir}"], capture_output=True, text=True)
-    assert leftover.stdout.strip() == ""
+    _assert_no_leftover(log_dir)

@@ -351,12 +351,10 @@ def test_a_long_mission_runs_without_stall_and_with_a_bounded_task_tree() -> Non
 
     engine = new_engine(robot, on_event=sample)
     engine.start({"exploration_timer": "PT0.01S"})
-    t0 = time.monotonic()
-    drive(engine, timeout=60.0)
-    elapsed = time.monotonic() - t0
+    # a stall fails drive's deadline (generous: CI's load); how fast the loop runs is bench/engine_loop.py's to say
+    drive(engine, timeout=180.0)
 
     assert engine.is_completed()
     assert sum(1 for op in robot.ops() if op == "transition") == steps
     assert robot.ops().count("explore") == 2
     assert len(sizes) == steps and max(sizes) < 150  # SpiffWorkflow alone would hold ~40000 tasks
-    assert elapsed < 45.0
