@@ -244,6 +244,7 @@ class Ros2Body:
             raise Ros2BodyError(self.robot, to, "rejected", f"nav2 refused goal {goal_id.hex()}")
         status = self._result(to, goal_id)
         if status != _SUCCEEDED:
+            self._odometry_after(time.monotonic())
             raise Ros2BodyError(self.robot, to, GOAL_STATUS.get(status, str(status)), f"goal {goal_id.hex()}")
         deadline = time.monotonic() + self.settings.odometry_timeout
         while (at := self._nearest(self._where())) != to:  # odometry follows the result within a moment
@@ -252,6 +253,21 @@ class Ros2Body:
             time.sleep(0.005)
         self.moves += 1
         self.last_known = to
+
+    def _odometry_after(self, since: float) -> None:
+        """Wait, up to the odometry timeout, for an odometry sample taken in after ``since``.
+
+        A goal's result and the odometry come on different channels, so the
+        result of a goal that failed may overtake the odometry of where the
+        robot stopped; after this, :meth:`position` says where that is.
+        """
+        deadline = since + self.settings.odometry_timeout
+        while time.monotonic() < deadline:
+            with self.lock:
+                odo = self.odometry
+            if odo is not None and odo.at > since:
+                return
+            time.sleep(0.005)
 
     def _result(self, to: str, goal_id: bytes) -> int:
         """Wait on get_result while the odometry lives; cancel the goal and raise when it stops or time runs out."""
