@@ -8,7 +8,7 @@ explorer that stands at a decision (its walk has begun at its
 ``Assignment.start``, it is not inside a long passage, it has not settled)
 
 1. senses where it stands, if it must;
-2. sends its :class:`~executive.robot.exploration.Swap` to every other such
+2. sends its :class:`~executive.robot.swaps.Swap` to every other such
    explorer its radio reaches (:func:`sim.radio.in_range` at their
    positions at that step), directly or relayed by such explorers, and
    takes in theirs;

@@ -7,7 +7,8 @@ interface Algorithm 1 explores through.
 from __future__ import annotations
 
 from cavex.errors import FieldError, InvalidInput
-from executive.robot.exploration import Sighting, location_order
+from executive.robot.exploration import location_order
+from executive.robot.walk_map import Sighting
 from planner.network import CommunicationEdge, MobilityEdge
 from sim.world import World
 

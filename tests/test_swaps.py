@@ -7,7 +7,8 @@ import threading
 from collections import Counter
 from typing import Any
 
-from executive.robot.exploration import Explorer, Swap, news
+from executive.robot.exploration import Explorer
+from executive.robot.swaps import Swap, news
 from hand_made import TREE
 from hand_made import entrance as _entrance
 from hand_made import world as _world

@@ -23,7 +23,9 @@ executive.robot.host
 executive.robot.base_station, executive.robot.policy
     the base station's planning and mission clock; how a policy sets up each cycle.
 executive.robot.exploration
-    Algorithm 1: communication-free exploration beyond a frontier.
+    Algorithm 1: exploration beyond a frontier, alone or swapping maps with the teammates in range.
+executive.robot.walk_map, executive.robot.swaps
+    the map an explorer keeps on its walk (and ``Sighting``, what it sees); what explorers tell each other.
 executive.robot.body
     the ``Body`` interface (position, move, sense) and the ``cavex.bodies`` plugins that
     implement it: the seam to a simulator or a real robot.

@@ -14,9 +14,10 @@ from typing import Any
 
 from cavex.errors import BodyFailure, CavexError, ExecutiveError
 from executive.comm.store import MapFragment
-from executive.robot.exploration import Explorer, Swap, news
+from executive.robot.exploration import Explorer
 from executive.robot.jobs import ExplorationJob, MoveJob, sighting
 from executive.robot.state import RobotState
+from executive.robot.swaps import Swap, news
 from planner.network import first_move
 
 __all__ = ["Driving"]

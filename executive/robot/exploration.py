@@ -90,24 +90,11 @@ from typing import Protocol, runtime_checkable
 
 from cavex.errors import ExecutiveError, FieldError, InvalidInput
 from executive.comm.store import MapFragment
-from planner.network import CommunicationEdge, Location, MobilityEdge, Network, distances_to, location_order, shortest_way
+from executive.robot.swaps import Claim, Swap
+from executive.robot.walk_map import Sighting, WalkMap
+from planner.network import Network, location_order, shortest_way
 
-__all__ = ["Claim", "Exploration", "Explorer", "Fork", "Sensing", "Sighting", "Swap", "explore", "location_order", "news"]
-
-
-@dataclass(frozen=True)
-class Sighting:
-    """What a robot standing at ``location`` sees.
-
-    ``neighbours`` are the locations joined to it by a mobility edge (either
-    direction), with coordinates; the edges are every mobility and
-    communication edge with ``location`` as an end.
-    """
-
-    location: Location
-    neighbours: tuple[Location, ...]
-    mobility_edges: tuple[MobilityEdge, ...]
-    communication_edges: tuple[CommunicationEdge, ...]
+__all__ = ["Exploration", "Explorer", "Fork", "Sensing", "explore", "location_order"]
 
 
 @runtime_checkable
@@ -117,74 +104,6 @@ class Sensing(Protocol):
     def sense(self, location: str) -> Sighting:
         """What a robot standing at ``location`` sees."""
         ...
-
-
-Claim = tuple[int, str, int]
-"""A robot's claim: the cycle step it was made, the location claimed ("" for none), the step it is due there."""
-
-
-@dataclass(frozen=True)
-class Swap:
-    """What an exploring robot tells the teammates its radio reaches, directly or through others, at one step.
-
-    ``known`` is its map beyond the one the cycle plan carried, its own and
-    what it heard, with every location explored that it knows of; ``claims``
-    has each robot's latest claim that it knows of, its own among them.
-    """
-
-    robot: str
-    at: str
-    """Where it stands."""
-    known: MapFragment
-    claims: dict[str, Claim]
-
-    def to_json(self) -> dict[str, object]:
-        """The swap as JSON, for a radio."""
-        return {"robot": self.robot, "at": self.at, "known": self.known.model_dump(mode="json", exclude_defaults=True),
-                "claims": {r: list(c) for r, c in sorted(self.claims.items())}}
-
-    @classmethod
-    def from_json(cls, data: dict[str, object]) -> Swap:
-        """Read :meth:`to_json`'s output back."""
-        claims = data.get("claims", {})
-        assert isinstance(claims, dict)
-        return cls(robot=str(data["robot"]), at=str(data["at"]), known=MapFragment.model_validate(data["known"]),
-                   claims={str(r): (int(t), str(x), int(d)) for r, (t, x, d) in claims.items()})
-
-
-def news(heard: Iterable[Swap], known: MapFragment) -> list[Swap]:
-    """What ``heard`` tells a robot that knows ``known`` (its own swap's), as swaps that :meth:`Explorer.hear` takes alike.
-
-    The first carries the heard maps' union less what the robot knew and
-    every claim; each further one only who stood where. Hearing is a union,
-    so the robot ends in the same state; a walk's log keeps this instead of
-    every teammate's whole map at every step.
-    """
-    heard = list(heard)
-    if not heard:
-        return []
-    ids = {loc.id for loc in known.locations}
-    arcs = {(e.u, e.v, e.oneway) for e in known.mobility_edges}
-    links = {(c.u, c.v, c.oneway) for c in known.communication_edges}
-    done = set(known.explored)
-    locs: dict[str, Location] = {}
-    mob: dict[tuple[str, str, bool], MobilityEdge] = {}
-    com: dict[tuple[str, str, bool], CommunicationEdge] = {}
-    explored: set[str] = set()
-    claims: dict[str, Claim] = {}
-    for sw in heard:
-        locs.update((x.id, x) for x in sw.known.locations if x.id not in ids)
-        mob.update(((e.u, e.v, e.oneway), e) for e in sw.known.mobility_edges if (e.u, e.v, e.oneway) not in arcs)
-        com.update(((c.u, c.v, c.oneway), c) for c in sw.known.communication_edges if (c.u, c.v, c.oneway) not in links)
-        explored.update(x for x in sw.known.explored if x not in done)
-        for r, c in sw.claims.items():
-            if c[0] > claims.get(r, (-1, "", 0))[0]:
-                claims[r] = c
-    first, *rest = heard
-    delta = MapFragment(robot=first.robot, locations=[locs[x] for x in sorted(locs, key=location_order)],
-                        mobility_edges=list(mob.values()), communication_edges=list(com.values()),
-                        explored=sorted(explored, key=location_order))
-    return [Swap(first.robot, first.at, delta, claims), *(Swap(sw.robot, sw.at, MapFragment(robot=sw.robot), {}) for sw in rest)]
 
 
 @dataclass(frozen=True)
@@ -227,127 +146,6 @@ class Exploration:
         """Steps until the walk is back at its frontier for good: its first wait (a walk waits only there, once
         nothing is left to explore within the budget), or the whole budget; 0 if it never left."""
         return self.settled_at if self.settled_at is not None else len(self.path) - 1
-
-
-class _Map:
-    """The robot's map while it explores: arcs, coordinates, what is explored, what it saw itself."""
-
-    def __init__(self, known: Network | None, frontiers: Iterable[str]) -> None:
-        self.succ: dict[str, set[str]] = {}
-        self.pred: dict[str, set[str]] = {}
-        self.explored: set[str] = set()
-        self.steps: dict[tuple[str, str], int] = {}
-        """Arcs whose move takes more than one step: how many."""
-        if known is not None:
-            for e in known.mobility_edges:  # the arcs themselves: building ``known.mobility`` would load networkx
-                for a, b in e.arcs():
-                    self._arc(a, b, e.steps)
-            open_ = set(frontiers)
-            self.explored = {lid for lid in known.ids if lid not in open_}
-        self.carried = set(known.ids) if known is not None else set()
-        self.sensed: list[str] = []
-        self.seen: dict[str, Location] = {}
-        self.mobility: dict[tuple[str, str, bool], MobilityEdge] = {}
-        self.communication: dict[tuple[str, str, bool], CommunicationEdge] = {}
-        self.heard: dict[str, Location] = {}
-        """Locations known only from teammates' swaps (:meth:`merge`), kept apart from what the robot saw itself."""
-        self.heard_edges: dict[tuple[str, str, bool], MobilityEdge] = {}
-        self.heard_links: dict[tuple[str, str, bool], CommunicationEdge] = {}
-        self.heard_explored: set[str] = set()
-
-    def _arc(self, a: str, b: str, steps: int = 1) -> None:
-        if steps > 1:
-            self.steps[(a, b)] = steps
-        self.succ.setdefault(a, set()).add(b)
-        self.pred.setdefault(b, set()).add(a)
-        self.succ.setdefault(b, set())
-        self.pred.setdefault(a, set())
-
-    def record(self, s: Sighting) -> None:
-        here = s.location.id
-        self.sensed.append(here)
-        self.explored.add(here)
-        self.seen.setdefault(here, s.location)
-        for loc in s.neighbours:
-            self.seen.setdefault(loc.id, loc)
-        for e in s.mobility_edges:
-            self.mobility.setdefault((e.u, e.v, e.oneway), e)
-            for a, b in e.arcs():
-                self._arc(a, b, e.steps)
-        for c in s.communication_edges:
-            self.communication.setdefault((c.u, c.v, c.oneway), c)
-
-    def merge(self, known: MapFragment) -> bool:
-        """Add what a teammate knows (:class:`Swap`); True if anything was new."""
-        before = len(self.explored), len(self.heard), len(self.heard_edges)
-        for loc in known.locations:
-            if loc.id not in self.seen:
-                self.heard.setdefault(loc.id, loc)
-        for e in known.mobility_edges:
-            key = (e.u, e.v, e.oneway)
-            if key not in self.mobility and key not in self.heard_edges:
-                self.heard_edges[key] = e
-                for a, b in e.arcs():
-                    self._arc(a, b, e.steps)
-        for c in known.communication_edges:
-            if (c.u, c.v, c.oneway) not in self.communication:
-                self.heard_links.setdefault((c.u, c.v, c.oneway), c)
-        self.heard_explored.update(x for x in known.explored if x not in self.explored)
-        self.explored.update(known.explored)
-        return (len(self.explored), len(self.heard), len(self.heard_edges)) != before
-
-    def knowledge(self, robot: str) -> MapFragment:
-        """Everything known beyond the carried map, own and heard: what a :class:`Swap` carries."""
-        locs = {**self.heard, **self.seen}
-        ids = sorted((x for x in locs if x not in self.carried), key=location_order)
-        edges = {**self.heard_edges, **self.mobility}
-        links = {**self.heard_links, **self.communication}
-        return MapFragment(
-            robot=robot,
-            locations=[locs[x] for x in ids],
-            mobility_edges=[e for e in edges.values() if not (e.u in self.carried and e.v in self.carried)],
-            communication_edges=[c for c in links.values() if not (c.u in self.carried and c.v in self.carried)],
-            explored=sorted((x for x in self.explored if x not in self.carried), key=location_order),
-        )
-
-    def carried_fragment(self, robot: str) -> MapFragment:
-        """What the robot carries home under swaps: what it saw and what it heard (it mules its teammates' data)."""
-        locs = {**self.heard, **self.seen}
-        ids = sorted(locs, key=location_order)
-        return MapFragment(
-            robot=robot,
-            locations=[locs[x] for x in ids],
-            mobility_edges=list({**self.heard_edges, **self.mobility}.values()),
-            communication_edges=list({**self.heard_links, **self.communication}.values()),
-            frontiers=[x for x in ids if x not in self.explored],
-            explored=list(dict.fromkeys([*self.sensed, *sorted(self.heard_explored, key=location_order)])),
-        )
-
-    def open(self) -> list[str]:
-        """Every location known, own or heard, that nobody known has explored."""
-        return sorted((x for x in (*self.seen, *self.heard) if x not in self.explored), key=location_order)
-
-    def distances_to(self, target: str) -> dict[str, int]:
-        """Fewest steps from every known location to ``target`` (each move taking its steps)."""
-        return distances_to(self.pred, target, self.steps)
-
-    def distances_from(self, source: str) -> dict[str, int]:
-        """Fewest steps from ``source`` to every known location it can reach."""
-        return distances_to(self.succ, source, {(b, a): k for (a, b), k in self.steps.items()})
-
-    def move_steps(self, a: str, b: str) -> int:
-        """How many steps the move from ``a`` to ``b`` takes."""
-        return self.steps.get((a, b), 1)
-
-    def fragment(self, robot: str) -> MapFragment:
-        return MapFragment(
-            robot=robot,
-            locations=[self.seen[lid] for lid in sorted(self.seen, key=location_order)],
-            mobility_edges=list(self.mobility.values()),
-            communication_edges=list(self.communication.values()),
-            frontiers=[lid for lid in sorted(self.seen, key=location_order) if lid not in self.explored],
-            explored=list(dict.fromkeys(self.sensed)),
-        )
 
 
 class Explorer:
@@ -420,7 +218,7 @@ class Explorer:
         self.frontier = frontier
         self.index = index
         self.steps = steps
-        self._map = _Map(known, frontiers)
+        self._map = WalkMap(known, frontiers)
         self._home: dict[str, int] = {frontier: 0}
         self._stack = [frontier]
         self._i = index
@@ -697,12 +495,12 @@ def explore(
         walker.step()
 
 
-def _pending(world: _Map, way: list[str], theirs: set[str]) -> bool:
+def _pending(world: WalkMap, way: list[str], theirs: set[str]) -> bool:
     """Whether a location on the way back still has an unexplored successor (something left to try) of its own."""
     return any(w not in world.explored and w not in theirs for q in way for w in world.succ.get(q, ()))
 
 
-def _shortest(world: _Map, source: str, target: str) -> list[str]:
+def _shortest(world: WalkMap, source: str, target: str) -> list[str]:
     """A shortest known path from ``source`` to ``target`` (the new way back after a transit move)."""
     way = shortest_way(world.succ, world.pred, source, target, world.steps)
     assert way is not None, f"no known way from {source} to {target}"  # the walker only asks for ways it has driven

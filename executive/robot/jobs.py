@@ -11,7 +11,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from executive.comm.store import MapFragment
-from executive.robot.exploration import Exploration, Sighting, location_order
+from executive.robot.exploration import Exploration, location_order
+from executive.robot.walk_map import Sighting
 
 __all__ = ["ExplorationJob", "MoveJob", "sighting"]
 

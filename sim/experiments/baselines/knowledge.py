@@ -2,7 +2,7 @@
 
 Every plan-less baseline decides only on a :class:`Knowledge`, never on the
 world. A robot's map is the set of *sightings* it holds: what a robot standing
-at a location saw there (:class:`executive.robot.exploration.Sighting`, the same
+at a location saw there (:class:`executive.robot.walk_map.Sighting`, the same
 sensor model as Algorithm 1), made by itself or received from a teammate in
 radio range. From the sightings follow
 
@@ -22,7 +22,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
-from executive.robot.exploration import Sighting
+from executive.robot.walk_map import Sighting
 from planner.network import distances_to, location_order, shortest_way
 
 __all__ = ["Knowledge", "Whereabouts"]
