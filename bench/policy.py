@@ -2,8 +2,8 @@
 
 Usage (from the repository root)::
 
-    .venv/bin/python bench/policy.py [--decays 0.5,0.6,0.7,0.8,0.9] [--depth-steps 3,6,12,24]
-                                     [--json bench/results/policy.json]
+    .venv/bin/python bench/policy.py [--decays 0.5,0.6,0.7,0.8,0.9] [--depth-steps 3,6,12,24,48]
+                                     [-j 2] [--json bench/results/policy.json]
 
 ``executive.robot.policy`` has two constants that are not options of a
 mission: ``CAVEX_DECAY`` (how a frontier's reward falls with each further
@@ -28,6 +28,7 @@ if sys.path and Path(sys.path[0] or ".").resolve() == Path(__file__).resolve().p
     sys.path[0] = str(_ROOT)
 
 import argparse
+import concurrent.futures
 import statistics
 import time
 from typing import Any
@@ -71,17 +72,19 @@ def score(decay: float, depth_steps: int) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--decays", type=_floats, default=[0.5, 0.6, 0.7, 0.8, 0.9])
-    ap.add_argument("--depth-steps", type=_ints, default=[3, 6, 12, 24])
+    ap.add_argument("--depth-steps", type=_ints, default=[3, 6, 12, 24, 48])
+    ap.add_argument("-j", "--jobs", type=int, default=1, help="pairs scored at once, each in its own process")
     ap.add_argument("--json", type=Path, default=_ROOT / "bench" / "results" / "policy.json")
     args = ap.parse_args(argv)
     began = time.perf_counter()
-    rows = []
-    with Progress(console=Console(stderr=True)) as bar:
-        task = bar.add_task("pairs", total=len(args.decays) * len(args.depth_steps))
-        for decay in args.decays:
-            for depth_steps in args.depth_steps:
-                rows.append(score(decay, depth_steps))
-                bar.advance(task)
+    pairs = [(decay, depth_steps) for decay in args.decays for depth_steps in args.depth_steps]
+    with Progress(console=Console(stderr=True)) as bar, \
+            concurrent.futures.ProcessPoolExecutor(max(1, args.jobs)) as pool:
+        task = bar.add_task("pairs", total=len(pairs))
+        futures = [pool.submit(score, *pair) for pair in pairs]
+        for _ in concurrent.futures.as_completed(futures):
+            bar.advance(task)
+        rows = [f.result() for f in futures]  # in grid order
     best = min(rows, key=lambda r: r["data_step"])  # the first in grid order among equals
     table = Table(title="cavex constants on the tuning worlds (mean data step, lower is better)")
     for col in ("decay", "depth steps", "data step", "missions", ""):
