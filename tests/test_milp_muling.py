@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import random
+from collections.abc import Callable
 from functools import cache
 from typing import Any
 
@@ -84,9 +85,17 @@ def _reference(seed: int) -> tuple[Problem, Plan | None]:
     raise AssertionError(f"seed {seed}: ten redraws in a row were too large for the reference solver")
 
 
+@pytest.fixture(scope="module")
+def references() -> Callable[[int], tuple[Problem, Plan | None]]:
+    """:func:`_reference`, shared by the module's tests: module-scoped, so that they all run on one xdist worker
+    (tests/slowest_first.py) and each reference is searched once, not once by its own test and again by the
+    family's test on the other worker (the searches are two thirds of the module's CPU)."""
+    return _reference
+
+
 @pytest.mark.parametrize("seed", SEEDS)
-def test_milp_matches_reference_on_data_muling(seed: int) -> None:
-    problem, ref = _reference(seed)
+def test_milp_matches_reference_on_data_muling(seed: int, references: Callable[[int], tuple[Problem, Plan | None]]) -> None:
+    problem, ref = references(seed)
     where = f"seed {seed}\nproblem: {json.dumps(dump_model(problem))}"
     try:
         got = solve(problem, solver="highs")
@@ -104,9 +113,9 @@ def test_milp_matches_reference_on_data_muling(seed: int) -> None:
     )
 
 
-def test_muling_problems_need_the_data_moved() -> None:
+def test_muling_problems_need_the_data_moved(references: Callable[[int], tuple[Problem, Plan | None]]) -> None:
     """The family is what it says: most problems are feasible, and in most the data has to travel."""
-    drawn = [_reference(seed) for seed in SEEDS]
+    drawn = [references(seed) for seed in SEEDS]
     feasible = [(p, ref) for p, ref in drawn if ref is not None]
     assert len(feasible) >= 0.6 * len(drawn)
     moved = [ref for _, ref in feasible if ref.cost.mobility > 0]

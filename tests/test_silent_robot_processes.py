@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -28,10 +29,13 @@ MAX_WALL = 240.0
 TEAM = ("base", "r1", "r2", "r3")
 WORLD = "cave60"
 """Four homeward cycles with budget 1: after r2's silence in cycle 2 the mission lasts long enough for it to come back."""
+SHORT_WORLD = "cave20"
+"""Three homeward cycles with budget 1: enough for the tests that need no comeback (silent for good from cycle 2, with
+a plan after it; silent in cycle 2 for less than the rule allows; never silent), at a third of cave60's steps."""
 
 
-def _run(tmp: Path, name: str, **extra: Any) -> tuple[subprocess.CompletedProcess[str], MissionResult, Path]:
-    scenario = {"format": "cavex-scenario/1", "name": name, "world": WORLD, "seed": 3, "robots": 3, "exploration_steps": 1,
+def _run(tmp: Path, name: str, world: str = WORLD, **extra: Any) -> tuple[subprocess.CompletedProcess[str], MissionResult, Path]:
+    scenario = {"format": "cavex-scenario/1", "name": name, "world": world, "seed": 3, "robots": 3, "exploration_steps": 1,
                 "time_scale": 0.02, "limits": {"max_wall_seconds": MAX_WALL, "lost_after": LOST_AFTER}, **extra}
     f = tmp / f"{name}.json"
     f.write_text(json.dumps(scenario))
@@ -47,11 +51,11 @@ def _no_process_left(logs: Path) -> None:
     assert leftover.stdout.strip() == ""
 
 
-def test_a_radio_silent_robot_is_given_up_and_the_others_complete_the_mission(tmp_path: Path, fault_free) -> None:
-    _reference, rejoin, _first = fault_free  # silent for good from its hand-over in cycle 2: it holds its walk's data
-    r, result, logs = _run(tmp_path, "silent", faults=_silence_at(rejoin, 1e6))
+def test_a_radio_silent_robot_is_given_up_and_the_others_complete_the_mission(tmp_path: Path) -> None:
+    _reference, rejoin, _first = _fault_free(SHORT_WORLD)  # silent for good from its hand-over in cycle 2: it holds its data
+    r, result, logs = _run(tmp_path, "silent", world=SHORT_WORLD, faults=_silence_at(rejoin, 1e6))
     assert r.returncode == 0, r.stdout + r.stderr
-    assert result.complete and result.locations_known_at_base == result.locations_total == 60
+    assert result.complete and result.locations_known_at_base == result.locations_total == 20
     assert result.wall_seconds < MAX_WALL / 2, "done well before max_wall_seconds"
     assert [d.label for d in result.lost_data] == ["r2"]
     assert "lost for good" in result.lost_data[0].reason
@@ -67,6 +71,7 @@ def test_a_radio_silent_robot_is_given_up_and_the_others_complete_the_mission(tm
     summary = json.loads((logs / "base.summary.json").read_text())
     given_up = lost[0]["cycle"]
     later = [c for c in summary["cycles"] if c["cycle"] > given_up]
+    assert later, f"no plan after cycle {given_up}: {SHORT_WORLD} has too few cycles for this test"
     assert all("r2" not in {x["id"] for x in c["pre"]["problem"]["robots"]} for c in later)
     _no_process_left(logs)
 
@@ -75,12 +80,14 @@ BACK_LIMITS = {"max_wall_seconds": MAX_WALL, "lost_after": LOST_AFTER, "grace_st
 """A short grace: r2's partners wait 0.54 s before they suspect it, and give it up 4 s later."""
 
 
-@pytest.fixture(scope="module")
-def fault_free() -> tuple[MissionResult, int, int]:
-    """The fault-free mission of the comeback tests (the simulator's, which the real stack repeats plan for plan),
-    the mission step of r2's first exchange after its exploration in cycle 2 (its hand-over, which the base station
-    expects by the latest a walk may end) and that of its first exchange of cycle 2 (taking the plan, at once)."""
-    scenario = Scenario.model_validate({"world": WORLD, "seed": 3, "robots": 3, "exploration_steps": 1, "time_scale": 0.02,
+@cache
+def _fault_free(world: str = WORLD) -> tuple[MissionResult, int, int]:
+    """The fault-free mission of the comeback tests on ``world`` (the simulator's, which the real stack repeats plan
+    for plan), the mission step of r2's first exchange after its exploration in cycle 2 (its hand-over, which the
+    base station expects by the latest a walk may end) and that of its first exchange of cycle 2 (taking the plan,
+    at once). Cached, not a module-scoped fixture: the simulator takes a second, and each test stays a unit of
+    its own that either xdist worker may take (tests/slowest_first.py)."""
+    scenario = Scenario.model_validate({"world": world, "seed": 3, "robots": 3, "exploration_steps": 1, "time_scale": 0.02,
                                         "limits": BACK_LIMITS})  # the mission _run runs
     mission = Mission.from_scenario(scenario, resolve_world(scenario))
     result = mission.run()
@@ -99,8 +106,8 @@ def _about(logs: Path, robot: str) -> list[dict[str, Any]]:
     return [e for r in TEAM for e in events(logs / f"{r}.jsonl") if e.get("teammate") == robot]
 
 
-def test_a_robot_given_up_that_comes_back_costs_little_and_nothing_is_lost(tmp_path: Path, fault_free) -> None:
-    _reference, rejoin, _first = fault_free  # what the comeback costs against it is measured by bench/comeback.py
+def test_a_robot_given_up_that_comes_back_costs_little_and_nothing_is_lost(tmp_path: Path) -> None:
+    _reference, rejoin, _first = _fault_free()  # what the comeback costs against it is measured by bench/comeback.py
     silence = 1.75 * LOST_AFTER  # the base station gives it up 4.5 s after it expects it; it is back 2.5 s later
     r, result, logs = _run(tmp_path, "back", limits=BACK_LIMITS, faults=_silence_at(rejoin, silence))
     assert r.returncode == 0, r.stdout + r.stderr
@@ -134,10 +141,10 @@ def test_a_robot_given_up_that_comes_back_costs_little_and_nothing_is_lost(tmp_p
     _no_process_left(logs)
 
 
-def test_a_robot_silent_shorter_than_the_rule_allows_is_suspect_but_never_given_up(tmp_path: Path, fault_free) -> None:
-    _reference, _rejoin, first = fault_free  # where the base station waits for r2 at once: its ack of the plan
+def test_a_robot_silent_shorter_than_the_rule_allows_is_suspect_but_never_given_up(tmp_path: Path) -> None:
+    _reference, _rejoin, first = _fault_free(SHORT_WORLD)  # where the base station waits for r2 at once: its ack of the plan
     silence = 2.0  # past the grace (0.54 s), well short of the grace and lost_after (4.54 s)
-    r, result, logs = _run(tmp_path, "suspect", limits=BACK_LIMITS, faults=_silence_at(first, silence))
+    r, result, logs = _run(tmp_path, "suspect", world=SHORT_WORLD, limits=BACK_LIMITS, faults=_silence_at(first, silence))
     assert r.returncode == 0, r.stdout + r.stderr
     about = _about(logs, "r2")
     assert any(e["kind"] == "suspect" for e in about), "the silence fell where the plan expected r2"
@@ -154,7 +161,7 @@ def test_a_robot_silent_shorter_than_the_rule_allows_is_suspect_but_never_given_
 def test_exploring_out_of_range_longer_than_lost_after_is_not_suspicious(tmp_path: Path) -> None:
     lost_after = 0.5
     limits = {"max_wall_seconds": MAX_WALL, "lost_after": lost_after}  # the default grace: a partner some steps behind
-    r, result, logs = _run(tmp_path, "calm", time_scale=0.1, limits=limits)
+    r, result, logs = _run(tmp_path, "calm", world=SHORT_WORLD, time_scale=0.1, limits=limits)
     assert r.returncode == 0, r.stdout + r.stderr
     # an exploration (out of everyone's range) lasted longer than lost_after: the rule had a chance to be wrong
     spans = []
