@@ -4,7 +4,7 @@
 ``python3 tasks.py demo`` creates ``.venv`` (first use only), installs cavex
 into it and runs the main job on the built-in scenario.
 ``python3 tasks.py test`` does the same set-up and runs the whole test suite
-on two pytest-xdist workers (``-n 2``, the slowest tests first: tests/slowest_first.py;
+on three pytest-xdist workers (``-n 3``, the slowest tests first: tests/slowest_first.py;
 give ``-n N`` to choose, ``-n 0`` for none).
 Any further arguments are passed on (``python3 tasks.py test -k checker``).
 """
@@ -79,8 +79,9 @@ def main(argv: list[str]) -> None:
     else:
         _node_tools()
         given = any(a == "-n" or a.startswith(("-n", "--numprocesses", "--dist")) for a in rest)
-        # two workers (the suite's processes wait much of the time), handed the slowest work first (tests/slowest_first.py)
-        workers = [] if given else ["-n", "2", "--dist", "loadgroup", "--no-loadscope-reorder"]
+        # three workers on two cores: the process tests wait for their robots most of the time (a mission's processes
+        # use about half a core), so a third worker keeps both cores busy; the slowest work first (tests/slowest_first.py)
+        workers = [] if given else ["-n", "3", "--dist", "loadgroup", "--no-loadscope-reorder"]
         _run(py, "-m", "pytest", *workers, *rest, cwd=ROOT)
 
 

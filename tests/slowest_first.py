@@ -1,6 +1,6 @@
-"""The suite's order: its slowest work first, so that the two xdist workers end together.
+"""The suite's order: its slowest work first, so that the xdist workers end together.
 
-``python3 tasks.py test`` runs ``pytest -n 2 --dist loadgroup --no-loadscope-reorder``:
+``python3 tasks.py test`` runs ``pytest -n 3 --dist loadgroup --no-loadscope-reorder``:
 xdist hands each worker one unit of work at a time, in collection order. A unit
 is one test, or all the tests of a module that use a module- or class-scoped
 fixture (marked ``xdist_group``: the fixture is built once, on one worker).
