@@ -52,12 +52,18 @@ def _same_as_the_simulator(tmp: Path, name: str, result: MissionResult) -> list[
     return ran
 
 
-@pytest.mark.parametrize("policy", ["cavex", "paper"])
-def test_mission_over_zenoh_gives_the_simulator_s_result(tmp_path: Path, policy: str) -> None:
-    r, result = _run(tmp_path, "calm", policy=policy)
+@pytest.mark.parametrize(("policy", "world", "locations"), [
+    pytest.param("cavex", "cave20", 20, id="cavex"),
+    # two cycles with a pre- and a post-exploration plan each (cave20 takes four; test_crash_processes runs those
+    # four on the real stack and compares them with the simulator, plan for plan, across its crashes)
+    pytest.param("paper", "cave15", 15, id="paper"),
+])
+def test_mission_over_zenoh_gives_the_simulator_s_result(tmp_path: Path, policy: str, world: str, locations: int) -> None:
+    r, result = _run(tmp_path, "calm", policy=policy, world=world)
     assert r.returncode == 0, r.stdout + r.stderr
     assert result is not None and result.complete and result.robots_home
-    assert result.locations_known_at_base == result.locations_total == 20
+    assert result.locations_known_at_base == result.locations_total == locations
+    assert policy != "paper" or result.cycles == 2
     ran = _same_as_the_simulator(tmp_path, "calm", result)
     budgets = {a.steps for c in ran for a in c.exploration}  # the scenario's exploration_steps is 6
     assert budgets == {6} if policy == "paper" else min(budgets) > 6
