@@ -40,8 +40,9 @@ from cavex.defaults import SWAP_TIMEOUT
 from planner.network import Network
 from sim.positions import PositionHistory
 from sim.radio import in_range
+from sim.timers import Timers
 
-__all__ = ["SwapRounds"]
+__all__ = ["SwapRounds", "parse_post"]
 
 
 @dataclass
@@ -85,6 +86,7 @@ class SwapRounds:
         self.gone: set[str] = set()
         """Robots whose process is down (their liveliness token went): no round waits for them until they are back."""
         self._waits: list[_Wait] = []
+        self._watching = False
 
     def post(self, robot: str, step: int, peers: Mapping[str, int], swap: dict[str, Any],
              answer: Callable[[list[dict[str, Any]]], None]) -> None:
@@ -132,6 +134,21 @@ class SwapRounds:
         for w, heard in ready:
             w.answer(heard)
 
+    def watch(self, timers: Timers) -> None:
+        """While posts wait for their round, :meth:`check` again every second on ``timers`` (a silent peer's timeout)."""
+        with self.lock:
+            if self._watching or not self._waits:
+                return
+            self._watching = True
+
+        def again() -> None:
+            with self.lock:
+                self._watching = False
+            self.check()
+            self.watch(timers)
+
+        timers.call_later(1.0, again)
+
     def waiting(self) -> int:
         """How many posts wait for their round."""
         with self.lock:
@@ -172,3 +189,23 @@ class SwapRounds:
         keep = min((w.step for w in self._waits), default=max(self.posts)) - 8
         for k in [k for k in self.posts if k < keep]:
             del self.posts[k]
+
+
+def parse_post(body: Mapping[str, Any]) -> tuple[int, dict[str, int] | None, dict[str, Any] | None]:
+    """A swap query's body as (step, peers, swap); (step, None, None) for a leave.
+
+    Raises
+    ------
+    ValueError
+        naming what is wrong, for a body that is neither
+        ``{"step": k, "peers": {robot: step}, "swap": {...}}`` nor ``{"step": k, "leave": true}``.
+    """
+    step = body.get("step")
+    if not isinstance(step, int) or isinstance(step, bool) or step < 0:
+        raise ValueError(f"swap needs a whole step >= 0, got {step!r}")
+    if body.get("leave") is True:
+        return step, None, None
+    peers, swap = body.get("peers"), body.get("swap")
+    if not isinstance(peers, dict) or not all(isinstance(v, int) for v in peers.values()) or not isinstance(swap, dict):
+        raise ValueError('swap needs {"step": k, "peers": {robot: step}, "swap": {...}} or {"step": k, "leave": true}')
+    return step, peers, swap

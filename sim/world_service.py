@@ -62,7 +62,7 @@ from executive.robot.checkpoint import CheckpointFile
 from planner.validation import ID_PATTERN
 from sim.positions import PositionHistory, PositionReport, inside_passage
 from sim.radio import Radio, RadioFaults
-from sim.rounds import SwapRounds
+from sim.rounds import SwapRounds, parse_post
 from sim.timers import Timers
 from sim.world_client import WorldClient, WorldRefused, wait_for_world
 
@@ -151,7 +151,6 @@ class WorldService:
         self.time_scale = time_scale
         self.lock = threading.RLock()
         self.history = PositionHistory(self.lock)
-        self._ticking = False
         self._moving: dict[str, _Move] = {}
         self._timers = Timers(f"world-moves-{mission}")
         self._closed = False
@@ -406,21 +405,15 @@ class WorldService:
     def _on_swap(self, query: zenoh.Query) -> None:
         try:
             robot = self._robot_of(query)
-            body = self._body(query)
-            step = body.get("step")
-            if not isinstance(step, int) or isinstance(step, bool) or step < 0:
-                raise _Refusal(f"swap needs a whole step >= 0, got {step!r}")
-            if body.get("leave") is True:
-                self.rounds.leave(robot, step)
-                with query:
-                    query.reply(query.key_expr, b"[]")
-                return
-            peers, swap = body.get("peers"), body.get("swap")
-            if not isinstance(peers, dict) or not all(isinstance(v, int) for v in peers.values()) or not isinstance(swap, dict):
-                raise _Refusal('swap needs {"step": k, "peers": {robot: step}, "swap": {...}} or {"step": k, "leave": true}')
-        except _Refusal as exc:
+            step, peers, swap = parse_post(self._body(query))
+        except (_Refusal, ValueError) as exc:
             with query:
                 query.reply_err(str(exc))
+            return
+        if peers is None or swap is None:
+            self.rounds.leave(robot, step)
+            with query:
+                query.reply(query.key_expr, b"[]")
             return
 
         def answer(heard: list[dict[str, Any]]) -> None:
@@ -428,22 +421,7 @@ class WorldService:
                 query.reply(query.key_expr, json.dumps(heard))
 
         self.rounds.post(robot, step, peers, swap, answer)
-        self._tick()
-
-    def _tick(self) -> None:
-        """While posts wait for their round, look again every second (a silent peer's timeout)."""
-        with self.lock:
-            if self._ticking or not self.rounds.waiting():
-                return
-            self._ticking = True
-
-        def again() -> None:
-            with self.lock:
-                self._ticking = False
-            self.rounds.check()
-            self._tick()
-
-        self._timers.call_later(1.0, again)
+        self.rounds.watch(self._timers)
 
     def _on_sense(self, query: zenoh.Query) -> None:
         with query:
