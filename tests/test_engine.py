@@ -191,12 +191,14 @@ def test_timers_make_each_step_last_at_least_the_action_time() -> None:
     due = engine.next_due()
     assert due is not None and 0 < (due - datetime.now(UTC)).total_seconds() <= 0.06
     drive(engine)
-    moves = robot.stamps["transition"]
-    assert len(moves) == 3
-    assert all(b - a >= 0.055 for a, b in itertools.pairwise(moves))
+    moves, checks = robot.stamps["transition"], robot.stamps["plan_finished"]
+    assert len(moves) == len(checks) == 3
+    # Finished Plan? waits for the Action Timer, which starts with the step, after the last step's check (the
+    # first after t0): so each check comes at least the action time after the one before, however late the
+    # move's own stamp is taken (CI, under load: a move stamped 10 ms into its step)
+    assert all(b - a >= 0.055 for a, b in itertools.pairwise([t0, *checks]))
+    assert all(m <= c for m, c in zip(moves, checks)) and all(c <= m for c, m in zip(checks, moves[1:]))
     assert time.monotonic() - t0 >= 3 * 0.055
-    checks = robot.stamps["plan_finished"]
-    assert all(c - m >= 0.055 for m, c in zip(moves, checks))  # Finished Plan? waits for the Action Timer
     assert engine.next_due() is None
 
 
@@ -350,7 +352,9 @@ def test_a_long_mission_runs_without_stall_and_with_a_bounded_task_tree() -> Non
             sizes.append(engine.task_count())
 
     engine = new_engine(robot, on_event=sample)
-    engine.start({"exploration_timer": "PT0.01S"})
+    # 0.5 s: long enough that the Exploration Action is handed out before its timer interrupts it, even under
+    # CI's load (at 10 ms one exploration of the two was cut before it began)
+    engine.start({"exploration_timer": "PT0.5S"})
     # a stall fails drive's deadline (generous: CI's load); how fast the loop runs is bench/engine_loop.py's to say
     drive(engine, timeout=180.0)
 
