@@ -12,6 +12,7 @@ from executive.robot.base_station import STALL_CYCLES, BaseStation
 from executive.robot.exploration import explore
 from planner.check import check_plan
 from planner.cycle import plan_cycle
+from planner.cycle_plan import CyclePlan
 from planner.homing import homecoming
 from planner.network import CommunicationEdge, Location, MobilityEdge, Network
 from planner.schedule import CycleSchedule
@@ -53,12 +54,17 @@ def test_news_is_what_the_base_does_not_know() -> None:
     assert station.news(walk.fragment)
 
 
-def test_cycles_follow_without_gaps_and_deliveries_date_from_the_plan() -> None:
+def _first_cycle() -> tuple[BaseStation, WorldSensing, CyclePlan]:
+    """The base station of (r1, r2) on cave12 (seed 3) with budget 4, its first cycle planned."""
     world = generate_cave(12, seed=3)
     station = BaseStation("base", ["r1", "r2"], world.base, exploration_steps=4, time_limit=10)
     sensing = WorldSensing(world)
     station.sense(explore(sensing, "base", world.base, 0, 0).fragment)
-    cyc = station.next_cycle()
+    return station, sensing, station.next_cycle()
+
+
+def test_cycles_follow_without_gaps_and_deliveries_date_from_the_plan() -> None:
+    station, sensing, cyc = _first_cycle()
     assert not station.over and station.cycles == [cyc] and cyc.exploration
     problem = cyc.pre.problem
     found = {
@@ -76,11 +82,7 @@ def test_cycles_follow_without_gaps_and_deliveries_date_from_the_plan() -> None:
 
 def test_the_first_copy_of_news_to_come_home_is_the_delivery() -> None:
     """Under swaps robots carry each other's data: the label that came first delivers it, not the first by name."""
-    world = generate_cave(12, seed=3)
-    station = BaseStation("base", ["r1", "r2"], world.base, exploration_steps=4, time_limit=10)
-    sensing = WorldSensing(world)
-    station.sense(explore(sensing, "base", world.base, 0, 0).fragment)
-    cyc = station.next_cycle()
+    station, sensing, cyc = _first_cycle()
     assert sorted(a.robot for a in cyc.exploration) == ["r1", "r2"]
     problem = cyc.pre.problem
     a = cyc.exploration[0]
