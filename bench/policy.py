@@ -3,18 +3,20 @@
 Usage (from the repository root)::
 
     .venv/bin/python bench/policy.py [--decays 0.5,0.6,0.7,0.8,0.9] [--depth-steps 3,6,12,24,48]
-                                     [-j 2] [--json bench/results/policy.json]
+                                     [--couriers 3,4,5,1000] [-j 2] [--json bench/results/policy.json]
 
-``executive.robot.policy`` has two constants that are not options of a
+``executive.robot.policy`` has three constants that are not options of a
 mission: ``CAVEX_DECAY`` (how a frontier's reward falls with each further
-robot) and ``DEPTH_STEPS`` (how long a homeward walk may take beyond 3/4 of
-the depth, in multiples of ``exploration_steps``). This bench runs every pair
-of the grid on the tuning protocol's worlds and teams
+robot), ``DEPTH_STEPS`` (how long a homeward walk may take beyond 3/4 of
+the depth) and ``COURIER_STEPS`` (after how long a walk an explorer with
+nothing open for it carries its data home instead of following its
+teammates), both in multiples of ``exploration_steps``. This bench runs every
+triple of the grid on the tuning protocol's worlds and teams
 (:data:`sim.experiments.candidates.TUNING_WORLDS`, ``TUNING_ROBOTS``: never
 cave100, the comparison's world) with the default budget, and scores each by
 the protocol's objective: the mean data step, an incomplete mission counting
-as its step limit, ties broken by the grid's order. The chosen pair is the one
-the policy ships. Nothing else of the protocol changes: ``exploration_steps``
+as its step limit, ties broken by the lower mean latency, then by the grid's
+order. The chosen triple is the one the policy ships. Nothing else of the protocol changes: ``exploration_steps``
 is tuned by ``python -m sim.experiments.tuning`` as for every policy.
 """
 
@@ -39,8 +41,8 @@ from rich.table import Table
 
 from executive.robot import policy
 from planner.files import write_json
+from sim.experiments.baselines.planned import run_planned
 from sim.experiments.candidates import INCOMPLETE_STEPS_PER_LOCATION, TUNING_ROBOTS, TUNING_WORLDS
-from sim.mission import Mission
 from sim.scenario import world_for
 
 
@@ -52,20 +54,22 @@ def _ints(text: str) -> list[int]:
     return [int(x) for x in text.split(",") if x]
 
 
-def score(decay: float, depth_steps: int) -> dict[str, Any]:
-    """The protocol's objective for one pair: every tuning world and team, one mission each."""
-    saved = policy.CAVEX_DECAY, policy.DEPTH_STEPS
-    policy.CAVEX_DECAY, policy.DEPTH_STEPS = decay, depth_steps
+def score(decay: float, depth_steps: int, courier_steps: int) -> dict[str, Any]:
+    """The protocol's objective for one triple: every tuning world and team, one mission each."""
+    saved = policy.CAVEX_DECAY, policy.DEPTH_STEPS, policy.COURIER_STEPS
+    policy.CAVEX_DECAY, policy.DEPTH_STEPS, policy.COURIER_STEPS = decay, depth_steps, courier_steps
     try:
-        steps = []
+        steps, latency = [], []
         for name, seed in TUNING_WORLDS:
             world = world_for(name, seed)
             for robots in TUNING_ROBOTS:
-                r = Mission(world, robots, seed=seed).run()
-                steps.append(r.steps if r.complete else INCOMPLETE_STEPS_PER_LOCATION * r.locations_total)
+                m = run_planned("cavex", world, robots, seed)
+                steps.append(m.data_step if m.complete else INCOMPLETE_STEPS_PER_LOCATION * m.locations_total)
+                latency.append(statistics.fmean(m.latency) if m.latency else 0.0)
     finally:
-        policy.CAVEX_DECAY, policy.DEPTH_STEPS = saved
-    return {"decay": decay, "depth_steps": depth_steps, "data_step": round(statistics.fmean(steps), 2),
+        policy.CAVEX_DECAY, policy.DEPTH_STEPS, policy.COURIER_STEPS = saved
+    return {"decay": decay, "depth_steps": depth_steps, "courier_steps": courier_steps,
+            "data_step": round(statistics.fmean(steps), 2), "latency": round(statistics.fmean(latency), 2),
             "missions": len(steps)}
 
 
@@ -73,32 +77,36 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--decays", type=_floats, default=[0.5, 0.6, 0.7, 0.8, 0.9])
     ap.add_argument("--depth-steps", type=_ints, default=[3, 6, 12, 24, 48])
+    ap.add_argument("--couriers", type=_ints, default=[3, 4, 5, 1000], help="COURIER_STEPS values (1000: never)")
     ap.add_argument("-j", "--jobs", type=int, default=1, help="pairs scored at once, each in its own process")
     ap.add_argument("--json", type=Path, default=_ROOT / "bench" / "results" / "policy.json")
     args = ap.parse_args(argv)
     began = time.perf_counter()
-    pairs = [(decay, depth_steps) for decay in args.decays for depth_steps in args.depth_steps]
+    grid = [(decay, depth_steps, courier) for decay in args.decays for depth_steps in args.depth_steps
+            for courier in args.couriers]
     with Progress(console=Console(stderr=True)) as bar, \
             concurrent.futures.ProcessPoolExecutor(max(1, args.jobs)) as pool:
-        task = bar.add_task("pairs", total=len(pairs))
-        futures = [pool.submit(score, *pair) for pair in pairs]
+        task = bar.add_task("grid", total=len(grid))
+        futures = [pool.submit(score, *triple) for triple in grid]
         for _ in concurrent.futures.as_completed(futures):
             bar.advance(task)
         rows = [f.result() for f in futures]  # in grid order
-    best = min(rows, key=lambda r: r["data_step"])  # the first in grid order among equals
-    table = Table(title="cavex constants on the tuning worlds (mean data step, lower is better)")
-    for col in ("decay", "depth steps", "data step", "missions", ""):
+    best = min(rows, key=lambda r: (r["data_step"], r["latency"]))  # the first in grid order among equals
+    table = Table(title="cavex constants on the tuning worlds (mean data step, lower is better; then latency)")
+    for col in ("decay", "depth steps", "courier steps", "data step", "latency", "missions", ""):
         table.add_column(col, justify="right")
     for r in rows:
-        table.add_row(f"{r['decay']:g}", f"{r['depth_steps']:g}", f"{r['data_step']:.2f}", str(r["missions"]),
-                      "chosen" if r is best else "")
+        table.add_row(f"{r['decay']:g}", f"{r['depth_steps']:g}", f"{r['courier_steps']:g}", f"{r['data_step']:.2f}",
+                      f"{r['latency']:.2f}", str(r["missions"]), "chosen" if r is best else "")
     Console().print(table)
     write_json(args.json, {"format": "cavex-bench-policy/1", "worlds": [list(w) for w in TUNING_WORLDS],
                            "robots": list(TUNING_ROBOTS), "rows": rows, "chosen": best,
-                           "shipped": {"decay": policy.CAVEX_DECAY, "depth_steps": policy.DEPTH_STEPS},
+                           "shipped": {"decay": policy.CAVEX_DECAY, "depth_steps": policy.DEPTH_STEPS,
+                                       "courier_steps": policy.COURIER_STEPS},
                            "wall_seconds": round(time.perf_counter() - began, 1)})
-    print(f"JSON {args.json}; chosen decay {best['decay']:g}, depth steps {best['depth_steps']:g}; "
-          f"shipped {policy.CAVEX_DECAY:g}, {policy.DEPTH_STEPS:g}")
+    print(f"JSON {args.json}; chosen decay {best['decay']:g}, depth steps {best['depth_steps']:g}, "
+          f"courier steps {best['courier_steps']:g}; shipped {policy.CAVEX_DECAY:g}, {policy.DEPTH_STEPS:g}, "
+          f"{policy.COURIER_STEPS:g}")
 
 
 if __name__ == "__main__":

@@ -343,6 +343,7 @@ def plan_cycle(
         post_stats=post_tally.stats(),
         notes=notes,
         homeward=state.homeward and post_plan is not None,
+        courier_after=state.courier_after if state.homeward and post_plan is not None else None,
     )
 
 

@@ -65,6 +65,9 @@ class MissionState(Strict):
     homeward: bool = False
     """Plan the cycle homeward: no post-exploration problem is solved; each robot drives home once its part is done
     (:func:`planner.phases.homeward_plan`)."""
+    courier_after: int | None = Field(default=None, ge=0)
+    """In a homeward cycle: after how many steps of its walk an explorer with nothing open for it carries home what
+    it knows instead of following its teammates (:class:`executive.robot.exploration.Explorer`); None: it follows."""
 
     @model_validator(mode="after")
     def _check(self) -> MissionState:
@@ -180,6 +183,8 @@ class CyclePlan(Strict):
     homeward: bool = False
     """Each robot follows the post plan (:func:`planner.phases.homeward_plan`) as soon as its own part of the cycle is
     done, not at the cycle step the timing gives (the latest): :class:`planner.schedule.CycleSchedule`."""
+    courier_after: int | None = Field(default=None, ge=0)
+    """The state's :attr:`MissionState.courier_after`, for every explorer of a homeward cycle; None otherwise."""
 
     def explorer(self, robot: str) -> Assignment | None:
         """The robot's exploration assignment, if any."""

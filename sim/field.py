@@ -39,6 +39,7 @@ def explore_together(
     frontiers: Sequence[str],
     groups: Mapping[str, int],
     swaps: bool = True,
+    courier_after: int | None = None,
 ) -> list[Exploration]:
     """Every explorer's walk of one cycle, in the order of ``assignments`` (module docstring).
 
@@ -56,13 +57,15 @@ def explore_together(
         each explorer's group size (:meth:`planner.schedule.CycleSchedule.group`).
     swaps
         False: independent walks, as :func:`~executive.robot.exploration.explore`.
+    courier_after
+        the cycle's :attr:`~planner.cycle_plan.CyclePlan.courier_after` (under swaps).
     """
     if not swaps:
         return [explore(sensing, a.robot, a.frontier, a.index, a.steps, known=known, frontiers=frontiers,
                         group=groups.get(a.robot, 0)) for a in assignments]
     walkers = {
         a.robot: Explorer(a.robot, a.frontier, a.index, a.steps, known, frontiers, groups.get(a.robot, 0),
-                          swaps=True, start=a.start)
+                          swaps=True, start=a.start, courier_after=courier_after)
         for a in assignments
     }
     start = {a.robot: a.start for a in assignments}

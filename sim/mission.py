@@ -295,7 +295,8 @@ class Mission:
         frontier_ids = [f.location for f in problem.frontiers]
         planned = CycleSchedule(cyc)
         walks = explore_together(self.sensing, self.world.network, cyc.exploration, problem.network, frontier_ids,
-                                 {a.robot: planned.group(a.robot) for a in cyc.exploration}, swaps=planned.homeward)
+                                 {a.robot: planned.group(a.robot) for a in cyc.exploration}, swaps=planned.homeward,
+                                 courier_after=cyc.courier_after)
         schedule = CycleSchedule(cyc, walks={w.robot: w.end for w in walks})  # a homeward cycle's robots do not wait
         self.schedule = schedule
         paths = schedule.paths({w.robot: w.path for w in walks})

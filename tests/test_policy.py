@@ -10,10 +10,12 @@ from cavex.errors import InvalidInput
 from executive.comm.store import MapFragment
 from executive.robot.base_station import BaseStation
 from executive.robot.policy import (
+    COURIER_STEPS,
     DEPTH_SHARE,
     DEPTH_STEPS,
     FRONTIER_MARGIN,
     FRONTIER_REWARD,
+    courier_after,
     exploration_budget,
     frontier_decay,
     frontier_reward,
@@ -76,13 +78,23 @@ def test_the_base_station_prices_frontiers_and_sets_the_budget_by_its_policy() -
     seen = MapFragment(robot="base", locations=list(net.locations), mobility_edges=list(net.mobility_edges),
                        communication_edges=list(net.communication_edges), explored=[str(i) for i in range(11)],
                        frontiers=["11"])
-    for policy, budget in (("paper", 6), ("cavex", int(DEPTH_SHARE * 11) + DEPTH_STEPS * 6)):
+    for policy, budget, courier in (("paper", 6, None), ("cavex", int(DEPTH_SHARE * 11) + DEPTH_STEPS * 6, COURIER_STEPS * 6)):
         station = BaseStation("base", ["r1"], "0", exploration_steps=6, policy=policy)  # type: ignore[arg-type]
         station.sense(seen)
         state = station.state()
         assert state.exploration_steps == budget
+        assert state.courier_after == courier
+        cyc = station.next_cycle()
+        assert cyc.homeward == (policy == "cavex") and cyc.exploration
+        assert cyc.courier_after == courier, "the cycle plan carries it to every explorer"
         assert [(f.reward, f.decay) for f in state.frontiers] == [(FRONTIER_REWARD, frontier_decay(policy))]  # type: ignore[arg-type]
     assert frontier_decay("paper") == 0.4 < frontier_decay("cavex")
+
+
+def test_only_cavex_explorers_turn_courier() -> None:
+    assert courier_after("cavex", 10) == COURIER_STEPS * 10
+    assert courier_after("paper", 10) is None, "the paper's explorers do not swap, so they have no teammates to follow"
+    assert courier_after("cavex", 0) is None
 
 
 def test_an_unknown_policy_is_named() -> None:

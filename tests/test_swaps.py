@@ -205,3 +205,22 @@ def test_a_leave_of_an_earlier_walk_does_not_release_a_later_round() -> None:
     assert got == [], "r1 waits for r2's swap of step 20"
     rounds.post("r2", 20, {"r1": 20}, {"robot": "r2"}, got.append)
     assert sorted(map(len, got)) == [1, 1]
+
+
+def test_a_robot_left_with_nothing_open_follows_its_teammates_until_it_turns_courier() -> None:
+    world = _world(TREE)
+    team = [Assignment(robot=f"r{i + 1}", frontier="1", index=i, start=0, steps=30) for i in range(4)]
+
+    def walks(courier_after: int | None) -> dict[str, Any]:
+        out = explore_together(WorldSensing(world), world.network, team, _entrance(world), ["1"],
+                               {a.robot: 4 for a in team}, courier_after=courier_after)
+        return {w.robot: w for w in out}
+
+    # at 2 (step 1) the four hear each other and share out the three branches; r4 is left with none
+    for after in (None, 2):
+        w = walks(after)
+        assert [w[r].path[2] for r in ("r1", "r2", "r3")] == ["a1", "b1", "c1"]
+        assert w["r4"].path[2] == "a1", f"courier_after={after}: it follows the nearest claim, where new ones open"
+    turned = walks(1)
+    assert turned["r4"].path[2] == "1", "past courier_after it heads back to its frontier, and home, with what it knows"
+    assert all(x.path[x.end] == "1" for x in turned.values()), "every walk still ends at its frontier"

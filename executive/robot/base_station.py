@@ -44,7 +44,7 @@ from typing import Any, Literal
 
 from cavex import defaults
 from executive.comm.store import MapFragment, merge_fragments
-from executive.robot.policy import Policy, exploration_budget, frontier_decay, frontier_reward, homeward
+from executive.robot.policy import Policy, courier_after, exploration_budget, frontier_decay, frontier_reward, homeward
 from planner.cycle import plan_cycle
 from planner.cycle_plan import CyclePlan, MissionState, Phase, StateFrontier, StateRobot, Timing
 from planner.homing import homecoming
@@ -265,6 +265,7 @@ class BaseStation:
             exploration_steps=budget,
             max_horizon=max(24, max(reach, default=1)),
             homeward=homeward(self.policy),
+            courier_after=courier_after(self.policy, self.exploration_steps),
         )
 
     def next_cycle(self) -> CyclePlan:

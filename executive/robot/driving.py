@@ -194,7 +194,7 @@ class Driving(RobotState):
         peers = {a.robot: sch.global_step(a.start) for a in sch.cycle.exploration if a.robot != self.robot}
         try:
             walker = Explorer(self.robot, job.frontier, job.index, job.budget, problem.network, frontiers, sch.group(self.robot),
-                              swaps=swaps, start=mine.start)
+                              swaps=swaps, start=mine.start, courier_after=sch.cycle.courier_after)
             self.explore_step = job.start_step
             while True:
                 if walker.needs_sighting:

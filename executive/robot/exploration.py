@@ -68,8 +68,10 @@ share-out (:meth:`Explorer.step`): over the open locations (known, not
 explored) that no robot out of earshot claims, the closest pair of a robot
 and a location first, then the next closest of the rest. Each claims its
 location and heads there; a robot left without one heads for the nearest
-location another claims, where new ones open; with nothing open it goes back
-to its frontier and its walk ends. A claim heard from a robot out of earshot
+location another claims, where new ones open, for the first ``courier_after``
+steps of its walk; after that, or with nothing open, it goes back to its
+frontier, its walk ends, and it carries home what it knows (a *courier*: the
+data of robots still exploring comes home early). A claim heard from a robot out of earshot
 keeps others away until it is due (the claimant would stand there by then),
 and is taken as explored after that. A robot carries home what it heard as
 well as what it saw: its fragment is the map it knows. Groups and the fork
@@ -181,6 +183,11 @@ class Explorer:
         :meth:`swap`, :meth:`hear`); ``group`` then plays no part.
     start
         The cycle step at which the walk begins: the clock of its claims.
+    courier_after
+        Under swaps: for how many steps of its walk the robot, left with
+        nothing open for it, follows its teammates; after that it goes back
+        to its frontier and home with what it knows. ``None``: it follows to
+        the budget's end.
 
     Raises
     ------
@@ -200,6 +207,7 @@ class Explorer:
         group: int = 0,
         swaps: bool = False,
         start: int = 0,
+        courier_after: int | None = None,
     ) -> None:
         errors = []
         if group and not 0 <= index < group:
@@ -210,6 +218,8 @@ class Explorer:
             errors.append(FieldError("index", f"must be >= 0 (got {index})"))
         if steps < 0:
             errors.append(FieldError("steps", f"must be >= 0 (got {steps})"))
+        if courier_after is not None and courier_after < 0:
+            errors.append(FieldError("courier_after", f"must be >= 0 (got {courier_after})"))
         if known is not None and frontier not in set(known.ids):
             errors.append(FieldError("frontier", f"location {frontier!r} is not on the map the robot carries"))
         if errors:
@@ -227,6 +237,7 @@ class Explorer:
         """Successors that a sibling of the group took at a fork (with ``group``): never this robot's choice."""
         self._swaps = swaps
         self._start = start
+        self._courier_after = courier_after
         self._claims: dict[str, Claim] = {}
         """Each robot's latest claim that this one knows of, its own among them."""
         self._team: dict[str, str] = {self.robot: frontier}
@@ -368,8 +379,9 @@ class Explorer:
         robot and a location, then the next closest of the rest, and so on
         (ties by robot, then location, order). A robot left without one heads
         for the nearest location claimed by another, without claiming it,
-        where new ones are likely to open; with nothing open at all it heads
-        back to its frontier.
+        where new ones are likely to open, until its walk has taken
+        ``courier_after`` steps; after that, or with nothing open at all, it
+        heads back to its frontier (and then home, a courier of what it knows).
         """
         world, here, now = self._map, self.position, self._start + self.t
         left = self.steps - self.t
@@ -406,7 +418,7 @@ class Explorer:
         dist = world.distances_from(here)
         follow = sorted((dist[x], location_order(x), x) for x in mates
                         if x in dist and x != here and dist[x] + home.get(x, left + 1) <= left)
-        if follow:
+        if follow and (self._courier_after is None or self.t < self._courier_after):
             return self._towards(follow[0][2])
         return here if here == self.frontier else self._towards(self.frontier)
 

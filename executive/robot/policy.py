@@ -15,8 +15,12 @@ so ``cavex run`` and ``cavex sim`` decide alike):
   soon as its part of the pre plan is done. The explorers swap maps in the
   field: at every step the ones whose radios reach each other share out the
   open locations, and each carries home what it heard
-  (:mod:`executive.robot.exploration`, *Swaps*). The next cycle starts when
-  the last robot is home. The budget is only the longest a walk may take:
+  (:mod:`executive.robot.exploration`, *Swaps*). An explorer left with
+  nothing open for it follows its teammates, where new locations open, only
+  for the first :func:`courier_after` steps of its walk; after that it is a
+  *courier*: it carries home what it knows, so the data of robots still
+  exploring comes home early. The next cycle starts when the last robot is
+  home. The budget is only the longest a walk may take:
   it grows with the farthest frontier's depth (:func:`exploration_budget`),
   so each cycle explores about as far again as the frontier already is.
 
@@ -35,6 +39,7 @@ from planner.network import Network
 
 __all__ = [
     "CAVEX_DECAY",
+    "COURIER_STEPS",
     "DEPTH_SHARE",
     "DEPTH_STEPS",
     "FRONTIER_MARGIN",
@@ -42,6 +47,7 @@ __all__ = [
     "PAPER_DECAY",
     "POLICIES",
     "Policy",
+    "courier_after",
     "exploration_budget",
     "frontier_decay",
     "frontier_reward",
@@ -77,6 +83,13 @@ DEPTH_STEPS = 6
 A homeward walk ends when it is done, so the budget only bounds the longest one; with the default
 ``exploration_steps`` of 10 this part is 60 steps. Picked with :data:`CAVEX_DECAY` by the tuning protocol's
 objective (the mean data step) on its worlds, never the comparison's (``bench/policy.py``)."""
+
+COURIER_STEPS = 4
+"""``cavex``: after how long a walk an explorer with nothing open for it turns courier, in multiples of ``exploration_steps``.
+
+Before that it follows its teammates (new locations open where they work); after it, it carries home what it
+knows and heard. With the default ``exploration_steps`` of 10: 40 steps. Picked with :data:`CAVEX_DECAY` and
+:data:`DEPTH_STEPS` by the tuning protocol's objective on its worlds (``bench/policy.py``)."""
 
 
 def _farthest(network: Network, home: str, frontiers: Iterable[str], weight: str | None) -> float:
@@ -126,6 +139,15 @@ def exploration_budget(policy: Policy, steps: int, network: Network, home: str, 
     if policy == "paper" or steps == 0:
         return steps
     return max(steps, int(DEPTH_SHARE * _farthest(network, home, frontiers, None)) + DEPTH_STEPS * steps)
+
+
+def courier_after(policy: Policy, steps: int) -> int | None:
+    """After how many steps of its walk an explorer with nothing open for it carries its data home, under ``policy``.
+
+    ``cavex``: ``COURIER_STEPS * steps``; ``paper`` (whose explorers do not
+    swap) and ``steps = 0``: ``None``, never.
+    """
+    return COURIER_STEPS * steps if policy == "cavex" and steps > 0 else None
 
 
 def homeward(policy: Policy) -> bool:
