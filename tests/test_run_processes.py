@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from executive.robot import policy
 from mission_logs import comparable
 from planner.cycle_plan import CyclePlan
 from sim.mission import Mission, MissionResult
@@ -75,7 +76,8 @@ def test_mission_over_zenoh_gives_the_simulator_s_result(tmp_path: Path, policy:
     assert leftover.stdout.strip() == ""
 
 
-def test_clustered_cycles_through_the_robot_runtime_give_the_simulator_s_result(tmp_path: Path) -> None:
+def test_clustered_cycles_through_the_robot_runtime_give_the_simulator_s_result(tmp_path: Path,
+                                                                               monkeypatch: pytest.MonkeyPatch) -> None:
     # cave40 and six robots, up to three clusters: a cycle planned in clusters, as cave100 with ten robots gives
     # (in the simulator both plan their one cycle in two clusters), with 8 processes instead of 12
     r, result = _run(tmp_path, "clustered", world="cave40", seed=1, robots=6, time_scale=0.005,
@@ -84,6 +86,12 @@ def test_clustered_cycles_through_the_robot_runtime_give_the_simulator_s_result(
     assert result is not None and result.complete and result.robots_home
     ran = _same_as_the_simulator(tmp_path, "clustered", result)
     assert any(c.clusters > 1 for c in ran)
+    assert all(c.courier_after == 24 for c in ran), "4 x the scenario's exploration_steps of 6"
+    # some explorer turned courier on the real stack as in the simulator: without couriers the walks differ
+    monkeypatch.setattr(policy, "COURIER_STEPS", 10**6)
+    scenario, base_dir = load_scenario(tmp_path / "clustered.json")
+    following = Mission.from_scenario(scenario, resolve_world(scenario, base_dir)).run()
+    assert following.transitions != result.transitions
 
 
 def test_mission_survives_delays_and_loss(tmp_path: Path) -> None:
