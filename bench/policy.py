@@ -16,8 +16,9 @@ triple of the grid on the tuning protocol's worlds and teams
 cave100, the comparison's world) with the default budget, and scores each by
 the protocol's objective: the mean data step, an incomplete mission counting
 as its step limit, ties broken by the lower mean latency, then by the grid's
-order. The chosen triple is the one the policy ships. Nothing else of the protocol changes: ``exploration_steps``
-is tuned by ``python -m sim.experiments.tuning`` as for every policy.
+order. The chosen triple is the one the policy ships. Nothing else of the
+protocol changes: ``exploration_steps`` is tuned by ``python -m
+sim.experiments.tuning`` as for every policy.
 """
 
 from __future__ import annotations
@@ -78,7 +79,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--decays", type=_floats, default=[0.5, 0.6, 0.7, 0.8, 0.9])
     ap.add_argument("--depth-steps", type=_ints, default=[3, 6, 12, 24, 48])
     ap.add_argument("--couriers", type=_ints, default=[3, 4, 5, 1000], help="COURIER_STEPS values (1000: never)")
-    ap.add_argument("-j", "--jobs", type=int, default=1, help="pairs scored at once, each in its own process")
+    ap.add_argument("-j", "--jobs", type=int, default=1, help="grid points scored at once, each in its own process")
     ap.add_argument("--json", type=Path, default=_ROOT / "bench" / "results" / "policy.json")
     args = ap.parse_args(argv)
     began = time.perf_counter()

@@ -71,9 +71,9 @@ location and heads there; a robot left without one heads for the nearest
 location another claims, where new ones open, for the first ``courier_after``
 steps of its walk; after that, or with nothing open, it goes back to its
 frontier, its walk ends, and it carries home what it knows (a *courier*: the
-data of robots still exploring comes home early). A claim heard from a robot out of earshot
-keeps others away until it is due (the claimant would stand there by then),
-and is taken as explored after that. A robot carries home what it heard as
+data of robots still exploring comes home early). A claim heard from a robot
+out of earshot keeps others away until it is due (the claimant would stand
+there by then), and is taken as explored after that. A robot carries home what it heard as
 well as what it saw: its fragment is the map it knows. Groups and the fork
 rule play no part under swaps.
 
