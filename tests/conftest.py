@@ -26,12 +26,44 @@ def pytest_configure(config: pytest.Config) -> None:
     written beside the sources); the first process to import a module writes
     it there. Only the environment of what this run starts changes.
     """
+    _temporary_folders_in_memory(config)
     if "PYTHONPYCACHEPREFIX" in os.environ or not (sys.flags.dont_write_bytecode or os.environ.get("PYTHONDONTWRITEBYTECODE")):
         return  # a cache of the user's choice, or Python's own __pycache__ beside the sources
     cache = config.rootpath / ".pytest_cache" / "pycache"
     cache.mkdir(parents=True, exist_ok=True)
     os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
     os.environ["PYTHONPYCACHEPREFIX"] = str(cache)
+
+
+MEMORY_TEMP_ROOT = Path("/dev/shm")
+"""Where ``tmp_path`` folders go when nobody chose: a RAM file system on Linux."""
+MEMORY_TEMP_FREE = 2 * 1024**3
+"""Bytes it must have free (one run's folders take some 100-200 MB; pytest keeps the last three runs')."""
+
+
+def _temporary_folders_in_memory(config: pytest.Config) -> None:
+    """``tmp_path`` (and so every mission's log folder and checkpoints) in ``/dev/shm``, where pytest's default is on disk.
+
+    A robot process writes its checkpoint, and fsyncs it and its folder, at
+    every change (executive/robot/checkpoint.py): on a disk each fsync waits
+    for it, some 10 ms on a quiet machine and much more while three xdist
+    workers' missions all write at once; in memory it returns at once. What
+    the processes do, write and read is the same, only the waits go (a
+    SIGKILL keeps the page cache on either: the fsync is for power cuts).
+    Left alone where the user chose a place (``--basetemp``,
+    ``PYTEST_DEBUG_TEMPROOT``, ``TMPDIR``) or where ``/dev/shm`` is missing,
+    not writable or short of space. Set in the controller before the xdist
+    workers start, so they inherit it (their folders are the controller's
+    ``basetemp/popen-gwN``).
+    """
+    if config.getoption("basetemp", None) or "PYTEST_DEBUG_TEMPROOT" in os.environ or "TMPDIR" in os.environ:
+        return
+    try:
+        free = os.statvfs(MEMORY_TEMP_ROOT)
+    except OSError:
+        return
+    if os.access(MEMORY_TEMP_ROOT, os.W_OK) and free.f_bavail * free.f_frsize >= MEMORY_TEMP_FREE:
+        os.environ["PYTEST_DEBUG_TEMPROOT"] = str(MEMORY_TEMP_ROOT)
 
 
 @pytest.fixture

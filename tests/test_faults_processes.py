@@ -13,6 +13,7 @@ import json
 import subprocess
 import sys
 from collections import defaultdict
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -91,11 +92,18 @@ def _run(root: Path, name: str, **extra: Any) -> Run:
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Run, Run]:
-    """The same mission with a perfect radio and with the bad one (one after the other: two cores)."""
+    """The same mission with a perfect radio and with the bad one, side by side.
+
+    Each is its own ``cavex run`` (its own mission name, router port and log folder), so neither hears the
+    other. The bad run spends most of its time waiting for delayed copies, so the calm one runs in its shadow
+    instead of after it. Neither depends on the machine's speed: the plans are the MILP's optimum, found
+    well within the planner's time limit, and a delay only holds a robot up.
+    """
     root = tmp_path_factory.mktemp("faults")
-    calm = _run(root, "calm")
-    bad = _run(root, "bad", faults=BAD_RADIO, limits={"max_wall_seconds": MAX_WALL})
-    return calm, bad
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        bad = pool.submit(_run, root, "bad", faults=BAD_RADIO, limits={"max_wall_seconds": MAX_WALL})
+        calm = pool.submit(_run, root, "calm")
+        return calm.result(), bad.result()
 
 
 def test_mission_completes_through_the_bad_radio(runs: tuple[Run, Run]) -> None:

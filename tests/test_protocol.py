@@ -408,8 +408,8 @@ def test_robots_in_threads_with_the_blocking_helper() -> None:
             courier = Courier(rid, store, transport, mission=MISSION, require_master=True, resend_interval=0.03)
             for t in range(plan.horizon + 1):
                 ex = courier.begin_plan(plan, t)
-                assert ex.run_until_done(timeout=5.0), ex.pending()
-            finished.wait(timeout=10)
+                assert ex.run_until_done(timeout=60.0), ex.pending()  # generous: CI's load; done in well under a second
+            finished.wait(timeout=120)
             while not stop.is_set():  # keep acking re-sends until everyone is through
                 msg = transport.recv(timeout=0.01)
                 if msg is not None:
@@ -422,7 +422,7 @@ def test_robots_in_threads_with_the_blocking_helper() -> None:
     for th in threads:
         th.start()
     try:
-        finished.wait(timeout=10)
+        finished.wait(timeout=120)
     finally:
         stop.set()
         for th in threads:

@@ -18,6 +18,12 @@ from sim.radio import REASONS, LinkFaults, LinkRule, Outage, Radio, RadioFaults,
 from sim.world_service import WorldClient, WorldService, wait_for_world
 from zenoh_helpers import chain_world, client, hub, new_mission, wait_until  # noqa: F401  (hub is a fixture)
 
+ARRIVAL = 30.0
+"""Seconds to wait for what must arrive (or be judged, or logged): it usually takes milliseconds, and a wait for
+something that comes costs nothing more, so the bound only spares a loaded machine (CI's load: 2 s were too few)."""
+RESEND_AFTER = 2.0
+"""A copy not received by then is sent again (test_oneway_communication_arc_carries_one_direction_only)."""
+
 
 class Setup:
     """A radio on its own session, a position history the test controls, robot transports."""
@@ -39,7 +45,7 @@ class Setup:
     def send(self, sender: str, receiver: str, step: int | None = 0, payload: object = None) -> None:
         self.t[sender].send(self.f[sender].info(receiver, sender, payload, step=step))
 
-    def settle(self, received: int, timeout: float = 2.0) -> None:
+    def settle(self, received: int, timeout: float = ARRIVAL) -> None:
         """Wait until the radio has judged ``received`` messages."""
         assert wait_until(lambda: self.radio.stats.received >= received, timeout)
 
@@ -53,7 +59,7 @@ class Setup:
             return self.log.read_text().splitlines() if self.log.exists() else []
 
         stats = self.radio.stats
-        wait_until(lambda: len(read()) >= stats.forwarded + stats.dropped, 2.0)
+        wait_until(lambda: len(read()) >= stats.forwarded + stats.dropped, ARRIVAL)
         return [json.loads(line) for line in read()]
 
 
@@ -72,7 +78,7 @@ def test_same_location_and_communication_edge_forward_beyond_drops(make) -> None
     s.send("a", "c")  # across the communication edge A~B
     s.send("a", "d")  # A and C: no edge
     s.settle(3)
-    assert s.t["b"].recv(2.0) is not None and s.t["c"].recv(2.0) is not None
+    assert s.t["b"].recv(ARRIVAL) is not None and s.t["c"].recv(ARRIVAL) is not None
     assert s.t["d"].recv(0.2) is None
     reasons = {line["receiver"]: (line["decision"], line["reason"]) for line in s.log_lines()}
     assert reasons == {"b": ("forward", "in_range"), "c": ("forward", "in_range"), "d": ("drop", "out_of_range")}
@@ -87,7 +93,7 @@ def test_oneway_communication_arc_carries_one_direction_only(make) -> None:
     while sent < 3:  # a copy forwarded before c's subscription reached the router is lost (CI once): resend
         s.send("e", "c")
         sent += 1
-        if s.t["c"].recv(2.0) is not None:
+        if s.t["c"].recv(RESEND_AFTER) is not None:
             break
     else:
         pytest.fail("c never received e's message across the arc E -> C")
@@ -107,7 +113,7 @@ def test_judged_at_the_step_the_message_carries(make) -> None:
     s.send("a", "b", step=9, payload="step9")  # b has no step 9 yet: judged at its latest (C)
     s.send("a", "b", step=None, payload="now")  # no step: the latest positions
     s.settle(5)
-    got = [s.t["b"].recv(2.0).payload, s.t["b"].recv(2.0).payload]
+    got = [s.t["b"].recv(ARRIVAL).payload, s.t["b"].recv(ARRIVAL).payload]
     assert got == ["step0", "step1"] and s.t["b"].recv(0.2) is None
     assert [x["receiver_at"] for x in s.log_lines()] == ["A", "B", "C", "C", "C"]
 
@@ -120,7 +126,7 @@ def test_a_receiver_lagging_behind_is_judged_at_its_latest_step_before(make) -> 
     s.settle(1)
     line = s.log_lines()[0]
     assert (line["sender_at"], line["receiver_at"], line["reason"]) == ("C", "D", "in_range")
-    assert s.t["b"].recv(2.0) is not None
+    assert s.t["b"].recv(ARRIVAL) is not None
 
 
 def test_unknown_robots_and_undecodable_bytes_are_logged_and_dropped(make, hub: str) -> None:  # noqa: F811
@@ -145,7 +151,7 @@ def test_broadcast_judges_every_other_robot(make) -> None:
     s = make({"a": "B", "b": "A", "c": "C", "d": "D"})
     s.t["a"].send(s.f["a"].heartbeat(BROADCAST, step=0))
     s.settle(1)
-    assert s.t["b"].recv(2.0).kind == "heartbeat" and s.t["c"].recv(2.0).kind == "heartbeat"
+    assert s.t["b"].recv(ARRIVAL).kind == "heartbeat" and s.t["c"].recv(ARRIVAL).kind == "heartbeat"
     assert s.t["d"].recv(0.1) is None and s.t["a"].recv(0.05) is None
     assert sorted((x["receiver"], x["reason"]) for x in s.log_lines()) == [
         ("b", "in_range"), ("c", "in_range"), ("d", "out_of_range")
@@ -170,7 +176,7 @@ def test_a_message_stamped_before_a_move_is_judged_at_the_old_location(hub: str,
         assert world.position("b").location == "C"
         a.send(fa.info("b", "a", "old", step=0))  # stamped at step 0: both at A
         a.send(fa.info("b", "a", "new", step=2))  # stamped at step 2: A and C
-        assert b.recv(2.0).payload == "old"
+        assert b.recv(ARRIVAL).payload == "old"
         assert b.recv(0.2) is None
         lines = [json.loads(x) for x in (tmp_path / "radio.jsonl").read_text().splitlines()]
         assert [(x["step"], x["receiver_at"], x["reason"]) for x in lines] == [(0, "A", "in_range"), (2, "C", "out_of_range")]
@@ -215,7 +221,7 @@ def test_delay_holds_messages_back(make) -> None:
     s = make({"a": "A", "b": "A"}, RadioFaults(default=LinkFaults(delay=0.25, jitter=0.05)))
     start = time.monotonic()
     s.send("a", "b")
-    assert s.t["b"].recv(2.0) is not None
+    assert s.t["b"].recv(ARRIVAL) is not None
     assert 0.25 <= time.monotonic() - start < 1.0
     assert 0.25 <= s.log_lines()[0]["delay"] <= 0.30
 
@@ -224,7 +230,7 @@ def test_reordering_lets_later_messages_overtake(make) -> None:
     s = make({"a": "A", "b": "A"}, RadioFaults(seed=2, default=LinkFaults(reorder=0.5, reorder_delay=0.1)))
     for i in range(20):
         s.send("a", "b", payload=i)
-    got = [s.t["b"].recv(2.0).payload for _ in range(20)]
+    got = [s.t["b"].recv(ARRIVAL).payload for _ in range(20)]
     assert sorted(got) == list(range(20)) and got != list(range(20))
 
 
@@ -239,11 +245,11 @@ def test_scheduled_outages_by_step_by_time_and_by_link(make) -> None:
     s.settle(4)
     s.send("c", "a", payload="early")  # the a-c link is out for the first 0.3 s, both ways
     s.settle(5)
-    assert [s.t["b"].recv(2.0).payload, s.t["b"].recv(2.0).payload] == [0, 3]
+    assert [s.t["b"].recv(ARRIVAL).payload, s.t["b"].recv(ARRIVAL).payload] == [0, 3]
     assert s.t["a"].recv(0.05) is None
     time.sleep(max(0.0, 0.32 - (s.radio.clock() - s.radio._t0)))
     s.send("c", "a", payload="late")
-    assert s.t["a"].recv(2.0).payload == "late"
+    assert s.t["a"].recv(ARRIVAL).payload == "late"
     lines = s.log_lines()
     assert [x["reason"] for x in lines] == ["in_range", "outage", "outage", "in_range", "outage", "in_range"]
     assert "robot b" in lines[1]["detail"] and "link" in lines[4]["detail"]
@@ -273,7 +279,7 @@ def test_a_message_counts_as_received_once_its_decisions_are_logged(make) -> Non
         s.settle(i)
         written = s.log.read_text().splitlines()  # read at once: no waiting for the log
         assert len(written) == i and json.loads(written[-1])["receiver"] == ("b" if i % 2 else "d")
-    assert [s.t["b"].recv(2.0).payload for _ in range(10)] == list(range(1, 21, 2))
+    assert [s.t["b"].recv(ARRIVAL).payload for _ in range(10)] == list(range(1, 21, 2))
     s.radio.close()
     s.send("a", "b")  # a closed radio neither judges nor forwards
     assert s.t["b"].recv(0.2) is None and s.radio.stats.received == 20
