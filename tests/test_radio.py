@@ -23,6 +23,8 @@ ARRIVAL = 30.0
 something that comes costs nothing more, so the bound only spares a loaded machine (CI's load: 2 s were too few)."""
 RESEND_AFTER = 2.0
 """A copy not received by then is sent again (test_oneway_communication_arc_carries_one_direction_only)."""
+RESEND_PROBE = 0.1
+"""Seconds between the probes of :meth:`Setup._until_each_robot_is_reachable`."""
 
 
 class Setup:
@@ -41,6 +43,26 @@ class Setup:
         stack.callback(self.radio.close)
         self.t = {r: stack.enter_context(ZenohTransport(r, self.mission, endpoint, liveliness=False)) for r in places}
         self.f = {r: MessageFactory(self.mission, r) for r in places}
+        self._until_each_robot_is_reachable(endpoint)
+
+    def _until_each_robot_is_reachable(self, endpoint: str) -> None:
+        """Wait until the router routes to every robot's subscription (declared, it reaches the router a moment
+        later: a copy the radio forwarded before was lost, under load). A session of its own (as the radio's)
+        puts numbered probes on each robot's key, past the radio, until one arrives; then the robot takes the
+        rest (in order, now that the route is there), so that none is left for the test."""
+        keys, probe = MissionKeys(self.mission), MessageFactory(self.mission, "probe")
+        with client(endpoint) as session:
+            for robot, transport in self.t.items():
+                put = 0
+                got = None
+                while got is None:
+                    assert put < ARRIVAL / RESEND_PROBE, f"{robot} never became reachable"
+                    put += 1
+                    session.put(keys.rx(robot), encode(probe.info(robot, "probe", put, step=0)))
+                    got = transport.recv(RESEND_PROBE)
+                while got.payload != put:
+                    got = transport.recv(ARRIVAL)
+                    assert got is not None, f"probe {put} to {robot} never arrived"
 
     def send(self, sender: str, receiver: str, step: int | None = 0, payload: object = None) -> None:
         self.t[sender].send(self.f[sender].info(receiver, sender, payload, step=step))
