@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
+import shutil
 import sys
+import sysconfig
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -31,8 +34,62 @@ def pytest_configure(config: pytest.Config) -> None:
         return  # a cache of the user's choice, or Python's own __pycache__ beside the sources
     cache = config.rootpath / ".pytest_cache" / "pycache"
     cache.mkdir(parents=True, exist_ok=True)
+    _installed_bytecode_into(cache)
     os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
     os.environ["PYTHONPYCACHEPREFIX"] = str(cache)
+
+
+SEEDED = ".installed-bytecode"
+"""The marker of a bytecode cache that :func:`_installed_bytecode_into` has filled."""
+
+
+def _installed_bytecode_into(cache: Path, roots: set[str] | None = None) -> None:
+    """Give a new bytecode cache the ``.pyc`` files Python and pip already wrote for the standard library and
+    the installed packages, as hard links (a copy where a link cannot be made).
+
+    Under ``PYTHONPYCACHEPREFIX`` Python reads bytecode from the prefix only,
+    so without them the xdist workers and the first processes of a run, all
+    starting at once, would each compile again the some 3,000 modules of the
+    standard library, pydantic, SpiffWorkflow, networkx, numpy and the rest
+    that pip had compiled at install time. A ``.pyc`` records its source's
+    size and time, so one that no longer matches is compiled again as
+    before; Python replaces a cached file by renaming a new one over it, so
+    a link's original is never written. Done once per cache (the marker file).
+    ``roots``: the folders to take them from (default: the interpreter's library folders).
+    """
+    marker = cache / SEEDED
+    if marker.exists():
+        return
+    tag = sys.implementation.cache_tag
+    if tag is None:
+        return
+    suffix = f".{tag}.pyc"  # not the .opt-1/.opt-2 files of -O
+    if roots is None:
+        roots = {sysconfig.get_path(name) for name in ("stdlib", "platstdlib", "purelib", "platlib")}
+    for root in sorted(r for r in roots if r and Path(r).is_dir()):
+        for folder, dirs, files in os.walk(root):
+            if Path(folder).name != "__pycache__":
+                # the standard library's own tests, and the base interpreter's packages (a venv does not see them)
+                dirs[:] = [d for d in dirs if d not in ("site-packages", "dist-packages", "test")]
+                continue
+            dirs.clear()
+            target = cache / Path(folder).parent.relative_to(Path(folder).anchor)
+            made = False
+            for name in files:
+                if not name.endswith(suffix):
+                    continue
+                if not made:
+                    target.mkdir(parents=True, exist_ok=True)
+                    made = True
+                source, dest = Path(folder) / name, target / name
+                if dest.exists():
+                    continue
+                try:
+                    os.link(source, dest)
+                except OSError:
+                    with contextlib.suppress(OSError):
+                        shutil.copy2(source, dest)
+    marker.write_text("the .pyc files of the standard library and the installed packages are linked in\n")
 
 
 MEMORY_TEMP_ROOT = Path("/dev/shm")

@@ -46,3 +46,34 @@ def test_without_a_choice_the_folders_go_to_memory_if_it_has_room(monkeypatch: p
     monkeypatch.setattr(conftest, "MEMORY_TEMP_ROOT", tmp_path / "missing")
     conftest._temporary_folders_in_memory(_config())
     assert "PYTEST_DEBUG_TEMPROOT" not in os.environ
+
+
+def test_a_new_bytecode_cache_gets_the_installed_bytecode_and_python_uses_it(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    lib = tmp_path / "lib"
+    (lib / "pkg").mkdir(parents=True)
+    (lib / "pkg" / "__init__.py").write_text("")
+    (lib / "pkg" / "mod.py").write_text("VALUE = 'from the source'\n")
+    subprocess.run([sys.executable, "-m", "compileall", "-q", str(lib)], check=True,
+                   env={k: v for k, v in os.environ.items() if k not in ("PYTHONPYCACHEPREFIX", "PYTHONDONTWRITEBYTECODE")})
+    installed = lib / "pkg" / "__pycache__" / f"mod.{sys.implementation.cache_tag}.pyc"
+    assert installed.exists()
+    cache = tmp_path / "cache"
+    conftest._installed_bytecode_into(cache, {str(lib)})
+    linked = cache / (lib / "pkg").relative_to("/") / installed.name
+    assert linked.read_bytes() == installed.read_bytes() and (cache / conftest.SEEDED).exists()
+    # the interpreter finds it where PYTHONPYCACHEPREFIX says: it loads the linked file, compiles nothing
+    probe = ("import sys, importlib.util; sys.path.insert(0, sys.argv[1]); import pkg.mod; "
+             "print(pkg.mod.VALUE, importlib.util.cache_from_source(pkg.mod.__file__))")
+    env = {**os.environ, "PYTHONPYCACHEPREFIX": str(cache)}
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    before = linked.stat().st_mtime_ns
+    out = subprocess.run([sys.executable, "-c", probe, str(lib)], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["from", "the", "source", str(linked)]
+    assert linked.stat().st_mtime_ns == before  # not compiled again (that would write a new file)
+    # once marked, a cache is left as it is
+    linked.unlink()
+    conftest._installed_bytecode_into(cache, {str(lib)})
+    assert not linked.exists()
