@@ -385,9 +385,11 @@ def test_mission_across_hosts_survives_one_host_unplugged_for_seconds(lan: Lan, 
     else:  # nothing from the unplugged robot reached the radio; its traffic came back afterwards
         assert cut.unplugged and all(d["sender"] != host for d in cut.unplugged)
         assert any(d["sender"] == host for d in radio[cut.after:])
-        copies: dict[tuple[Any, ...], int] = {}
-        for d in radio:
-            if host in (d["sender"], d["receiver"]):
-                k = (d["sender"], d["receiver"], d.get("kind"), d.get("seq"))
-                copies[k] = copies.get(k, 0) + 1
-        assert max(copies.values()) > 1, "a message to or from the unplugged robot was re-sent"
+        # every message that waits for an acknowledgement (a plan, information) sent to it while the cable was out
+        # came again afterwards, under its number; position reports and acks are not sent again (the next report
+        # supersedes them), and whether any such message falls into the cut depends on the mission's timing
+        # (exploring homeward, a robot's walk swaps through the world's rounds, not the radio)
+        missed = {(d["sender"], d["receiver"], d["kind"], d["seq"]) for d in cut.unplugged
+                  if d["receiver"] == host and d["kind"] not in ("position", "ack", "heartbeat")}
+        again = {(d["sender"], d["receiver"], d["kind"], d["seq"]) for d in radio[cut.after:]}
+        assert missed <= again, f"sent again after the cut: {sorted(again & missed)} of {sorted(missed)}"
