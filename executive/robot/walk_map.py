@@ -32,7 +32,6 @@ class Sighting:
     communication_edges: tuple[CommunicationEdge, ...]
 
 
-
 class WalkMap:
     """The robot's map while it explores: arcs, coordinates, what is explored, what it saw itself."""
 
