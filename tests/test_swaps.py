@@ -224,3 +224,17 @@ def test_a_robot_left_with_nothing_open_follows_its_teammates_until_it_turns_cou
     turned = walks(1)
     assert turned["r4"].path[2] == "1", "past courier_after it heads back to its frontier, and home, with what it knows"
     assert all(x.path[x.end] == "1" for x in turned.values()), "every walk still ends at its frontier"
+
+
+def test_a_claim_the_share_out_gave_a_teammate_keeps_the_others_out_after_it_left_earshot() -> None:
+    world = _world(TREE)
+    team = [Assignment(robot=f"r{i + 1}", frontier="1", index=i, start=0, steps=30) for i in range(4)]
+    out = {w.robot: w for w in explore_together(WorldSensing(world), world.network, team, _entrance(world), ["1"],
+                                                {a.robot: 4 for a in team})}
+    # at 2 the four share out a1, b1, c1 and r4 follows r1 into a1; r2 and r3 are out of earshot from then on,
+    # never heard claiming b1 and c1, yet r1 and r4 know the split gave those to them
+    assert [out[r].path[2] for r in ("r1", "r2", "r3", "r4")] == ["a1", "b1", "c1", "a1"]
+    assert out["r4"].path[3] == "a2", "it goes on with r1 into branch a, not back to a branch another was given"
+    for branch, owners in (("a", {"r1", "r4"}), ("b", {"r2"}), ("c", {"r3"})):
+        inside = {r for r, w in out.items() for x in w.path[: w.end + 1] if x[0] == branch and x != f"{branch}1"}
+        assert inside == owners, f"branch {branch} beyond its first location: explored by {sorted(inside)}"

@@ -67,8 +67,10 @@ The robots heard together then know the same, so each computes the same
 share-out (:meth:`Explorer.step`): over the open locations (known, not
 explored) that no robot out of earshot claims, the closest pair of a robot
 and a location first, then the next closest of the rest. Each claims its
-location and heads there; a robot left without one heads for the nearest
-location another claims, where new ones open, for the first ``courier_after``
+location and heads there, and records the claims the split gives the
+others: a robot that leaves earshot with the move it decides then is never
+heard claiming, yet its claim stands. A robot left without one heads for the
+nearest location another claims, where new ones open, for the first ``courier_after``
 steps of its walk; after that, or with nothing open, it goes back to its
 frontier, its walk ends, and it carries home what it knows (a *courier*: the
 data of robots still exploring comes home early). A claim heard from a robot
@@ -319,7 +321,9 @@ class Explorer:
             self._team[sw.robot] = sw.at
             new |= self._map.merge(sw.known)
             for r, claim in sw.claims.items():
-                if r != self.robot and claim[0] > self._claims.get(r, (-1, "", 0))[0]:
+                known = self._claims.get(r, (-1, "", 0))[0]
+                # a robot's word on its own claim wins a tie: the share-out that gave it one here cannot see its budget
+                if r != self.robot and (claim[0] > known or (r == sw.robot and claim[0] == known)):
                     self._claims[r] = claim
         if new:
             self._home = self._map.distances_to(self.frontier)
@@ -377,7 +381,10 @@ class Explorer:
         computes the same split: over the open locations that no robot out of
         earshot claims (and is not yet due at), take the closest pair of a
         robot and a location, then the next closest of the rest, and so on
-        (ties by robot, then location, order). A robot left without one heads
+        (ties by robot, then location, order). Each records every claim of
+        the split, its teammates' too: a teammate that leaves earshot with
+        the move it decides now is never heard claiming, yet its claim keeps
+        the others out. A robot left without one heads
         for the nearest location claimed by another, without claiming it,
         where new ones are likely to open, until its walk has taken
         ``courier_after`` steps; after that, or with nothing open at all, it
@@ -407,12 +414,16 @@ class Explorer:
                 done.add(x)
                 if r == self.robot:
                     mine = x
-                    break
+                if self._claims.get(r, (0, "", 0))[1] != x:
+                    self._claims[r] = (now, x, now + reach[r][x])
+            for r in self._team:
+                if r not in busy:
+                    self._claims[r] = (now, "", now)
+        else:
+            for r in self._team:
+                self._claims[r] = (now, "", now)
         if mine is not None:
-            if self._claims.get(self.robot, (0, "", 0))[1] != mine:
-                self._claims[self.robot] = (now, mine, now + reach[self.robot][mine])
             return self._towards(mine)
-        self._claims[self.robot] = (now, "", now)
         still = set(world.open())
         mates = {x for x in done | {c[1] for r, c in self._claims.items() if r != self.robot} if x in still}
         dist = world.distances_from(here)
