@@ -2,7 +2,7 @@
 
 Usage (from the repository root)::
 
-    .venv/bin/python bench/policy.py [--decays 0.5,0.6,0.7,0.8,0.9] [--depth-steps 3,6,12,24,48]
+    .venv/bin/python bench/policy.py [--decays 0.5,0.6,0.7,0.8,0.9] [--depth-steps 3,6,12,24,48,1000]
                                      [--couriers 3,4,5,1000] [-j 2] [--json bench/results/policy.json]
 
 ``executive.robot.policy`` has three constants that are not options of a
@@ -15,9 +15,15 @@ triple of the grid on the tuning protocol's worlds and teams
 (:data:`sim.experiments.candidates.TUNING_WORLDS`, ``TUNING_ROBOTS``: never
 cave100, the comparison's world) with the default budget, and scores each by
 the protocol's objective: the mean data step, an incomplete mission counting
-as its step limit, ties broken by the lower mean latency, then by the grid's
-order. The chosen triple is the one the policy ships. Nothing else of the
-protocol changes: ``exploration_steps`` is tuned by ``python -m
+as its step limit, means within 1 % of the lowest tied and broken by the
+lower mean latency, then by the grid's order
+(:func:`sim.experiments.candidates.best_of`). The chosen triple is the one
+the policy ships. A walk's bound is also how long the base station waits for
+an explorer's label before it suspects it (the schedule's rejoin step), so
+an unbounded walk (``DEPTH_STEPS`` of :data:`UNBOUNDED`) is scored and shown,
+for what the bound costs, but never chosen: a robot lost while exploring
+would hold the next cycle for good. Nothing else of the protocol changes:
+``exploration_steps`` is tuned by ``python -m
 sim.experiments.tuning`` as for every policy.
 """
 
@@ -43,8 +49,11 @@ from rich.table import Table
 from executive.robot import policy
 from planner.files import write_json
 from sim.experiments.baselines.planned import run_planned
-from sim.experiments.candidates import INCOMPLETE_STEPS_PER_LOCATION, TUNING_ROBOTS, TUNING_WORLDS
+from sim.experiments.candidates import INCOMPLETE_STEPS_PER_LOCATION, TUNING_ROBOTS, TUNING_WORLDS, best_of
 from sim.scenario import world_for
+
+UNBOUNDED = 1000
+"""A ``DEPTH_STEPS`` this large bounds no walk: the bench shows what the bound costs, and never chooses it."""
 
 
 def _floats(text: str) -> list[float]:
@@ -77,7 +86,8 @@ def score(decay: float, depth_steps: int, courier_steps: int) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--decays", type=_floats, default=[0.5, 0.6, 0.7, 0.8, 0.9])
-    ap.add_argument("--depth-steps", type=_ints, default=[3, 6, 12, 24, 48])
+    ap.add_argument("--depth-steps", type=_ints, default=[3, 6, 12, 24, 48, UNBOUNDED],
+                    help=f"DEPTH_STEPS values ({UNBOUNDED}: no bound, shown but never chosen)")
     ap.add_argument("--couriers", type=_ints, default=[3, 4, 5, 1000], help="COURIER_STEPS values (1000: never)")
     ap.add_argument("-j", "--jobs", type=int, default=1, help="grid points scored at once, each in its own process")
     ap.add_argument("--json", type=Path, default=_ROOT / "bench" / "results" / "policy.json")
@@ -92,7 +102,7 @@ def main(argv: list[str] | None = None) -> None:
         for _ in concurrent.futures.as_completed(futures):
             bar.advance(task)
         rows = [f.result() for f in futures]  # in grid order
-    best = min(rows, key=lambda r: (r["data_step"], r["latency"]))  # the first in grid order among equals
+    best = best_of([r for r in rows if r["depth_steps"] < UNBOUNDED], lambda r: (r["data_step"], r["latency"]))
     table = Table(title="cavex constants on the tuning worlds (mean data step, lower is better; then latency)")
     for col in ("decay", "depth steps", "courier steps", "data step", "latency", "missions", ""):
         table.add_column(col, justify="right")

@@ -86,7 +86,7 @@ def test_clustered_cycles_through_the_robot_runtime_give_the_simulator_s_result(
     assert result is not None and result.complete and result.robots_home
     ran = _same_as_the_simulator(tmp_path, "clustered", result)
     assert any(c.clusters > 1 for c in ran)
-    assert all(c.courier_after == 24 for c in ran), "4 x the scenario's exploration_steps of 6"
+    assert all(c.courier_after == policy.COURIER_STEPS * 6 for c in ran), "COURIER_STEPS x the scenario's exploration_steps of 6"
     # some explorer turned courier on the real stack as in the simulator: without couriers the walks differ
     monkeypatch.setattr(policy, "COURIER_STEPS", 10**6)
     scenario, base_dir = load_scenario(tmp_path / "clustered.json")

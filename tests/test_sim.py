@@ -110,7 +110,7 @@ def test_a_cycle_without_progress_stops_the_mission() -> None:
 
 
 def test_max_cycles_stops_early_and_robots_still_come_home() -> None:
-    m = Mission(generate_cave(30, seed=2), 2, seed=2, max_cycles=1, exploration_steps=1)  # one cycle maps it otherwise
+    m = Mission(generate_cave(100, seed=2), 2, seed=2, max_cycles=1, exploration_steps=1)  # two robots: more than a cycle
     r = m.run()
     assert not r.complete and r.cycles == 1 and "max_cycles" in m.reason
     assert r.robots_home and r.lost_data == []

@@ -12,7 +12,17 @@ from cavex.cli import app
 from cavex.errors import InvalidInput
 from sim.experiments.baselines import BASELINES, DEFAULTS
 from sim.experiments.baselines.planned import PLANNED
-from sim.experiments.candidates import TUNING_WORLDS, Trial, candidates, grid, objective, params_text, pick, tunable
+from sim.experiments.candidates import (
+    TUNING_WORLDS,
+    Trial,
+    best_of,
+    candidates,
+    grid,
+    objective,
+    params_text,
+    pick,
+    tunable,
+)
 from sim.experiments.compare import BEST_SUFFIX, best_tuned_rows, row_params, shown_rows, summary_table
 from sim.experiments.tuning import tune
 
@@ -100,3 +110,10 @@ def test_a_planned_policy_runs_at_a_tuned_budget_given_as_its_parameters(tmp_pat
     assert [(r["exploration_steps"], r["params"]) for r in paper] == [("6", "")]
     assert row_params(paper[0]) == {"exploration_steps": 6}
     assert "| 2 |" in (tmp_path / "summary.md").read_text()
+
+
+def test_data_steps_within_a_hundredth_of_the_lowest_tie_and_the_lower_latency_decides() -> None:
+    trials = [Trial({"a": 1}, 87.2, 49.8, 40), Trial({"a": 2}, 87.25, 43.2, 40), Trial({"a": 3}, 89.0, 30.0, 40)]
+    assert pick(trials).params == {"a": 2}, "87.25 is within 1 % of 87.2; 89.0 is not, however low its latency"
+    assert pick(trials[:1] + trials[2:]).params == {"a": 1}
+    assert best_of(["x", "y"], lambda s: (10.0, 1.0)) == "x", "a full tie goes to the first in grid order"

@@ -9,17 +9,19 @@ from __future__ import annotations
 
 import itertools
 import statistics
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 from cavex.errors import FieldError, InvalidInput
 
 __all__ = [
     "INCOMPLETE_STEPS_PER_LOCATION",
+    "TIE_SHARE",
     "TUNING_ROBOTS",
     "TUNING_WORLDS",
     "Trial",
+    "best_of",
     "candidates",
     "grid",
     "objective",
@@ -29,14 +31,22 @@ __all__ = [
     "tunable",
 ]
 
-TUNING_WORLDS: tuple[tuple[str, int], ...] = (("cave60", 2), ("cave80", 3))
-"""The worlds (built-in cave, seed) tuning runs on; the comparison (cave100, seeds 1-10) uses none of them."""
+TUNING_WORLDS: tuple[tuple[str, int], ...] = (("cave60", 2), ("cave80", 3), ("cave150", 4), ("cave200", 5))
+"""The worlds (built-in cave, seed) tuning runs on; the comparison (cave100, seeds 1-10) uses none of them.
+
+Two smaller and two larger than the comparison's: on cave60 and cave80 alone every walk of more than 120 steps
+ends before its bound and seven robots explore as fast as twenty, so the protocol could not tell those apart."""
 
 TUNING_ROBOTS: tuple[int, ...] = tuple(range(2, 21, 2))
 """The team sizes tuning runs."""
 
 INCOMPLETE_STEPS_PER_LOCATION = 40
 """An incomplete mission's data step, per location of its world: the baselines' step limit."""
+
+TIE_SHARE = 0.01
+"""Mean data steps within this share of the lowest tie (:func:`best_of`): the lower latency decides between them."""
+
+T = TypeVar("T")
 
 
 def tunable() -> list[str]:
@@ -97,9 +107,21 @@ class Trial:
     missions: int
 
 
+def best_of(items: Sequence[T], score: Callable[[T], tuple[float, float]]) -> T:
+    """The best of ``items`` (in grid order) by their (data step, latency) ``score``: the protocol's one rule.
+
+    The lowest data step wins; every item within :data:`TIE_SHARE` of it ties
+    (a hundredth of a step in 40 missions is no difference worth a worse
+    latency), and among those the lower latency wins, then the first in order.
+    """
+    scored = [(score(x), i) for i, x in enumerate(items)]
+    low = min(s[0] for s, _ in scored)
+    return items[min((s[1], i) for s, i in scored if s[0] <= low * (1 + TIE_SHARE))[1]]
+
+
 def pick(trials: Sequence[Trial]) -> Trial:
-    """The best trial by :func:`objective` (lowest data step, then latency, then the first in grid order)."""
-    return min(trials, key=lambda t: (t.data_step, t.latency))
+    """The best trial by :func:`objective` and :func:`best_of`."""
+    return best_of(trials, lambda t: (t.data_step, t.latency))
 
 
 def runs_with(got: Mapping[str, int], params: Mapping[str, int]) -> bool:

@@ -204,13 +204,14 @@ def best_tuned_rows(
 ) -> list[dict[str, str]]:
     """Each baseline's row at its best grid value on each mission (world, seed, team size), as ``POLICY@best``.
 
-    The best is the tuning protocol's (:func:`sim.experiments.tuning.objective`: the
-    lower data step, an incomplete mission counting as the step limit, then
-    the lower latency, then the earlier grid value); the row's ``params``
+    The best is the tuning protocol's (:func:`sim.experiments.candidates.objective` and
+    :func:`~sim.experiments.candidates.best_of`: the lower data step, an
+    incomplete mission counting as the step limit, within 1 % a tie broken by
+    the lower latency, then by the earlier grid value); the row's ``params``
     says which value it is.
     """
     from sim.experiments.baselines import BASELINES, DEFAULTS
-    from sim.experiments.candidates import candidates, objective, params_text
+    from sim.experiments.candidates import best_of, candidates, objective, params_text
 
     params = params or {}
     out = []
@@ -225,7 +226,8 @@ def best_tuned_rows(
                 text = given if r["params"] == main else r["params"]
                 missions.setdefault((r["world"], r["seed"], r["robots"]), []).append({**r, "params": text})
         for group in missions.values():
-            best = min(group, key=lambda r: (objective([r]), order.get(r["params"], len(order))))
+            group.sort(key=lambda r: order.get(r["params"], len(order)))
+            best = best_of(group, lambda r: objective([r]))
             out.append({**best, "policy": p + BEST_SUFFIX})
     return out
 

@@ -8,14 +8,16 @@ The protocol
   :data:`sim.experiments.baselines.planned.PLANNED_GRID` (options of
   :class:`sim.mission.Mission`, such as the exploration budget). Every
   combination is one candidate (:func:`candidates`).
-* **Worlds.** :data:`TUNING_WORLDS` (cave60 seed 2 and cave80 seed 3) with
+* **Worlds.** :data:`TUNING_WORLDS` (cave60 seed 2, cave80 seed 3, cave150 seed 4, cave200 seed 5) with
   teams of :data:`TUNING_ROBOTS` (2, 4, .., 20). The comparison
   runs on cave100 (seeds 1-10), which none of them is.
 * **Objective** (:func:`objective`, one rule for every policy and for
   ``cavex compare --best-tuned``): the lowest mean data step over the
   missions, an incomplete mission counting as its step limit
-  (:data:`INCOMPLETE_STEPS_PER_LOCATION` steps per location); ties broken by
-  the lower mean data latency, then by the candidate's order in the grid.
+  (:data:`INCOMPLETE_STEPS_PER_LOCATION` steps per location); means within
+  1 % of the lowest tie (:data:`~sim.experiments.candidates.TIE_SHARE`), and
+  the lower mean data latency decides between them, then the candidate's
+  order in the grid (:func:`~sim.experiments.candidates.best_of`).
 * **Machinery.** Every mission is a job of the comparison
   (:func:`sim.experiments.compare.compare_row`, through :func:`sim.experiments.baselines.run_policy`),
   so tuning runs wherever a comparison runs (``-j N``, Dask) and its rows
