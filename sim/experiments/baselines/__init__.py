@@ -67,13 +67,13 @@ def policy_label(name: str) -> str:
     return ORACLE_LABEL if name == ORACLE else name
 
 DEFAULTS: dict[str, dict[str, int]] = {
-    "sneakernet": {"deliver_after": 60},
+    "sneakernet": {"deliver_after": 90},
     "relay-chain": {"max_relays": 1, "deliver_after": 60},
-    "rendezvous": {"period": 40},
+    "rendezvous": {"period": 60},
 }
-"""The tuned parameters: the choice of ``python -m sim.experiments.tuning`` (cave60 seed 2 and cave80 seed 3,
-teams 2-20; docs/experiments.md gives the main trials, a run's ``DIR/tuning.md`` all of them). Until that
-protocol they were N = 30, R = 20, P = 30, tuned on cave60 seed 2."""
+"""The tuned parameters: the choice of ``python -m sim.experiments.tuning`` (its four worlds, teams 2-20;
+docs/experiments.md gives the main trials, a run's ``DIR/tuning.md`` all of them). On its first two worlds alone
+they were N = 60, R = 1 with N = 60, P = 40; before that protocol N = 30, R = 20, P = 30, tuned on cave60 seed 2."""
 
 
 def check_policies(names: list[str], where: str = "--policies") -> list[str]:
