@@ -98,7 +98,7 @@ def run_team(
         rt = RobotRuntime(cfg, net.attach(rid, mission, lambda n, r, m: _FieldTransport(n, r, m, rounds)), body,
                           log_file=logs[rid])
         if rid == "base":
-            rt.initial_knowledge(ids)
+            rt.planning.initial_knowledge(ids)
         hosts[rid] = RobotHost(rt)
     net.start()
     team = Team(hosts, positions, net, logs)

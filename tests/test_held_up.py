@@ -61,7 +61,7 @@ def _station(positions: dict[str, str]) -> Iterator[Station]:
     net = _corridor()
     rt = RobotRuntime(cfg, net_radio.attach("base", "m1"), SimulatedBody(net, "base", "0"), clock=clock)
     try:
-        rt.initial_knowledge(list(TEAM))
+        rt.planning.initial_knowledge(list(TEAM))
         at_the_check_ins(rt, net, {"base": "0", **positions}, "0")  # the base station expects every robot of the plan now
         yield rt, clock
     finally:

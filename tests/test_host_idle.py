@@ -9,7 +9,7 @@ from executive.robot.host import RobotHost
 def test_a_robot_waiting_for_a_plan_naps_until_its_heartbeat(waiting) -> None:
     rt, host = waiting.rt, waiting.host
     assert rt.schedule is None and rt.quiet()
-    rt._next_watch = 0.0
+    rt.heartbeat.hurry()
     rt.watch()  # sends the first heartbeat
     nap = host._idle_wait()
     assert 0.5 < nap <= RobotHost.QUIET_WAIT, nap
@@ -38,15 +38,15 @@ def test_only_messages_that_matter_wake_a_quiet_robot(waiting) -> None:
 
 def test_a_waiting_robot_reports_less_often_but_well_within_lost_after(waiting) -> None:
     rt = waiting.rt
-    rt._next_watch = rt._next_heartbeat = 0.0
+    rt.heartbeat.hurry()
     rt.watch()
     assert 2.5 < rt.until_heartbeat() <= rt.config.quiet_heartbeat_interval
     rt.regroup = True  # under way again: every heartbeat_interval
-    rt._next_watch = rt._next_heartbeat = 0.0
+    rt.heartbeat.hurry()
     rt.watch()
     assert rt.until_heartbeat() <= rt.config.heartbeat_interval
     rt.regroup = False
     rt.config.lost_after = 4.5  # a short lost_after caps the quiet interval at a third of it
-    rt._next_watch = rt._next_heartbeat = 0.0
+    rt.heartbeat.hurry()
     rt.watch()
     assert rt.until_heartbeat() <= 1.5

@@ -108,7 +108,7 @@ def _turns(host: RobotHost, clock: Clock, net: InMemoryNetwork, n: int, *, until
         clock.now += TURN
         if beat is not None:
             rt.on_message(beat.position("0", rt.global_step(), idle=True))
-        rt._next_watch = rt._next_heartbeat = 0.0  # watch and report every turn (their pace is the wall clock's)
+        rt.heartbeat.hurry()  # watch and report every turn (their pace is the wall clock's)
         host.step()
         net.flush()  # the radio carries what was sent (nothing is lost)
         time.sleep(0.002)  # the Action Timer (step_seconds) runs on the wall clock
@@ -156,7 +156,7 @@ def test_a_base_station_still_up_counts_home_a_robot_that_gave_the_last_plan_up(
     cfg = RobotConfig(robot="base", mission="m1", team=TEAM, lost_after=LOST_AFTER, grace_steps=0, grace_seconds=GRACE)
     rt = RobotRuntime(cfg, net.attach("base", "m1"), SimulatedBody(world.network, "base", world.base), clock=Clock())
     try:
-        rt.initial_knowledge(list(TEAM))
+        rt.planning.initial_knowledge(list(TEAM))
         at_the_check_ins(rt, world.network, dict.fromkeys(TEAM, world.base), world.base)  # the check-ins
         step = rt.global_step()
         r1, r2 = MessageFactory("m1", "r1"), MessageFactory("m1", "r2")
@@ -168,7 +168,7 @@ def test_a_base_station_still_up_counts_home_a_robot_that_gave_the_last_plan_up(
         assert plan_finished(rt, rt.k) == {"step": rt.k, "mission_over": False}
         assert rt.station is not None
         assert rt.station.finished == ["r1"] and rt.station.team == ["r2"] and not rt.station.lost
-        again = rt.plan()
+        again = rt.planning.plan()
         assert again["final"] and "r2" in again["plan"]["pre"]["plan"]["trajectories"] and not again["lost"]
     finally:
         net.close()

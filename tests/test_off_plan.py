@@ -71,7 +71,7 @@ def _events(log: StringIO) -> list[dict]:
 def test_a_robot_not_where_its_plan_starts_it_gives_the_cycle_up_instead_of_moving(robot) -> None:
     rt, world, log, planned_at = robot
     out = transition(rt, step=0)
-    assert rt.move_job is None and rt.body.position() == world.base  # no move of the plan (0 -> 2 is no passage)
+    assert rt.driver.move_job is None and rt.body.position() == world.base  # no move of the plan (0 -> 2 is no passage)
     assert out == {}  # it stands home already: driving home takes no move
     assert rt.regroup and rt.gave_up == 2  # its position reports say it gave cycle 2 up: teammates follow
     off = [e for e in _events(log) if e["kind"] == "off_plan"]
@@ -93,8 +93,8 @@ def test_a_robot_where_its_plan_starts_it_follows_the_plan(robot) -> None:
     rt.body.positions["r1"] = planned_at
     out = transition(rt, step=0)
     assert isinstance(out, Pending) and out.info["kind"] == "move" and not rt.regroup
-    rt.move_job.thread.join(5)
-    assert rt.move_finished() and rt.body.position() == rt.schedule.position("r1", 1)
+    rt.driver.move_job.thread.join(5)
+    assert rt.driver.move_finished() and rt.body.position() == rt.schedule.position("r1", 1)
     assert not [e for e in _events(log) if e["kind"] == "off_plan"]
 
 
@@ -107,16 +107,16 @@ def test_driving_home_after_a_loss_waits_for_a_drive_of_its_own_to_end(robot) ->
     rt.lose(set(), "a teammate gave the cycle up")
     with rt.lock:
         rt.schedule, held = None, rt.schedule  # the walk of its own runs while it holds no plan ...
-    rt.walk_home()
-    assert rt.home_walk is not None and rt.home_walk.is_alive()
+    rt.driver.walk_home()
+    assert rt.driver.home_walk is not None and rt.driver.home_walk.is_alive()
     with rt.lock:
         rt.schedule = held  # ... and a plan arrives while the walk is on its way
     out = transition(rt, step=0)
-    assert not rt.home_walk.is_alive(), "the plan's drive began after the walk's move ended"
+    assert not rt.driver.home_walk.is_alive(), "the plan's drive began after the walk's move ended"
     if isinstance(out, Pending):
-        assert rt.move_job is not None and rt.move_job.step >= rt.walk_step - 1
-        rt.move_job.thread.join(5)
-        assert rt.move_finished()
+        assert rt.driver.move_job is not None and rt.driver.move_job.step >= rt.driver.walk_step - 1
+        rt.driver.move_job.thread.join(5)
+        assert rt.driver.move_finished()
 
 
 def test_a_robot_restarted_after_its_first_move_was_made_follows_the_plan(robot) -> None:

@@ -107,12 +107,12 @@ def test_the_base_station_reports_while_it_plans() -> None:
         return plan_cycle(*args, **kwargs)
 
     try:
-        rt.initial_knowledge(list(TEAM))
+        rt.planning.initial_knowledge(list(TEAM))
         assert rt.station is not None
         rt.station.planner = slow_planner
         rt.new_cycle(1, 0)
         out: list[dict] = []
-        planning = threading.Thread(target=lambda: out.append(rt.plan()))
+        planning = threading.Thread(target=lambda: out.append(rt.planning.plan()))
         planning.start()
         deadline = time.monotonic() + 30
         while len(heard) < 3 and time.monotonic() < deadline:
@@ -139,19 +139,19 @@ def test_a_base_station_left_with_nobody_waits_for_a_robot_given_up_to_come_back
     cfg = RobotConfig(robot="base", mission="m1", team=TEAM, regroup_timeout=60.0)
     rt = RobotRuntime(cfg, net.attach("base", "m1"), SimulatedBody(world.network, "base", world.base))
     try:
-        rt.initial_knowledge(list(TEAM))
+        rt.planning.initial_knowledge(list(TEAM))
         assert rt.station is not None
         rt.new_cycle(3, 40)
         rt.station.lose({"r1"}, 2, "silent")  # gone for good before
         rt.lose({"r2"}, "no sign of life over the radio while the plan expected contact")
         assert rt.station.team == [] and rt.regroup
-        assert not rt.regrouped()  # nobody to plan for: wait for one to come back
+        assert not rt.planning.regrouped()  # nobody to plan for: wait for one to come back
         r2 = MessageFactory("m1", "r2", first_seq=50)
         rt.on_message(r2.position(world.base, 45, idle=True))  # r2 heard again, waiting at home
-        assert rt.station.team == ["r2"] and rt.regrouped()
+        assert rt.station.team == ["r2"] and rt.planning.regrouped()
         rt.station.lose({"r2"}, 3, "silent again")
         rt.regroup_since = rt.clock() - 61.0  # and if none comes back within regroup_timeout, the mission ends
-        assert rt.regrouped()
+        assert rt.planning.regrouped()
     finally:
         net.close()
 
@@ -185,7 +185,7 @@ def test_a_robot_taken_back_after_the_last_plan_was_made_is_planned_home_too() -
     rt = RobotRuntime(RobotConfig(robot="base", mission="m1", team=TEAM), net.attach("base", "m1"),
                       SimulatedBody(world.network, "base", world.base))
     try:
-        rt.initial_knowledge(list(TEAM))
+        rt.planning.initial_knowledge(list(TEAM))
         assert rt.station is not None
         home = homecoming(world.network, {"base": world.base, "r1": world.base}, {"base"}, {"base"}, world.base)
         T = home.plan.horizon
@@ -214,10 +214,10 @@ def _base_in_cycle_2(world: World) -> tuple[RobotRuntime, InMemoryNetwork]:
     net = InMemoryNetwork()
     rt = RobotRuntime(RobotConfig(robot="base", mission="m1", team=TEAM, policy="paper"), net.attach("base", "m1"),
                       SimulatedBody(world.network, "base", world.base))
-    rt.initial_knowledge(list(TEAM))
+    rt.planning.initial_knowledge(list(TEAM))
     with rt.lock:
         rt.new_cycle(2, 20)
-        rt.adopt(rt.plan())
+        rt.adopt(rt.planning.plan())
     return rt, net
 
 
@@ -230,17 +230,17 @@ def test_a_robot_that_drove_home_during_a_cycle_is_planned_from_home() -> None:
     rt, net = _base_in_cycle_2(world)
     try:
         assert rt.station is not None
-        rt.planned_at -= rt.config.heartbeat_interval + rt.vigil.grace + 1.0  # the reports come later in the cycle
+        rt.planning.planned_at -= rt.config.heartbeat_interval + rt.vigil.grace + 1.0  # the reports come later in the cycle
         r1, r2 = MessageFactory("m1", "r1", first_seq=10), MessageFactory("m1", "r2", first_seq=10)
         rt.on_message(r1.position(world.base, 13, idle=True))  # home, at a step of its own before cycle 2 began
         rt.on_message(r2.position(world.base, 20, idle=True))  # waiting for cycle 2's plan: it took it later
         with rt.lock:
-            rt.absorb()  # the cycle ends: the base station notes where its plans leave each robot
+            rt.planning.absorb()  # the cycle ends: the base station notes where its plans leave each robot
         left = dict(rt.station.positions)
         assert left["r1"] != world.base and left["r2"] != world.base, "the plans leave r1 and r2 elsewhere"
         with rt.lock:
             rt.new_cycle(3, 40)
-            rt.plan()
+            rt.planning.plan()
         assert rt.station.positions["r1"] == world.base
         assert rt.station.positions["r2"] == left["r2"]
     finally:
@@ -257,11 +257,11 @@ def test_a_report_sent_just_before_the_plan_reached_the_robot_does_not_move_it_h
         r1 = MessageFactory("m1", "r1", first_seq=10)
         rt.on_message(r1.position(world.base, 13, idle=True))  # arrives right after the plan was made
         with rt.lock:
-            rt.absorb()
+            rt.planning.absorb()
         left = dict(rt.station.positions)
         with rt.lock:
             rt.new_cycle(3, 40)
-            rt.plan()
+            rt.planning.plan()
         assert left["r1"] != world.base and rt.station.positions["r1"] == left["r1"]
     finally:
         net.close()

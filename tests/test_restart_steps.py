@@ -49,7 +49,7 @@ def _restarted(c: WorldClient) -> tuple[RobotRuntime, InMemoryNetwork]:
 
 def _wait(rt: RobotRuntime) -> None:
     deadline = time.monotonic() + 10.0
-    while not rt.move_finished():
+    while not rt.driver.move_finished():
         assert time.monotonic() < deadline, "the move never ended"
         time.sleep(0.02)
 
@@ -60,7 +60,7 @@ def test_a_move_after_a_restart_starts_at_the_step_the_world_has_the_robot_at(wo
     rt, radio = _restarted(c)
     try:
         assert rt.global_step() == 0 and rt.body.position() == "B"
-        rt.start_move("C", "B")  # its next move, from where the world says it stands
+        rt.driver.start_move("C", "B")  # its next move, from where the world says it stands
         _wait(rt)  # before: "step 0 is before the robot's latest step 1"
         assert service.history.records("r1")[-2:] == [(1, "B"), (2, "C")]
     finally:
@@ -74,7 +74,7 @@ def test_a_drive_of_its_own_after_a_restart_starts_at_the_step_the_world_has_the
     rt, radio = _restarted(c)
     try:
         rt.body.position()
-        step = rt.own_step()
+        step = rt.driver.own_step()
         assert step == 2
         rt.body.move("D", step)
         assert service.history.records("r1")[-1] == (3, "D")
@@ -91,11 +91,11 @@ def test_a_plan_move_made_before_the_restart_and_run_again_costs_no_step(world: 
     rt, radio = _restarted(c)
     try:
         with rt.lock:
-            rt.restarts, rt.busy_until = 1, 1  # what its checkpoint says: the move had begun
-        rt.start_move("B", "A")  # the plan's step 0 again, after the restart
+            rt.driver.take_back({"busy_until": 1})  # what its checkpoint says: the move had begun
+        rt.driver.start_move("B", "A")  # the plan's step 0 again, after the restart
         _wait(rt)
         rt.next_start = 1  # the plan's step 1
-        rt.start_move("C", "B")
+        rt.driver.start_move("C", "B")
         _wait(rt)
         assert service.history.records("r1")[-2:] == [(1, "B"), (2, "C")], "step 1's move leaves at step 1, as planned"
     finally:

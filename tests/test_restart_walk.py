@@ -39,9 +39,9 @@ def test_a_robot_restarted_between_the_end_of_its_walk_and_its_timer_returns_to_
     try:
         base = RobotRuntime(RobotConfig(robot="base", mission="m1", team=TEAM), net.attach("base", "m1"),
                             SimulatedBody(world.network, "base", world.base))
-        base.initial_knowledge(list(TEAM))
+        base.planning.initial_knowledge(list(TEAM))
         base.new_cycle(1, 0)
-        payload = base.plan()  # the real planner: r1 explores
+        payload = base.planning.plan()  # the real planner: r1 explores
         positions: dict[str, str] = {}
         cfg = RobotConfig(robot="r1", mission="m1", team=TEAM, step_seconds=0.05)  # a timer of budget x 50 ms
         body = SimulatedBody(world.network, "r1", world.base, positions=positions)
@@ -54,10 +54,10 @@ def test_a_robot_restarted_between_the_end_of_its_walk_and_its_timer_returns_to_
 
         def walked() -> bool:  # the walk is over, the workflow waits for the Exploration Timer
             kinds = {t.info.get("kind") for t in host.engine.pending()}
-            return rt.explorer is not None and rt.explorer.done and not kinds & {"explore", "return"}
+            return rt.driver.explorer is not None and rt.driver.explorer.done and not kinds & {"explore", "return"}
 
         _steps(host, walked)
-        frontier, collected = rt.explorer.frontier, len(rt.collected)
+        frontier, collected = rt.driver.explorer.frontier, len(rt.collected)
         assert collected == 0 and body.position() == frontier
         # killed here; the restarted process builds its runtime afresh and resumes from the checkpoint
         rt.transport.close()

@@ -13,11 +13,13 @@ so the type checker holds every handler to what it declares it uses:
 :class:`MissionContext`
     what the mission's own operations (:mod:`executive.robot.operations`) use
     besides: the cycle's plan and schedule, its messages, the regroup after a
-    loss, and at the base station the planning; it includes what
-    :mod:`executive.robot.vigil` reads (its :class:`~executive.robot.vigil.Watcher`).
+    loss; the driver's moves and, at the base station, the planning, each
+    through a narrow view of its component (:class:`Moves`, :class:`Planning`).
+    It is not what :mod:`executive.robot.vigil` reads (its
+    :class:`~executive.robot.vigil.Watcher`): an operation that needs one of
+    vigil's rules asks the component that applies it.
 
-``RobotRuntime`` is both (checked by mypy where the host hands it over,
-:mod:`executive.robot.host`).
+``RobotRuntime`` is both (checked by mypy here, :func:`_runtime_is_both`).
 """
 
 from __future__ import annotations
@@ -26,16 +28,16 @@ import threading
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, Protocol
 
-from executive.robot.vigil import Watcher
-
 if TYPE_CHECKING:
+    from executive.comm.protocol import Courier
     from executive.comm.store import InformationStore
     from executive.robot.body import Body
     from executive.robot.jobs import ExplorationJob
     from executive.robot.runtime import RobotConfig, RobotRuntime
+    from executive.robot.vigil import Vigil
     from planner.schedule import CycleSchedule
 
-__all__ = ["MissionContext", "TaskContext"]
+__all__ = ["MissionContext", "Moves", "Planning", "TaskContext"]
 
 
 class TaskContext(Protocol):
@@ -49,8 +51,6 @@ class TaskContext(Protocol):
     """The mission cycle it is in."""
     k: int
     """The step of the cycle's plan it is at."""
-    moves: int
-    """Moves driven so far."""
     mission_over: bool
     body: Body
     """The robot's body: ``position()``, ``sense()``, ``move()`` (:mod:`executive.robot.body`)."""
@@ -58,6 +58,11 @@ class TaskContext(Protocol):
     """Held while an operation changes what the runtime's threads read."""
     clock: Callable[[], float]
     """The runtime's monotonic clock, in seconds."""
+
+    @property
+    def moves(self) -> int:
+        """Moves driven so far."""
+        ...
 
     @property
     def config(self) -> RobotConfig: ...
@@ -83,27 +88,30 @@ class TaskContext(Protocol):
         ...
 
 
-class MissionContext(TaskContext, Watcher, Protocol):
-    """What the mission's own operations use besides (:mod:`executive.robot.operations`), vigil's view included."""
+class Moves(Protocol):
+    """What the mission's operations ask of the robot's driver (:class:`~executive.robot.driving.Driver`)."""
 
-    store: InformationStore | None
-    explorer: ExplorationJob | None
-    next_start: int
-    gave_up: int | None
-    handing_home: float | None
-    home_walk: threading.Thread | None
-    start_checked: tuple[int, int] | None
-    unplanned: set[tuple[str, str]]
+    @property
+    def explorer(self) -> ExplorationJob | None:
+        """The exploration walk under way, or None."""
+        ...
 
-    def new_cycle(self, cycle: int, start: int) -> None: ...
+    @property
+    def home_walk(self) -> threading.Thread | None:
+        """The drive home of the robot's own (a thread), or None."""
+        ...
 
-    def adopt(self, payload: dict[str, Any]) -> None: ...
+    def start_move(self, to: str, origin: str) -> None: ...
+
+    def start_exploring(self, job: ExplorationJob) -> None: ...
+
+
+class Planning(Protocol):
+    """What the mission's operations ask of the base station's planning (:class:`~executive.robot.planning.BasePlanning`)."""
 
     def plan(self) -> dict[str, Any]: ...
 
     def absorb(self) -> None: ...
-
-    def lose(self, robots: set[str], reason: str) -> None: ...
 
     def regrouped(self) -> bool: ...
 
@@ -111,11 +119,53 @@ class MissionContext(TaskContext, Watcher, Protocol):
 
     def walks_told(self) -> CycleSchedule: ...
 
+    def finish(self) -> bool: ...
+
+    def left_out(self, schedule: CycleSchedule) -> bool: ...
+
+
+class MissionContext(TaskContext, Protocol):
+    """What the mission's own operations use besides (:mod:`executive.robot.operations`).
+
+    The cycle's plan, step and messages, the regroup after a loss; the driver's
+    moves (:class:`Moves`) and the base station's planning (:class:`Planning`)
+    as narrow views. Vigil's rules, the checkpoints and the couriers' bookkeeping
+    are not in it.
+    """
+
+    schedule: CycleSchedule | None
+    store: InformationStore | None
+    next_start: int
+    regroup: bool
+    mission_ended: bool
+    gave_up: int | None
+    handing_home: float | None
+    start_checked: tuple[int, int] | None
+    unplanned: set[tuple[str, str]]
+
+    @property
+    def courier(self) -> Courier | None:
+        """The courier of this cycle (a robot home after giving a cycle up hands over through it)."""
+        ...
+
+    @property
+    def vigil(self) -> Vigil:
+        """Vigil's grace and ``lost_after`` (how long a hand-over is tried)."""
+        ...
+
+    @property
+    def driver(self) -> Moves: ...
+
+    @property
+    def planning(self) -> Planning: ...
+
+    def new_cycle(self, cycle: int, start: int) -> None: ...
+
+    def adopt(self, payload: dict[str, Any]) -> None: ...
+
+    def lose(self, robots: set[str], reason: str) -> None: ...
+
     def global_step(self) -> int: ...
-
-    def start_move(self, to: str, origin: str) -> None: ...
-
-    def start_exploring(self, job: ExplorationJob) -> None: ...
 
     def record_position(self) -> None: ...
 

@@ -1,7 +1,10 @@
-"""A robot's moves: planned moves and its own, on worker threads; the way home; the walk beyond a frontier.
+"""A robot's driver (:class:`Driver`): planned moves and its own, on worker threads; the way home; the walk beyond a frontier.
 
-Part of :class:`~executive.robot.runtime.RobotRuntime` (split by concern; the state is
-:class:`~executive.robot.state.RobotState`). Every move asks the body for one step of the plan's
+The driver owns what its moves need to keep: the move and the exploration walk
+under way, the steps they take, the moves made, the drive home. It reads the
+robot's place in its cycle plan through :class:`Course`, a narrow view the
+runtime (:class:`~executive.robot.runtime.RobotRuntime`) offers, and writes
+nothing of it but through :meth:`Course.hold_start`. Every move asks the body for one step of the plan's
 clock; a move off the plan (driving home, a user's task) starts after any planned one.
 """
 
@@ -10,28 +13,128 @@ from __future__ import annotations
 import logging
 import threading
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 from cavex.errors import BodyFailure, CavexError, ExecutiveError
 from executive.comm.store import MapFragment
 from executive.robot.exploration import Explorer
 from executive.robot.jobs import ExplorationJob, MoveJob, sighting
-from executive.robot.state import RobotState
 from executive.robot.swaps import Swap, news
 from planner.network import first_move
 
-__all__ = ["Driving"]
+if TYPE_CHECKING:
+    from executive.comm.transport import Transport
+    from executive.robot.body import Body
+    from planner.network import Network
+    from planner.schedule import CycleSchedule
+
+__all__ = ["Course", "Driver"]
 
 log = logging.getLogger("cavex.robot")
 
 
-class Driving(RobotState):
-    """Moves and walks of the robot: planned, its own, home, and exploration beyond a frontier."""
+class Course(Protocol):
+    """What the driver reads of the robot's place in its mission, and the one thing it asks of it.
+
+    :class:`~executive.robot.runtime.RobotRuntime` is one. The driver needs
+    the plan (its steps and moves), the maps the robot knows (its way home) and
+    where home is; a move of its own pushes the next cycle's start on
+    (:meth:`hold_start`).
+    """
+
+    @property
+    def schedule(self) -> CycleSchedule | None: ...
+
+    @property
+    def next_start(self) -> int: ...
+
+    @property
+    def mission_over(self) -> bool: ...
+
+    def global_step(self) -> int: ...
+
+    def hold_start(self, step: int) -> None:
+        """The next cycle starts no earlier than global step ``step`` (a move of the robot's own ends then)."""
+        ...
+
+    def known_maps(self) -> list[Network | MapFragment]:
+        """The maps this robot knows: the last plan's and every fragment it explored."""
+        ...
+
+    def home(self) -> str: ...
+
+    def event(self, kind: str, **fields: Any) -> None: ...
+
+    def save(self) -> None: ...
+
+
+class Driver:
+    """Moves and walks of one robot: planned, its own, home, and exploration beyond a frontier.
+
+    Its state is its own: the move and the walk under way (:attr:`move_job`,
+    :attr:`explorer`), their steps, the moves made and the drive home.
+    """
+
+    def __init__(self, robot: str, body: Body, transport: Transport, course: Course, lock: threading.RLock,
+                 wake: threading.Event) -> None:
+        self.robot = robot
+        self.body = body
+        self.transport = transport
+        self.course = course
+        self.lock = lock
+        """The runtime's lock: held while the host loop or a message reads what the worker threads change."""
+        self.wake = wake
+        """Set when a move or a walk ends (the host loop looks then)."""
+        self.explorer: ExplorationJob | None = None
+        """The exploration walk under way (until the host takes its result: :meth:`end_exploring`)."""
+        self.explore_step = 0
+        """The global step of the walk's next move."""
+        self.move_job: MoveJob | None = None
+        self.moves = 0
+        """Moves this robot made; counted when a move request completes (also one a crash interrupted)."""
+        self.home_walk: threading.Thread | None = None
+        self.walk_step = 0
+        """The global step after the last move of the robot's own."""
+        self.busy_until = 0
+        """The step at which this robot's latest move arrives (a move of several steps keeps it busy till then)."""
+        self.resumed = False
+        """Whether this process took its moves up from a checkpoint (:meth:`restore`)."""
+
+    def checkpoint_part(self) -> dict[str, Any]:
+        """The driver's part of the checkpoint: its steps, moves, and the move and walk under way."""
+        with self.lock:
+            job, mv = self.explorer, self.move_job
+            return {
+                "moves": self.moves,
+                "explore_step": self.explore_step,
+                "busy_until": self.busy_until,
+                "walk_step": self.walk_step,
+                "exploring": job.log() if job is not None else None,
+                "move": None if mv is None else {"to": mv.to, "origin": mv.origin, "step": mv.step, "done": mv.done},
+            }
+
+    def take_back(self, data: dict[str, Any]) -> None:
+        """Take the driver's part of a checkpoint back (what was under way is the host's to resume)."""
+        with self.lock:
+            self.resumed = True
+            self.explore_step = int(data.get("explore_step", 0))
+            self.busy_until = int(data.get("busy_until", 0))
+            self.walk_step = int(data.get("walk_step", 0))
+            self.moves = int(data.get("moves", 0))
+
+    def global_step(self) -> int:
+        return self.course.global_step()
+
+    def event(self, kind: str, **fields: Any) -> None:
+        self.course.event(kind, **fields)
+
+    def save(self) -> None:
+        self.course.save()
 
     def move_steps(self, origin: str, to: str) -> int:
         """How many steps the move from ``origin`` to ``to`` takes on the map this robot knows (1 unless a long passage)."""
-        for net in [self.last_network, *self.collected]:
-            for e in net.mobility_edges if net is not None else ():
+        for net in self.course.known_maps():
+            for e in net.mobility_edges:
                 if e.steps > 1 and (origin, to) in e.arcs():
                     return e.steps
         return 1
@@ -45,7 +148,7 @@ class Driving(RobotState):
         else:
             # a move off the plan (driving home after a loss) leaves once the last one has arrived
             step = max(self.global_step(), self.busy_until, self.body_step())
-        if self.explorer is None and self.restarts and self.body.position() == to:
+        if self.explorer is None and self.resumed and self.body.position() == to:
             # made before a restart (killed as it began: the checkpoint had it begun, the world made it): run again, it
             # is a move done, which arrived when the world says (bench/chaos.py seed 26: counted again, it put every
             # later move a step behind the plan, and the world refused the exploration's first)
@@ -58,11 +161,12 @@ class Driving(RobotState):
     def own_step(self, steps: int = 1) -> int:
         """The step of a move the robot makes off the plan, of ``steps`` steps, after any planned one."""
         with self.lock:
-            after_plan = self.global_step() + 1 if self.schedule is not None else self.next_start
+            course = self.course
+            after_plan = self.global_step() + 1 if course.schedule is not None else course.next_start
             step = self.walk_step = max(self.walk_step, after_plan, self.busy_until, self.body_step())
             self.walk_step += steps
             self.busy_until = self.walk_step
-            self.next_start = max(self.next_start, self.walk_step)
+            course.hold_start(self.walk_step)
         return step
 
     def body_step(self) -> int:
@@ -98,7 +202,12 @@ class Driving(RobotState):
         self.move_job = job
         job.thread.start()
 
+    def adopt_move(self, job: MoveJob) -> None:
+        """After a restart: a move the checkpoint has made (the host loop completes its task)."""
+        self.move_job = job
+
     def move_finished(self) -> bool:
+        """Whether no move is under way (one that ended is taken: a failure raises here, in the host loop)."""
         job = self.move_job
         if job is None:
             return True
@@ -128,25 +237,11 @@ class Driving(RobotState):
             raise ExecutiveError(f"robot {self.robot!r} was driving {origin!r} -> {to!r} at step {step}, but is at {here!r}")
         self.body.move(to, step)
 
-    def global_step(self) -> int:
-        return self.schedule.global_step(self.k) if self.schedule else self.next_start
-
-    def record_position(self) -> None:
-        if self.schedule is not None:
-            self.trace.append({"cycle": self.cycle, "k": self.k, "at": self.body.position()})
-
-    def home(self) -> str:
-        """The base location, where every robot started (the base station's, from the last plan held)."""
-        if self.station is not None:
-            return self.station.home
-        return self.home_location if self.home_location is not None else self.body.position()
-
     def way_home(self) -> list[str] | None:
         """A shortest way from here to the base location over the map this robot knows (both ends), or None."""
         way = [self.body.position()]
-        home = self.home()
-        arcs = [arc for net in [self.last_network, *self.collected] if net is not None
-                for e in net.mobility_edges for arc in e.arcs()]
+        home = self.course.home()
+        arcs = [arc for net in self.course.known_maps() for e in net.mobility_edges for arc in e.arcs()]
         while way[-1] != home:
             hop = first_move(arcs, way[-1], home)
             if hop is None:
@@ -159,14 +254,18 @@ class Driving(RobotState):
         way = self.way_home()
         return way[1] if way is not None and len(way) > 1 else None
 
+    def walking_home(self) -> bool:
+        """Whether a drive home of this robot's own is under way (:meth:`walk_home`)."""
+        return self.home_walk is not None and self.home_walk.is_alive()
+
     def walk_home(self) -> None:
         """Drive home while waiting for a plan (the safe behaviour of a robot that lost its team mate)."""
-        if self.home_walk is not None and self.home_walk.is_alive():
+        if self.walking_home():
             return
 
         def walk() -> None:
             try:
-                while not self.mission_over and self.schedule is None:
+                while not self.course.mission_over and self.course.schedule is None:
                     hop = self.next_hop_home()
                     if hop is None:
                         return
@@ -183,7 +282,7 @@ class Driving(RobotState):
 
     def explore_beyond(self, job: ExplorationJob) -> None:
         """Algorithm 1 beyond the frontier (on the exploration thread); replays ``job``'s log first."""
-        sch = self.schedule
+        sch = self.course.schedule
         assert sch is not None
         problem = sch.cycle.pre.problem
         frontiers = [f.location for f in problem.frontiers]
@@ -259,6 +358,11 @@ class Driving(RobotState):
         self.save()
 
     def start_exploring(self, job: ExplorationJob) -> None:
+        """Walk beyond ``job``'s frontier on the exploration thread (:meth:`explore_beyond`); the host loop sees it end."""
         job.thread = threading.Thread(target=self.explore_beyond, args=(job,), name=f"{self.robot}-explore", daemon=True)
         self.explorer = job
         job.thread.start()
+
+    def end_exploring(self) -> None:
+        """The host took the walk's result: no walk is under way any more."""
+        self.explorer = None

@@ -58,8 +58,8 @@ class RobotHost:
             except (CavexError, KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
                 # its checksum held, so this is a checkpoint another version wrote, or a bug: say so, do not guess
                 raise CheckpointError(str(saved.path), f"cannot resume from it: {type(exc).__name__}: {exc}") from None
-            runtime.engine_text = saved.body["engine"]
-            runtime.event("restored", file=str(saved.path), sequence=saved.sequence, restarts=runtime.restarts,
+            runtime.checkpoints.keep_engine(saved.body["engine"])
+            runtime.event("restored", file=str(saved.path), sequence=saved.sequence, restarts=runtime.checkpoints.restarts,
                           rejected=list(saved.rejected), cycle=runtime.cycle, k=runtime.k)
             for why in saved.rejected:
                 log.error("%s: checkpoint %s; resumed from %s", runtime.robot, why, saved.path)
@@ -67,13 +67,13 @@ class RobotHost:
             self.engine = RobotEngine(
                 registry or OPERATIONS, runtime, diagram=diagram, required=MISSION_OPERATIONS, on_event=on_event
             )
-        runtime.checkpoint = checkpoint
+        runtime.checkpoints.attach(checkpoint)
         self.stop = threading.Event()
         runtime.transport.on_receive(runtime.on_message)
 
     def _resume(self) -> None:
         """After a restart: take up again what the checkpoint says was under way."""
-        rt = self.runtime
+        rt, driver = self.runtime, self.runtime.driver
         underway, self._underway = self._underway, None
         assert underway is not None
         kinds = {t.info.get("kind") for t in self.engine.pending()}
@@ -83,9 +83,9 @@ class RobotHost:
         if mv is not None:
             job = MoveJob(to=mv["to"], origin=mv["origin"], step=int(mv["step"]), done=bool(mv["done"]))
             if job.done:
-                rt.move_job = job
+                driver.adopt_move(job)
             else:
-                rt.drive(job, lambda: rt.resume_move(job.to, job.origin, job.step))
+                driver.drive(job, lambda: driver.resume_move(job.to, job.origin, job.step))
         ex = underway.get("exploring")
         if ex is not None:
             walk = ExplorationJob(
@@ -93,7 +93,7 @@ class RobotHost:
                 sightings=list(ex["sightings"]), moves=[list(m) for m in ex["moves"]], swaps=list(ex.get("swaps", [])),
             )
             if kinds & {"explore", "return"}:
-                rt.start_exploring(walk)
+                driver.start_exploring(walk)
             else:  # the walk had ended, its timer not (bench/chaos.py seed 20): Transit to Return Node replays it
                 self._walked = walk
 
@@ -146,7 +146,7 @@ class RobotHost:
         rt = self.runtime
         quiet = max(2.0, 8 * rt.config.resend_interval)
         began = time.monotonic()
-        while time.monotonic() - rt.last_message_at < quiet and not self.stop.is_set():
+        while time.monotonic() - rt.couriers.last_message_at < quiet and not self.stop.is_set():
             if deadline is not None and time.monotonic() > deadline:
                 return
             if time.monotonic() - began > self.LINGER_MAX:  # somebody keeps replaying old messages at us
@@ -193,7 +193,7 @@ class RobotHost:
                         changed |= self.engine.complete(task.task_id, {"step": rt.k})
                 elif kind == "move":
                     try:
-                        finished = rt.move_finished()
+                        finished = rt.driver.move_finished()
                     except BodyFailure as exc:
                         changed |= self._body_failed(task.task_id, exc)
                         continue
@@ -203,14 +203,14 @@ class RobotHost:
                     changed |= self._explore(task.task_id)
                 elif kind == "return":
                     changed |= self._return(task.task_id)
-            if changed and rt.checkpoint is not None:
-                rt.engine_text = self.engine.serialize()
+            if changed and rt.checkpoints.file is not None:
+                rt.checkpoints.keep_engine(self.engine.serialize())
                 rt.save()
             return changed
 
     def _explore(self, task_id: str) -> bool:
         """Exploration Action: done when Algorithm 1's walk (out and back) has ended."""
-        job = self.runtime.explorer
+        job = self.runtime.driver.explorer
         if job is not None and job.done:
             if isinstance(job.error, BodyFailure):
                 return self._body_failed(task_id, BodyFailure(f"robot {self.runtime.robot!r} failed exploring: {job.error}"))
@@ -231,14 +231,14 @@ class RobotHost:
 
     def _return(self, task_id: str) -> bool:
         """Transit to Return Node: wait for the walk to end, drive to the frontier if it is not there, store the data."""
-        rt = self.runtime
-        job = rt.explorer
+        rt, driver = self.runtime, self.runtime.driver
+        job = driver.explorer
         if job is None and self._walked is not None:  # restarted between the walk's end and the timer's
-            rt.start_exploring(self._walked)  # its log replayed: no move, no sensing again
+            driver.start_exploring(self._walked)  # its log replayed: no move, no sensing again
             self._walked = None
             return False
         try:
-            if job is None or not job.done or not rt.move_finished():
+            if job is None or not job.done or not driver.move_finished():
                 return False
         except BodyFailure as exc:  # the hop back to the frontier failed
             return self._body_failed(task_id, exc)
@@ -253,7 +253,7 @@ class RobotHost:
             hop = first_move([arc for e in edges for arc in e.arcs()], here, job.frontier)
             if hop is None:
                 raise ExecutiveError(f"robot {rt.robot!r} at {here!r} knows no way back to its frontier {job.frontier!r}")
-            rt.start_move(hop, here)
+            driver.start_move(hop, here)
             return True
         fragment = job.result.fragment
         with rt.lock:
@@ -262,6 +262,6 @@ class RobotHost:
             rt.store.replace(rt.robot, rt.own_fragment().model_dump(mode="json"), source=rt.robot)
             rt.schedule = rt.schedule.with_walk(rt.robot, job.result.end)  # a homeward cycle's robot rejoins at once
             rt.k = rt.schedule.rejoin(rt.robot)
-            rt.explorer = None
+            driver.end_exploring()
         rt.event("information", label=rt.robot, locations=len(fragment.locations), forks=len(job.result.forks))
         return self.engine.complete(task_id, {"step": rt.k})

@@ -30,7 +30,6 @@ from typing import TYPE_CHECKING, Any
 
 from executive.robot.context import MissionContext
 from executive.robot.jobs import ExplorationJob
-from executive.robot.vigil import finish
 from executive.workflow.registry import BpmnError, Pending, Registry
 from planner.plan import Communication
 from planner.problem import MASTER
@@ -62,7 +61,7 @@ def is_leader(ctx: MissionContext, cycle: int) -> dict[str, Any]:
 @OPERATIONS.operation("plan_cycle")
 def cops(ctx: MissionContext, cycle: int) -> dict[str, Any]:
     """COPS: plan the cycle at the base station; the base station holds m from now on."""
-    payload = ctx.plan()
+    payload = ctx.planning.plan()
     with ctx.lock:
         assert ctx.store is not None
         ctx.store.add(MASTER, payload, source=ctx.robot, step=ctx.next_start)
@@ -83,12 +82,13 @@ def should_explore(ctx: MissionContext, step: int) -> dict[str, Any]:
     sch = ctx.schedule
     a = sch.cycle.explorer(ctx.robot) if sch is not None and not ctx.regroup else None
     walked = sch is not None and ctx.robot in sch.walks  # a homeward walk of one step rejoins where it began
-    if a is None or a.steps <= 0 or ctx.k != a.start + 1 or ctx.explorer is not None or walked:
+    if a is None or a.steps <= 0 or ctx.k != a.start + 1 or ctx.driver.explorer is not None or walked:
         raise BpmnError("NOT_EXPLORING", f"{ctx.robot} follows the plan at step {ctx.k}")
     # out and back within the budget, one move per step from the step at which it stands at the frontier
     # (that step's messages are behind it), so it stands at its frontier again when post-exploration starts
     assert sch is not None
-    ctx.start_exploring(ExplorationJob(frontier=a.frontier, index=a.index, budget=a.steps, start_step=sch.global_step(a.start)))
+    job = ExplorationJob(frontier=a.frontier, index=a.index, budget=a.steps, start_step=sch.global_step(a.start))
+    ctx.driver.start_exploring(job)
     # The Exploration Timer lasts the budget's nominal time; when it ends the exploration action, the
     # walk (which keeps to its budget and ends at the frontier) finishes during Transit to Return Node.
     seconds = a.steps * ctx.config.step_seconds
@@ -121,7 +121,7 @@ def off_plan(ctx: MissionContext) -> str | None:
     if ctx.is_base or sch is None or ctx.start_checked == (ctx.cycle, sch.start):
         return None
     ctx.start_checked = (ctx.cycle, sch.start)
-    walk = ctx.home_walk
+    walk = ctx.driver.home_walk
     if walk is not None and walk.is_alive():
         walk.join(timeout=60.0)  # one hop at most: the walk ends once a plan is held
     here, planned = ctx.body.position(), sch.position(ctx.robot, ctx.k)
@@ -173,18 +173,18 @@ def transition(ctx: MissionContext, step: int) -> dict[str, Any] | Pending:
     assert sch is not None
     follow_or_give_up(ctx)
     if ctx.regroup:
-        walk = ctx.home_walk
+        walk = ctx.driver.home_walk
         if walk is not None and walk.is_alive():  # one body, one driver: a drive of its own ends first (its steps
             walk.join(timeout=60.0)               # are later than the plan's: bench/chaos.py seed 22)
         hop = None if ctx.is_base else ctx.next_hop_home()
         if hop is None:
             return {}
-        ctx.start_move(hop, ctx.body.position())
+        ctx.driver.start_move(hop, ctx.body.position())
         return Pending(kind="move", to=hop)
     to = sch.move(ctx.robot, ctx.k)
     if to is None:
         return {}
-    ctx.start_move(to, sch.position(ctx.robot, ctx.k))
+    ctx.driver.start_move(to, sch.position(ctx.robot, ctx.k))
     return Pending(kind="move", to=to)
 
 
@@ -230,29 +230,29 @@ def plan_finished(ctx: MissionContext, step: int) -> dict[str, Any]:
     sch = ctx.schedule
     assert sch is not None
     if ctx.regroup:
-        done = ctx.regrouped() if ctx.is_base else ctx.next_hop_home() is None
+        done = ctx.planning.regrouped() if ctx.is_base else ctx.next_hop_home() is None
         if done and not ctx.is_base and not handed_home(ctx):
             raise BpmnError("PLAN_NOT_FINISHED", f"step {ctx.k}: home, handing the base station what it holds", step=ctx.k)
         if done:
             if ctx.is_base:
-                ctx.absorb()
-                if sch.final and finish(ctx):
+                ctx.planning.absorb()
+                if sch.final and ctx.planning.finish():
                     ctx.mission_ended = True
                     return {"step": ctx.k, "mission_over": True}
             with ctx.lock:
-                ctx.next_start = ctx.regroup_end() + 1 if ctx.is_base else max(sch.end_for(ctx.robot), ctx.global_step()) + 1
+                end = ctx.planning.regroup_end() if ctx.is_base else max(sch.end_for(ctx.robot), ctx.global_step())
+                ctx.next_start = end + 1
             return {"step": ctx.k, "mission_over": False}
         ctx.k += 1
         raise BpmnError("PLAN_NOT_FINISHED", f"step {ctx.k}: driving home after a loss", step=ctx.k)
     if ctx.is_base and sch.homeward:  # done when the last robot is home, as the labels that arrived tell
-        sch = ctx.walks_told()
+        sch = ctx.planning.walks_told()
     if ctx.k >= (sch.last if ctx.is_base else sch.done_at(ctx.robot)):  # a homeward cycle's robot: once home
         if ctx.is_base:
-            ctx.absorb()  # a homeward cycle's end is known now: when the last robot came home
-            station = ctx.station
-            if sch.final and station is not None and any(r not in sch.robots for r in station.team):
+            ctx.planning.absorb()  # a homeward cycle's end is known now: when the last robot came home
+            if sch.final and ctx.planning.left_out(sch):
                 # a robot taken back after this last plan was made is not in it: plan it home too
-                ctx.mission_over = finish(ctx)  # over only when nobody is left to plan home
+                ctx.mission_over = ctx.planning.finish()  # over only when nobody is left to plan home
         with ctx.lock:
             assert ctx.schedule is not None
             ctx.next_start = ctx.schedule.end_for(ctx.robot) + 1

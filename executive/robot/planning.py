@@ -1,32 +1,108 @@
-"""The base station's part of a robot: its knowledge at the start, planning each cycle, absorbing what came back.
+"""The base station's part of a robot (:class:`BasePlanning`): its knowledge at the start, planning each cycle,
+absorbing what came back, regrouping after a loss.
 
-Part of :class:`~executive.robot.runtime.RobotRuntime` (split by concern; the state is
-:class:`~executive.robot.state.RobotState`); the decisions are :class:`~executive.robot.base_station.BaseStation`'s.
+:class:`BasePlanning` owns the base station (:class:`~executive.robot.base_station.BaseStation`, whose decisions
+these are) and when it last planned and absorbed. It reads the robot's cycle, messages and teammates' reports
+through :class:`Station`, the runtime's narrow view (vigil's :class:`~executive.robot.vigil.Watcher` and a few
+more), and changes them only through :meth:`Station.start_at` and :meth:`Station.retime`. Every robot has
+one; only the base station's holds a station (:meth:`BasePlanning.initial_knowledge`).
 """
 
 from __future__ import annotations
 
 import logging
 import time
-from typing import Any
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, Protocol
 
-from executive.robot.state import RobotState
-from executive.robot.vigil import checked_in, first_step, settled, waiting_since
+from executive.robot.vigil import Watcher, checked_in, finish, first_step, settled, waiting_since
 from planner.problem import MASTER
 from planner.schedule import CycleSchedule
 
-__all__ = ["BasePlanning"]
+if TYPE_CHECKING:
+    from executive.comm.store import InformationStore
+    from executive.robot.base_station import BaseStation
+    from executive.robot.body import Body
+    from executive.robot.state import RobotConfig
+
+__all__ = ["BasePlanning", "Station"]
 
 log = logging.getLogger("cavex.robot")
 
 
-class BasePlanning(RobotState):
-    """The base station's planning: start, each cycle's plan, absorbing the cycle, regrouping after a loss."""
+class Station(Watcher, Protocol):
+    """What the base station's planning reads of the robot's cycle and messages, and the two things it changes.
+
+    :class:`~executive.robot.runtime.RobotRuntime` is one.
+    """
+
+    @property
+    def store(self) -> InformationStore | None: ...
+
+    @property
+    def next_start(self) -> int: ...
+
+    @property
+    def body(self) -> Body: ...
+
+    def global_step(self) -> int: ...
+
+    def reporting(self, work: Callable[[], Any]) -> Any: ...
+
+    def start_at(self, step: int) -> None:
+        """The next cycle starts at global step ``step``."""
+        ...
+
+    def retime(self, schedule: CycleSchedule) -> None:
+        """Follow ``schedule``, the current one with the walks the labels that arrived tell."""
+        ...
+
+
+class BasePlanning:
+    """The base station's planning: start, each cycle's plan, absorbing the cycle, regrouping after a loss.
+
+    Its state is its own: the station (None but at the base station) and when it last planned and absorbed.
+    """
+
+    def __init__(self, config: RobotConfig, core: Station) -> None:
+        self.config = config
+        self.core = core
+        self.station: BaseStation | None = None
+        """The base station's knowledge and decisions (the base station only)."""
+        self.absorbed_at = float("-inf")
+        """When (monotonic) it absorbed the last cycle; later reports of robots waiting move them."""
+        self.absorbed_start = 0
+        """The first step of the last cycle absorbed."""
+        self.planned_at = float("-inf")
+        """When (monotonic) it made the last plan (:meth:`behind`)."""
+
+    def checkpoint_part(self) -> dict[str, Any]:
+        """The planning's part of the checkpoint: the station's knowledge and decisions."""
+        return {"station": self.station.snapshot() if self.station is not None else None}
+
+    def take_back(self, data: dict[str, Any]) -> None:
+        """Take the station back from a checkpoint (it was made again by :meth:`initial_knowledge` first)."""
+        if self.station is not None and data.get("station") is not None:
+            self.station.restore(data["station"])
+
+    def lose(self, robots: set[str], cycle: int, reason: str) -> None:
+        """Teammates given up for lost: the station plans without them (nothing at a robot that does not plan)."""
+        if self.station is not None:
+            self.station.lose(robots, cycle, reason)
+
+    def finish(self) -> bool:
+        """At the end of a last plan given up: whether nobody is left to plan home (:func:`~executive.robot.vigil.finish`)."""
+        return finish(self.core)
+
+    def left_out(self, schedule: CycleSchedule) -> bool:
+        """Whether a teammate the station counts on is not in ``schedule`` (taken back after it was planned)."""
+        return self.station is not None and any(r not in schedule.robots for r in self.station.team)
 
     def regroup_end(self) -> int:
         """The last global step of a regrouped cycle: ours, or the latest a survivor reported."""
-        assert self.schedule is not None
-        steps = [self.global_step(), self.schedule.end] + [r[1] for r in self.reports.values() if r[1] is not None]
+        core = self.core
+        assert core.schedule is not None
+        steps = [core.global_step(), core.schedule.end] + [r[1] for r in core.reports.values() if r[1] is not None]
         return max(steps)
 
     def regrouped(self) -> bool:
@@ -37,20 +113,21 @@ class BasePlanning(RobotState):
         its radio, was down is alive, and a cycle planned for nobody would end
         the mission with frontiers open.
         """
-        assert self.station is not None and self.regroup_since is not None
-        since = self.regroup_since
-        done = checked_in(self) | set(settled(self))  # finished the last plan at home; wait where the base knows
+        core = self.core
+        assert self.station is not None and core.regroup_since is not None
+        since = core.regroup_since
+        done = checked_in(core) | set(settled(core))  # finished the last plan at home; wait where the base knows
         missing = [r for r in self.station.team if r not in done]
         nobody = not self.station.team and bool(self.station.lost) and not self.station.finished
         if nobody and time.monotonic() - since <= self.config.regroup_timeout:
             return False
         if not missing:
-            self.event("regrouped", cycle=self.cycle, team=list(self.station.team), waiting=settled(self))
+            core.event("regrouped", cycle=core.cycle, team=list(self.station.team), waiting=settled(core))
             return True
         if time.monotonic() - since > self.config.regroup_timeout:
-            self.event("regroup_timeout", missing=missing)
+            core.event("regroup_timeout", missing=missing)
             why = f"did not come home within {self.config.regroup_timeout:g} s after a loss"
-            self.station.lose(set(missing), self.cycle, why)
+            self.station.lose(set(missing), core.cycle, why)
             return True
         return False
 
@@ -59,10 +136,11 @@ class BasePlanning(RobotState):
         from executive.robot.base_station import BaseStation
 
         cfg = self.config
+        robot, body = self.core.robot, self.core.body
         self.station = BaseStation(
-            self.robot,
-            [r for r in team if r != self.robot],
-            self.body.position(),
+            robot,
+            [r for r in team if r != robot],
+            body.position(),
             name=cfg.mission,
             exploration_steps=cfg.exploration_steps,
             policy=cfg.policy,
@@ -71,22 +149,23 @@ class BasePlanning(RobotState):
             max_cycles=cfg.max_cycles,
             clusters=cfg.clusters,
         )
-        self.station.sense(self.body.sense())
+        self.station.sense(body.sense())
 
     def plan(self) -> dict[str, Any]:
         """COPS: the next cycle's plan, or the homing plan once the base station stops exploring."""
+        core = self.core
         assert self.station is not None
         began = time.perf_counter()
-        self.next_start = first_step(self, self.next_start)
-        self.station.wait_at({**self.behind(), **waiting_since(self, self.absorbed_at)})
-        cyc = self.reporting(self.station.next_cycle)
+        core.start_at(first_step(core, core.next_start))
+        self.station.wait_at({**self.behind(), **waiting_since(core, self.absorbed_at)})
+        cyc = core.reporting(self.station.next_cycle)
         self.planned_at = time.monotonic()
         final = self.station.over
         mapped, frontiers = self.station.known()
-        self.event("planned", cycle=self.cycle, final=final, seconds=round(time.perf_counter() - began, 3),
+        core.event("planned", cycle=core.cycle, final=final, seconds=round(time.perf_counter() - began, 3),
                    explorers=[a.robot for a in cyc.exploration], reason=self.station.reason or None,
                    known=len(mapped.ids), frontiers=len(frontiers))
-        return {"plan": cyc.model_dump(mode="json", by_alias=True), "start": self.next_start, "final": final,
+        return {"plan": cyc.model_dump(mode="json", by_alias=True), "start": core.next_start, "final": final,
                 "lost": sorted(self.station.lost), "deliver": sorted(self.station.returned)}
 
     def behind(self) -> dict[str, str]:
@@ -100,8 +179,9 @@ class BasePlanning(RobotState):
         So may one whose last word came within a heartbeat and the grace of
         the plan: a report sent just before the plan reached it, still idle.
         """
-        waiting = waiting_since(self, self.planned_at + self.config.heartbeat_interval + self.vigil.grace)
-        return {r: at for r, at in waiting.items() if (self.reports[r][1] or 0) < self.absorbed_start}
+        core = self.core
+        waiting = waiting_since(core, self.planned_at + self.config.heartbeat_interval + core.vigil.grace)
+        return {r: at for r, at in waiting.items() if (core.reports[r][1] or 0) < self.absorbed_start}
 
     def walks_told(self) -> CycleSchedule:
         """Base station, homeward cycle: its schedule with the walks the labels that arrived tell (it is kept).
@@ -111,13 +191,14 @@ class BasePlanning(RobotState):
         is in, the schedule's last step is the cycle's end (the last robot
         home), and the base station need not wait for the latest one.
         """
-        assert self.store is not None and self.schedule is not None
-        sch = self.schedule
-        arrived = {label: h.step for label in self.store.labels() if label not in (MASTER, self.robot)
-                   and (h := self.store.holding(label)).step is not None}
+        store, sch = self.core.store, self.core.schedule
+        assert store is not None and sch is not None
+        arrived = {label: h.step for label in store.labels() if label not in (MASTER, self.core.robot)
+                   and (h := store.holding(label)).step is not None}
         walks = sch.walks_from(arrived)
         if walks != sch.walks:
-            self.schedule = sch = CycleSchedule(sch.cycle, sch.start, sch.final, walks)
+            sch = CycleSchedule(sch.cycle, sch.start, sch.final, walks)
+            self.core.retime(sch)
         return sch
 
     def absorb(self) -> None:
@@ -126,20 +207,22 @@ class BasePlanning(RobotState):
         After a regroup the survivors are home and the cycle lasted as long as
         it took them to get there.
         """
-        assert self.store is not None and self.schedule is not None and self.station is not None
+        core = self.core
+        store, sch = core.store, core.schedule
+        assert store is not None and sch is not None and self.station is not None
         received = {}
-        for label in sorted(self.store.labels()):
-            frag = self.store.fragment(label) if label not in (MASTER, self.robot) else None
-            if frag is not None and label not in self.lost:
+        for label in sorted(store.labels()):
+            frag = store.fragment(label) if label not in (MASTER, core.robot) else None
+            if frag is not None and label not in core.lost:
                 received[label] = frag
         options: dict[str, Any] = {}
-        if self.regroup:
-            stay = settled(self)
+        if core.regroup:
+            stay = settled(core)
             options = {"positions": {r: stay.get(r, self.station.home) for r in self.station.team},
-                       "length": self.regroup_end() - self.schedule.start}
-        if self.schedule.homeward and not self.regroup:
+                       "length": self.regroup_end() - sch.start}
+        if sch.homeward and not core.regroup:
             options = {"walks": self.walks_told().walks}
         self.absorbed_at = time.monotonic()
-        self.absorbed_start = self.schedule.start
-        for d in self.station.absorb(self.schedule.cycle, received, **options):
-            self.event("information", label=d.label, locations=len(received[d.label].locations), step=d.step)
+        self.absorbed_start = sch.start
+        for d in self.station.absorb(sch.cycle, received, **options):
+            core.event("information", label=d.label, locations=len(received[d.label].locations), step=d.step)

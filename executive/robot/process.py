@@ -43,9 +43,9 @@ def summary_of(runtime: RobotRuntime, completed: bool, error: str | None = None)
         "at": runtime.here(),
         "trace": runtime.trace,
         "sent": runtime.sent,
-        "resent": runtime.resends(),
-        "restarts": runtime.restarts,
-        "checkpoints": runtime.checkpoint.writes if runtime.checkpoint is not None else 0,
+        "resent": runtime.couriers.resends(),
+        "restarts": runtime.checkpoints.restarts,
+        "checkpoints": runtime.checkpoints.writes,
         "auth": runtime.transport.stats.rejections() if isinstance(runtime.transport, AuthenticatedTransport) else None,
     }
     station = runtime.station
@@ -175,7 +175,7 @@ def run_robot_process(
         runtime = ReportingRuntime(cfg, transport, robot_body, log_file=log_file)  # type: ignore[arg-type]
         runtime.report_messages()
         if runtime.is_base:
-            runtime.initial_knowledge(team)
+            runtime.planning.initial_knowledge(team)
         host = RobotHost(runtime, diagram=chosen, registry=registry, checkpoint=checkpoint)
 
         def shut_down() -> None:

@@ -1,11 +1,24 @@
-"""One robot's mission state: :class:`RobotRuntime`, the context every operation receives.
+"""One robot's runtime: :class:`RobotRuntime`, its cycles and messages, and the components it is made of.
 
-It holds who the robot is, its transport and body, what it holds, where it
-is in the current cycle plan (a :class:`~planner.schedule.CycleSchedule`),
-its moves and exploration walks under way, and what it knows of its
-teammates.  The operations that read and change it are in
-:mod:`executive.robot.operations`; the loop that drives the engine is
-:class:`executive.robot.host.RobotHost`.
+The runtime itself owns the cycle and its messages: who the robot is, its
+transport and body, what it holds, where it is in the current cycle plan (a
+:class:`~planner.schedule.CycleSchedule`), the couriers of its cycles, and
+what it knows of its teammates (their reports, whom it gave up). Each other
+concern is a component that owns its own state and reaches the runtime only
+through a narrow protocol of its module:
+
+``driver`` (:class:`~executive.robot.driving.Driver`, through :class:`~executive.robot.driving.Course`)
+    moves and exploration walks on worker threads, the way home;
+``planning`` (:class:`~executive.robot.planning.BasePlanning`, through :class:`~executive.robot.planning.Station`)
+    the base station's planning (every robot has one; only the base station's holds a station);
+``checkpoints`` (:class:`~executive.robot.recovery.Checkpoints`, through :class:`~executive.robot.recovery.Part`)
+    the checkpoint, gathered from each component's own part;
+``heartbeat`` (:class:`~executive.robot.heartbeat.Heartbeat`, through :class:`~executive.robot.heartbeat.Reporter`)
+    the pace of position reports and of the watch over the teammates.
+
+The operations see the runtime only as a :class:`~executive.robot.context.MissionContext`
+(a user's as a :class:`~executive.robot.context.TaskContext`); the loop that
+drives the engine is :class:`executive.robot.host.RobotHost`.
 
 Steps on the wire are mission-wide: cycle c covers global steps
 ``start_c .. start_c + L_c`` and the next cycle starts one step later, so a
@@ -20,13 +33,11 @@ import json
 import logging
 import threading
 import time
-from typing import TYPE_CHECKING, Any, Callable, TextIO
+from typing import TYPE_CHECKING, Any, Callable, TextIO, cast
 
-from cavex.errors import CavexError, TransportError
+from cavex.errors import CavexError
 from executive.comm.messages import (
-    InfoMessage,
     Message,
-    MessageFactory,
     PlanMessage,
     PositionMessage,
 )
@@ -35,32 +46,45 @@ from executive.comm.protocol import Courier
 from executive.comm.store import InformationStore, MapFragment, union_fragments
 from executive.comm.transport import Transport
 from executive.robot.body import Body
-from executive.robot.checkpoint import CheckpointFile
-from executive.robot.driving import Driving
-from executive.robot.jobs import ExplorationJob, MoveJob
+from executive.robot.couriers import Couriers
+from executive.robot.driving import Driver
+from executive.robot.heartbeat import Heartbeat
 from executive.robot.planning import BasePlanning
-from executive.robot.recovery import Recovery
+from executive.robot.recovery import Checkpoints
 from executive.robot.state import RobotConfig
 from executive.robot.vigil import MissionOver, Vigil, check_ins, handover, hear, keep_watch
 from planner.problem import MASTER
 
 if TYPE_CHECKING:  # a robot loads these when it first needs them: the base station's planning, a cycle plan's models
     from executive.robot.base_station import BaseStation
+    from planner.network import Network
     from planner.schedule import CycleSchedule
 
-__all__ = ["RobotConfig", "RobotRuntime"]
+__all__ = ["RobotConfig", "RobotRuntime", "awaited_plan"]
 
 log = logging.getLogger("cavex.robot")
 
 
-class RobotRuntime(Driving, Recovery, BasePlanning):
-    """The context of one robot's handlers: identity, transport, body, knowledge, plan position.
+def awaited_plan(msg: Message, cycle: int) -> bool:
+    """Whether ``msg`` is the plan of ``cycle``, which a robot without a plan waits for, whatever its step.
 
-    Split by concern: cycle adoption, message dispatch, heartbeats and lost teammates are here;
-    moves and walks are :class:`~executive.robot.driving.Driving`, checkpoints
-    :class:`~executive.robot.recovery.Recovery`, the base station's planning
-    :class:`~executive.robot.planning.BasePlanning`; the state they share is declared once in
-    :class:`~executive.robot.state.RobotState` and set here.
+    A robot that drove home on its own while the base station planned has
+    moved its step on; the plan, planned from where it waited, starts
+    earlier. It is taken (not acknowledged as a finished cycle's re-send and
+    dropped, which left the robot waiting for ever), and found not to start
+    where the robot stands (:func:`executive.robot.operations.off_plan`).
+    """
+    if not isinstance(msg, PlanMessage):
+        return False
+    inner = msg.plan.get("plan")
+    return isinstance(inner, dict) and inner.get("cycle") == cycle
+
+
+class RobotRuntime:
+    """One robot's cycles and messages: the plan and its step, the store, the teammates' reports and losses.
+
+    The other concerns are its components, each with its own state, that see it
+    through their modules' protocols (the module docstring).
     """
 
     def __init__(
@@ -79,43 +103,25 @@ class RobotRuntime(Driving, Recovery, BasePlanning):
         self.clock = clock
         self.log_file = log_file
         self.lock = threading.RLock()
+        self.wake = threading.Event()
+        """Set when the host loop has something to look at (a message, a finished move or walk)."""
         self.cycle = 0
         self.next_start = 0  # global step at which the next cycle starts
         self.schedule: CycleSchedule | None = None
         self.k = 0
         self.store: InformationStore | None = None
-        self.courier: Courier | None = None
-        self.old_couriers: list[tuple[int, int, Courier]] = []  # (start, end, courier)
-        self.seq = 0
-        self.factory: MessageFactory | None = None
-        self.last_message_at = time.monotonic()
         self.received_plan_at: int | None = None
         self.mission_over = False
         self.mission_ended = False
         """Whether this robot ended its mission (the base station: the last plan done, nobody left to plan home)."""
         self.ended_alone: str | None = None
         """Why this robot ended its mission without the base station's word (:func:`~executive.robot.vigil.home_after_last_plan`)."""
-        self.explorer: ExplorationJob | None = None
-        self.explore_step = 0
-        self.move_job: MoveJob | None = None
         self.trace: list[dict[str, Any]] = []
         self.sent: list[dict[str, Any]] = []
         self.collected: list[MapFragment] = []
         """Every fragment this robot explored: its label carries all of them, every cycle."""
-        self.station: BaseStation | None = None
-        """The base station's knowledge and decisions (the base station only)."""
-        self.checkpoint: CheckpointFile | None = None
-        self.engine_text: str | None = None
-        """The workflow as last serialized by the host (the engine part of every checkpoint)."""
-        self.restarts = 0
         self.body_failure: str | None = None
         """Why the robot's body failed (the robot stops then), or None."""
-        self.moves = 0
-        """Moves this robot made; counted when a move request completes (also one a crash interrupted)."""
-        self.resent_before = 0
-        """Re-sends of couriers no longer kept (and of earlier lives of this process)."""
-        self.wake = threading.Event()
-        """Set when the host loop has something to look at (a message, a finished move or walk)."""
         self.lost: set[str] = set()
         """Teammates given up for lost (:mod:`executive.robot.vigil`)."""
         self.vigil = Vigil(config.robot, config.team, grace=config.grace_steps * config.step_seconds + config.grace_seconds,
@@ -126,14 +132,8 @@ class RobotRuntime(Driving, Recovery, BasePlanning):
         """``(receiver, label)`` of this step's messages that are not the plan's (hand-over, check-in): not in ``sent``."""
         self.regroup = False
         """A teammate was lost this cycle: everybody drives home, the base replans without it."""
-        self.absorbed_at = float("-inf")
-        """Base station: when (monotonic) it absorbed the last cycle; later reports of robots waiting move them."""
-        self.absorbed_start = 0
-        """Base station: the first step of the last cycle absorbed."""
         self.newest_seq: dict[str, int] = {}
         """The newest sequence number heard from each teammate (one numbering per robot for the whole mission)."""
-        self.planned_at = float("-inf")
-        """Base station: when (monotonic) it made the last plan (:meth:`behind`)."""
         self.longest_planning = 0.0
         """The longest planning (seconds) of the cycle plans this robot held: the pace of the mission's cycles."""
         self.gave_up: int | None = None
@@ -146,61 +146,165 @@ class RobotRuntime(Driving, Recovery, BasePlanning):
         self.last_network: Any = None
         """The map of the last plan this robot held (to find its way home on known locations)."""
         self.home_location: str | None = None
-        self.home_walk: threading.Thread | None = None
-        self.walk_step = 0
-        self.busy_until = 0
-        """The step at which this robot's latest move arrives (a move of several steps keeps it busy till then)."""
         self.handing_home: float | None = None
         """When (on :attr:`clock`) this robot, home after giving a cycle up, began to hand over what it holds."""
         self.start_checked: tuple[int, int] | None = None
         """``(cycle, start)`` of the plan whose start position this robot checked (:func:`executive.robot.operations.off_plan`)."""
-        self._next_watch = 0.0
-        self._next_heartbeat = 0.0
+        self.couriers = Couriers(config, transport, clock, persist=self.save)
+        self.driver = Driver(self.robot, body, transport, self, self.lock, self.wake)
+        self.planning = BasePlanning(config, self)
+        self.heartbeat = Heartbeat(self.robot, config, self)
+        self.checkpoints = Checkpoints(self.lock, [self.driver, self.planning, self.couriers, self])  # this one adopts: last
 
-    # ----------------------------------------------------------------- logging
+    @property
+    def station(self) -> BaseStation | None:
+        """The base station's knowledge and decisions (the base station only; :class:`~executive.robot.planning.BasePlanning`'s)."""
+        return self.planning.station
+
+    @property
+    def courier(self) -> Courier | None:
+        """The courier of the cycle this robot is in (:class:`~executive.robot.couriers.Couriers`' current one)."""
+        return self.couriers.current
+
+    @property
+    def moves(self) -> int:
+        """Moves this robot made (the driver counts them)."""
+        return self.driver.moves
+
+    def global_step(self) -> int:
+        """The mission-wide step this robot is at: its plan's step, or (without a plan) the next cycle's start."""
+        return self.schedule.global_step(self.k) if self.schedule else self.next_start
+
+    def hold_start(self, step: int) -> None:
+        """The next cycle starts no earlier than global step ``step`` (a move of the robot's own ends then)."""
+        self.start_at(max(self.next_start, step))
+
+    def start_at(self, step: int) -> None:
+        """The next cycle starts at global step ``step`` (the base station's, when it plans)."""
+        self.next_start = step
+
+    def retime(self, schedule: CycleSchedule) -> None:
+        """Follow ``schedule``: the current cycle's, with the walks its arrived labels tell (the base station's)."""
+        self.schedule = schedule
+
+    def known_maps(self) -> list[Network | MapFragment]:
+        """The maps this robot knows: the last plan's (once it held one) and every fragment it explored."""
+        return [self.last_network, *self.collected] if self.last_network is not None else list(self.collected)
+
+    def home(self) -> str:
+        """The base location, where every robot started (the base station's, from the last plan held)."""
+        if self.station is not None:
+            return self.station.home
+        return self.home_location if self.home_location is not None else self.body.position()
+
+    def record_position(self) -> None:
+        """Note where this robot stands at this step of its plan (its executed trace)."""
+        if self.schedule is not None:
+            self.trace.append({"cycle": self.cycle, "k": self.k, "at": self.body.position()})
+
+    def way_home(self) -> list[str] | None:
+        """A shortest way from here to the base location over the map this robot knows (both ends), or None."""
+        return self.driver.way_home()
+
+    def next_hop_home(self) -> str | None:
+        """The next location on a shortest known way home, or None at home (or with no known way)."""
+        return self.driver.next_hop_home()
+
+    def start_own_move(self, to: str) -> None:
+        """Drive one move of the robot's own choosing, off the plan (a user's task, say, going home to recharge)."""
+        self.driver.start_own_move(to)
+
+    def walking_home(self) -> bool:
+        """Whether a drive home of this robot's own is under way (:meth:`~executive.robot.driving.Driver.walk_home`)."""
+        return self.driver.walking_home()
+
+    def save(self) -> None:
+        """Write the checkpoint, every component's part (:meth:`~executive.robot.recovery.Checkpoints.save`)."""
+        self.checkpoints.save()
+
+    def snapshot(self) -> dict[str, Any]:
+        """This robot's mission state as JSON data (the runtime part of a checkpoint): every component's part."""
+        return self.checkpoints.snapshot()
+
+    def restore(self, data: dict[str, Any]) -> dict[str, Any]:
+        """Take the runtime part of a checkpoint; returns what was under way (``move``, ``exploring``)."""
+        return self.checkpoints.restore(data)
+
+    def checkpoint_part(self) -> dict[str, Any]:
+        """The cycle's part of the checkpoint: the plan and step, the store and ledger, what the robot did and gave up."""
+        with self.lock:
+            sch = self.schedule
+            return {
+                "cycle": self.cycle,
+                "next_start": self.next_start,
+                "k": self.k,
+                "schedule": None if sch is None else {"start": sch.start, "final": sch.final, "walks": sch.walks},
+                "received_plan_at": self.received_plan_at,
+                "mission_over": self.mission_over,
+                "store": self.store.snapshot().model_dump(mode="json") if self.store is not None else None,
+                "collected": [f.model_dump(mode="json") for f in self.collected],
+                "trace": self.trace,
+                "sent": self.sent,
+                "lost": sorted(self.lost),
+                "regroup": self.regroup,
+                "gave_up": self.gave_up,
+                "home_location": self.home_location,
+                "ended_alone": self.ended_alone,
+            }
+
+    def take_back(self, data: dict[str, Any]) -> None:
+        """Take the cycle's part of a checkpoint back, and the plan it held (:meth:`adopt`)."""
+        self.cycle = int(data["cycle"])
+        self.next_start = int(data["next_start"])
+        self.k = int(data["k"])
+        self.received_plan_at = data.get("received_plan_at")
+        self.collected = [MapFragment.model_validate(f) for f in data.get("collected", [])]
+        self.trace = list(data.get("trace", []))
+        self.sent = list(data.get("sent", []))
+        self.lost = set(data.get("lost", []))
+        self.regroup = bool(data.get("regroup", False))
+        self.gave_up = data.get("gave_up")
+        self.regroup_since = time.monotonic() if self.regroup else None
+        self.home_location = data.get("home_location")
+        self.ended_alone = data.get("ended_alone")
+        self.mission_ended = self.ended_alone is not None
+        if data.get("store") is not None:
+            self.store = InformationStore.from_json(data["store"], f"checkpoint of {self.robot}")
+            self.couriers.resume(self.store, data["ledger"])
+        self.schedule = None
+        if self.store is not None and self.store.holds(MASTER):
+            self.adopt(self.store.get(MASTER))
+            adopted = cast("CycleSchedule", self.schedule)  # adopt() set it
+            for robot, steps in ((data.get("schedule") or {}).get("walks") or {}).items():
+                adopted = adopted.with_walk(robot, int(steps))  # a homeward walk done before the restart
+            self.schedule = adopted
+            if data.get("schedule") is None:  # m was stored (and saved) just before it was adopted
+                held = next(h for h in self.store.snapshot().holdings if h.label == MASTER)
+                self.received_plan_at = adopted.cycle_step(held.step) if held.step is not None else 0
+        if self.schedule is None or data.get("schedule") is not None:  # (the base station's finish() may have said no)
+            self.mission_over = bool(data.get("mission_over", self.mission_over))
+        # else m was saved just before it was adopted: its plan says whether it is the last (bench/chaos.py seed 20:
+        # a robot restarted so ran the last plan as any, and waited for a next one for ever)
+
     def event(self, kind: str, **fields: Any) -> None:
+        """One line of the robot's event log (JSON), if it keeps one."""
         if self.log_file is None:
             return
         record = {"time": round(time.time(), 4), "robot": self.robot, "kind": kind, **fields}
         self.log_file.write(json.dumps(record, default=str) + "\n")
         self.log_file.flush()
 
-    # ----------------------------------------------------------------- cycles
-    def resends(self) -> int:
-        """Messages this robot sent again (no acknowledgement in time), over the whole mission."""
-        with self.lock:
-            couriers = {id(c): c for c in [*(c for _s, _e, c in self.old_couriers), self.courier] if c is not None}
-            return self.resent_before + sum(c.stats().resends for c in couriers.values())
-
     def new_cycle(self, cycle: int, start: int) -> None:
         """Fresh store and courier for ``cycle``, which starts at global step ``start``."""
-        if self.courier is not None and self.schedule is not None:
-            self.seq = self.courier.factory.next_seq
-            self.old_couriers.append((self.schedule.start, self.schedule.end_for(self.robot), self.courier))
-            for _s, _e, dropped in self.old_couriers[:-2]:
-                self.resent_before += dropped.stats().resends
-            self.old_couriers = self.old_couriers[-2:]
+        sch = self.schedule
+        finished = (sch.start, sch.end_for(self.robot)) if sch is not None else None
         self.cycle = cycle
         self.regroup = False
         self.regroup_since = None
         self.handing_home = None
         self.store = InformationStore(self.robot)
         self.store.add(self.robot, self.own_fragment().model_dump(mode="json"), source=self.robot)
-        self.courier = Courier(
-            self.robot,
-            self.store,
-            self.transport,
-            mission=self.config.mission,
-            require_master=True,
-            clock=self.clock,
-            resend_interval=self.config.resend_interval,
-            first_seq=self.seq,
-            persist=self.save,
-        )
-        # one numbering for the whole mission: couriers of earlier cycles still re-send and re-ack
-        if self.factory is None:
-            self.factory = self.courier.factory
-        self.courier.factory = self.factory
+        self.couriers.open(self.store, finished)
         self.schedule = None
         self.next_start = start
 
@@ -249,20 +353,19 @@ class RobotRuntime(Driving, Recovery, BasePlanning):
                     self.lose(set(loss.robots), loss.reason)
             if isinstance(msg, PositionMessage):
                 return
-            if isinstance(msg, (PlanMessage, InfoMessage)):
-                self.last_message_at = now  # something a teammate needs acknowledged
+            self.couriers.heard(msg)  # (something a teammate needs acknowledged)
             step = msg.step if msg.step is not None else self.next_start
-            for start, end, courier in self.old_couriers:
-                if start <= step <= end:
-                    courier.on_message(msg)
-                    return
+            earlier = self.couriers.of_step(step)
+            if earlier is not None:
+                earlier.on_message(msg)
+                return
             sch = self.schedule
             end = sch.end_for(self.robot) if sch is not None else 0
             if sch is not None and self.courier is not None and (sch.start <= step <= end or (self.regroup and step > end)):
                 self.courier.on_message(msg)  # this cycle, also once its last step is behind us (and after, given up:
                 return                        # a teammate hands over from home what it holds, at its own step)
-            if self.courier is None or (step < self.next_start and not self._awaited_plan(msg)):
-                self._ack_finished(msg)
+            if self.courier is None or (step < self.next_start and not (self.schedule is None and awaited_plan(msg, self.cycle))):
+                self.couriers.ack_finished(msg)
                 return
             if self.schedule is not None and step > self.schedule.end_for(self.robot):
                 return  # a later cycle: not acknowledged, its sender re-sends
@@ -270,34 +373,6 @@ class RobotRuntime(Driving, Recovery, BasePlanning):
             if self.schedule is None and self.store is not None and self.store.holds(MASTER):
                 self.adopt(self.store.get(MASTER))
                 self.received_plan_at = self.schedule.cycle_step(step) if self.schedule else 0
-
-    def _awaited_plan(self, msg: Message) -> bool:
-        """Whether ``msg`` is the plan of the cycle this robot waits for, whatever its step.
-
-        A robot that drove home on its own while the base station planned has
-        moved its step on; the plan, planned from where it waited, starts
-        earlier. It is taken (not acknowledged as a finished cycle's re-send and
-        dropped, which left the robot waiting for ever), and found not to start
-        where the robot stands (:func:`executive.robot.operations.off_plan`).
-        """
-        if not isinstance(msg, PlanMessage) or self.schedule is not None:
-            return False
-        inner = msg.plan.get("plan")
-        return isinstance(inner, dict) and inner.get("cycle") == self.cycle
-
-    def _ack_finished(self, msg: Message) -> None:
-        """Acknowledge a re-send of a cycle this robot has finished (and whose courier it no longer has).
-
-        Having finished that cycle, it got everything it expected then; the
-        sender, whose acknowledgement was lost, only needs one to go on.
-        """
-        if self.factory is None or msg.receiver != self.robot or not isinstance(msg, (PlanMessage, InfoMessage)):
-            return
-        try:
-            self.transport.send(self.factory.ack(msg))
-        except TransportError as exc:
-            log.warning("%s could not acknowledge %s #%d of a finished cycle: %s", self.robot, msg.kind, msg.seq, exc)
-
 
     def begin_exchange(self) -> None:
         """Start the Communication Action of step k: the schedule's messages, in its positions and leaders."""
@@ -314,18 +389,10 @@ class RobotRuntime(Driving, Recovery, BasePlanning):
                            step=sch.global_step(self.k), abandon=True, any_step=any_step)
 
 
-    # ----------------------------------------------------------------- lost robots
     def watch(self) -> None:
         """Report where we are over the radio (the heartbeat); judge teammates by the plan (:mod:`executive.robot.vigil`)."""
-        now = time.monotonic()
-        if now < self._next_watch:
+        if not self.heartbeat.tick():
             return
-        self._next_watch = now + 0.25
-        if now >= self._next_heartbeat and self.factory is not None:
-            cfg = self.config
-            quiet = min(cfg.quiet_heartbeat_interval, cfg.lost_after / 3)
-            self._next_heartbeat = now + (max(cfg.heartbeat_interval, quiet) if self.quiet() else cfg.heartbeat_interval)
-            self.report()
         for decision in keep_watch(self):
             if isinstance(decision, MissionOver):
                 self.end_alone(decision.reason)
@@ -349,42 +416,25 @@ class RobotRuntime(Driving, Recovery, BasePlanning):
         """Where this robot stands, as its body last said (without asking it again when it keeps that)."""
         return getattr(self.body, "last_known", None) or self.body.position()
 
-    def walking_home(self) -> bool:
-        """Whether a drive home of this robot's own is under way (:meth:`~executive.robot.driving.Driving.walk_home`)."""
-        return self.home_walk is not None and self.home_walk.is_alive()
-
     def report(self) -> None:
         """Broadcast one position report: where this robot is, whether it waits for a plan, what it gave up."""
-        if self.factory is None:
+        factory = self.couriers.factory
+        if factory is None:
             return
         try:
             idle = self.schedule is None and not self.walking_home()
-            self.transport.send(self.factory.position(self.here(), self.global_step(), idle=idle, lost=sorted(self.lost),
+            self.transport.send(factory.position(self.here(), self.global_step(), idle=idle, lost=sorted(self.lost),
                                                       gave_up=self.gave_up))
         except CavexError as exc:  # no radio for a moment; the next report will do
             log.debug("%s: position report not sent: %s", self.robot, exc)
 
+    def numbered(self) -> bool:
+        """Whether this robot can number a message yet (from its first cycle on)."""
+        return self.couriers.factory is not None
+
     def reporting(self, work: Callable[[], Any]) -> Any:
-        """``work()`` (the base station's planning) with position reports going out meanwhile, every heartbeat.
-
-        The host loop, which sends them otherwise, waits for ``work``. Planning
-        a large cave takes many seconds, more on a loaded machine; the robots
-        waiting for the plan in the base station's range hear it all along
-        and keep waiting (:func:`executive.robot.vigil.plan_overdue`).
-        """
-        stop = threading.Event()
-
-        def beat() -> None:
-            while not stop.wait(self.config.heartbeat_interval):
-                self.report()
-
-        beating = threading.Thread(target=beat, name=f"{self.robot}-reports", daemon=True)
-        beating.start()
-        try:
-            return work()
-        finally:
-            stop.set()
-            beating.join()
+        """``work()`` (the base station's planning) with position reports going out meanwhile (:meth:`Heartbeat.reporting`)."""
+        return self.heartbeat.reporting(work)
 
     def quiet(self) -> bool:
         """Whether nothing is under way that needs the host loop before the next heartbeat.
@@ -403,9 +453,7 @@ class RobotRuntime(Driving, Recovery, BasePlanning):
 
     def until_heartbeat(self) -> float:
         """Seconds until the next position report is due (0 if due now; infinite before the first cycle)."""
-        if self.factory is None:  # nothing to number a report with yet: none is sent
-            return float("inf")
-        return max(0.0, max(self._next_heartbeat, self._next_watch) - time.monotonic())  # it goes out in watch()
+        return self.heartbeat.until_next()
 
     def lose(self, robots: set[str], reason: str) -> None:
         """Teammates given up for lost (none: a teammate gave up the cycle): give up the cycle, drive home, keep the data."""
@@ -414,8 +462,7 @@ class RobotRuntime(Driving, Recovery, BasePlanning):
             for r in sorted(robots):
                 self.event("lost", teammate=r, cycle=self.cycle, reason=reason)
                 log.warning("%s: robot %s is lost (%s)", self.robot, r, reason)
-            if self.station is not None:
-                self.station.lose(robots, self.cycle, reason)
+            self.planning.lose(robots, self.cycle, reason)
             if not self.regroup:
                 if self.schedule is not None:  # a robot that only gave up waiting for a plan gave no cycle up
                     self.gave_up = self.cycle
@@ -423,8 +470,8 @@ class RobotRuntime(Driving, Recovery, BasePlanning):
                 self.regroup_since = time.monotonic()
                 self.event("regroup", cycle=self.cycle, k=self.k, reason=reason)
             if self.schedule is None and not self.is_base:
-                self.walk_home()
-            self._next_watch = self._next_heartbeat = 0.0  # report at once: the base station plans from reports
+                self.driver.walk_home()
+            self.heartbeat.hurry()  # report at once: the base station plans from reports
 
 
     def own_fragment(self) -> MapFragment:

@@ -1,34 +1,17 @@
-"""What one robot's runtime holds, declared once: its settings (:class:`RobotConfig`) and its state (:class:`RobotState`).
+"""The settings of one robot's executive, the same for every robot of a mission: :class:`RobotConfig`.
 
-:class:`~executive.robot.runtime.RobotRuntime` is split by concern into classes of their own modules
-(cycle and messages in :mod:`executive.robot.runtime`, moves and walks in :mod:`executive.robot.driving`,
-checkpoints in :mod:`executive.robot.recovery`, the base station's planning in
-:mod:`executive.robot.planning`), all working on the one state declared here; ``RobotRuntime.__init__``
-sets every attribute. The declarations only type that state: :class:`RobotState` adds nothing at run time.
+Each component of a robot's runtime (:mod:`executive.robot.runtime`) reads the
+settings it needs from here; the state is each component's own.
 """
 
 from __future__ import annotations
 
-import threading
-from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Literal, TextIO
+from typing import Literal
 
 from cavex import defaults
 
-if TYPE_CHECKING:
-    from executive.comm.messages import MessageFactory
-    from executive.comm.protocol import Courier
-    from executive.comm.store import InformationStore, MapFragment
-    from executive.comm.transport import Transport
-    from executive.robot.base_station import BaseStation
-    from executive.robot.body import Body
-    from executive.robot.checkpoint import CheckpointFile
-    from executive.robot.jobs import ExplorationJob, MoveJob
-    from executive.robot.vigil import Vigil
-    from planner.schedule import CycleSchedule
-
-__all__ = ["RobotConfig", "RobotState"]
+__all__ = ["RobotConfig"]
 
 
 @dataclass
@@ -67,95 +50,3 @@ class RobotConfig:
     ``lost_after / 3``, so a teammate still hears it several times before giving it up)."""
     regroup_timeout: float = 120.0
     """Seconds the base station waits for the survivors to come home after a loss."""
-
-
-class RobotState:
-    """The state every part of a robot's runtime reads and changes (types only; see the module docstring)."""
-
-    config: RobotConfig
-    robot: str
-    is_base: bool
-    transport: Transport
-    body: Body
-    clock: Callable[[], float]
-    log_file: TextIO | None
-    lock: threading.RLock
-    cycle: int
-    next_start: int
-    """Global step at which the next cycle starts."""
-    schedule: CycleSchedule | None
-    k: int
-    store: InformationStore | None
-    courier: Courier | None
-    old_couriers: list[tuple[int, int, Courier]]
-    seq: int
-    factory: MessageFactory | None
-    last_message_at: float
-    received_plan_at: int | None
-    mission_over: bool
-    mission_ended: bool
-    ended_alone: str | None
-    explorer: ExplorationJob | None
-    explore_step: int
-    move_job: MoveJob | None
-    trace: list[dict[str, Any]]
-    sent: list[dict[str, Any]]
-    collected: list[MapFragment]
-    station: BaseStation | None
-    checkpoint: CheckpointFile | None
-    engine_text: str | None
-    restarts: int
-    body_failure: str | None
-    moves: int
-    resent_before: int
-    wake: threading.Event
-    lost: set[str]
-    vigil: Vigil
-    handover: Any
-    unplanned: set[tuple[str, str]]
-    regroup: bool
-    absorbed_at: float
-    absorbed_start: int
-    planned_at: float
-    longest_planning: float
-    gave_up: int | None
-    regroup_since: float | None
-    reports: dict[str, tuple[str, int | None, bool, float]]
-    base_planning_at: float | None
-    last_network: Any
-    home_location: str | None
-    home_walk: threading.Thread | None
-    walk_step: int
-    busy_until: int
-    handing_home: float | None
-    start_checked: tuple[int, int] | None
-
-    if TYPE_CHECKING:  # what one part calls of another (defined in the parts; nothing here at run time)
-
-        def event(self, kind: str, **fields: Any) -> None: ...
-
-        def lose(self, robots: set[str], reason: str) -> None: ...
-
-        def adopt(self, payload: dict[str, Any]) -> None: ...
-
-        def resends(self) -> int: ...
-
-        def own_fragment(self) -> MapFragment: ...
-
-        def reporting(self, work: Callable[[], Any]) -> Any: ...
-
-        def save(self) -> None: ...
-
-        def global_step(self) -> int: ...
-
-        def own_step(self, steps: int = 1) -> int: ...
-
-        def move_steps(self, origin: str, to: str) -> int: ...
-
-        def resume_move(self, to: str, origin: str, step: int) -> None: ...
-
-        def walk_home(self) -> None: ...
-
-        def here(self) -> str: ...
-
-        def walking_home(self) -> bool: ...

@@ -127,6 +127,7 @@ class Watcher(Protocol):
     """What vigil's rules below read of a robot's runtime, and what they ask of it: log (losses are :class:`Loss` decisions).
 
     :class:`~executive.robot.runtime.RobotRuntime` is one; written as a protocol, vigil needs no import of it.
+    The courier and the station are the runtime's components' (read-only here).
     """
 
     robot: str
@@ -136,8 +137,6 @@ class Watcher(Protocol):
     cycle: int
     k: int
     schedule: CycleSchedule | None
-    courier: Courier | None
-    station: BaseStation | None
     lost: set[str]
     mission_over: bool
     mission_ended: bool
@@ -147,6 +146,12 @@ class Watcher(Protocol):
     longest_planning: float
     reports: dict[str, tuple[str, int | None, bool, float]]
     base_planning_at: float | None
+
+    @property
+    def courier(self) -> Courier | None: ...
+
+    @property
+    def station(self) -> BaseStation | None: ...
 
     @property
     def config(self) -> PlanWait: ...
