@@ -3,13 +3,18 @@
 Modules
 -------
 executive.robot.runtime
-    ``RobotRuntime``: one robot's mission state; every operation receives it; cycles and messages.
-executive.robot.driving, executive.robot.recovery, executive.robot.planning
-    the runtime's other parts: moves and walks; checkpoints; the base station's planning.
+    ``RobotRuntime``: one robot's cycles and messages (the plan and its step, the store, the teammates' reports
+    and losses), and the components it is made of.
+executive.robot.driving, executive.robot.planning, executive.robot.recovery, executive.robot.couriers, executive.robot.heartbeat
+    the runtime's components, each owning its own state and seeing the runtime through a narrow protocol of its
+    module: ``Driver`` (moves and walks, the way home; ``Course``), ``BasePlanning`` (the base station's
+    planning; ``Station``), ``Checkpoints`` (the checkpoint, gathered from each component's ``Part``),
+    ``Couriers`` (a courier per cycle, one numbering), ``Heartbeat`` (the pace of reports and of the watch; ``Reporter``).
 executive.robot.state
-    ``RobotConfig`` and the runtime's state, declared once for all its parts.
+    ``RobotConfig``: the settings every component reads.
 executive.robot.context
-    ``TaskContext`` (what a user's operation may use of it) and ``MissionContext`` (what the mission's own use).
+    ``TaskContext`` (what a user's operation may use of its robot) and ``MissionContext`` (what the mission's own
+    use: the cycle, and the driver and planning through the narrow ``Moves`` and ``Planning``), not the whole runtime.
 executive.robot.vigil
     ``Vigil``: whom a robot still counts on, judged by what crossed the radio against the plan.
 executive.robot.suspicion
