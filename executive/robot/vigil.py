@@ -270,7 +270,7 @@ def hold_up(rt: Watcher, robot: str) -> float:
     on evidence of their own). The base station, whose verdict is the
     mission's (``lost_data``), gives it what it gives every survivor of a loss
     to come home (``regroup_timeout``,
-    :meth:`~executive.robot.runtime.RobotRuntime.regrouped`): a robot held up in
+    :meth:`~executive.robot.planning.BasePlanning.regrouped`): a robot held up in
     its cycle may be a survivor the base station has not heard of yet, and
     its drive home takes what the world's pace makes of it (many seconds on
     a loaded machine). Once nobody holds it up, ``lost_after`` more (:meth:`Vigil.release`).
