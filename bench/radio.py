@@ -174,7 +174,7 @@ def main(argv: list[str] | None = None) -> None:
 
         for radio in radios:
             run = run_compare(f"{args.world}:{radio}", [args.robots], seeds, policies, args.out / radio,
-                              workers=args.jobs, executor="local" if args.jobs <= 1 else "process")
+                              workers=args.jobs, executor="local")
             if run.failures:
                 console.print(f"[red]{len(run.failures)} mission(s) failed under {radio}[/]")
             compared += compare_means(run.rows, radio)
