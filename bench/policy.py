@@ -22,7 +22,8 @@ the policy ships. A walk's bound is also how long the base station waits for
 an explorer's label before it suspects it (the schedule's rejoin step), so
 an unbounded walk (``DEPTH_STEPS`` of :data:`UNBOUNDED`) is scored and shown,
 for what the bound costs, but never chosen: a robot lost while exploring
-would hold the next cycle for good. Nothing else of the protocol changes:
+would hold the next cycle for good. Nor is any bound beyond
+:data:`LONGEST_CHOSEN`, the one the fault handling is tested for. Nothing else of the protocol changes:
 ``exploration_steps`` is tuned by ``python -m
 sim.experiments.tuning`` as for every policy.
 """
@@ -53,7 +54,14 @@ from sim.experiments.candidates import INCOMPLETE_STEPS_PER_LOCATION, TUNING_ROB
 from sim.scenario import world_for
 
 UNBOUNDED = 1000
-"""A ``DEPTH_STEPS`` this large bounds no walk: the bench shows what the bound costs, and never chooses it."""
+"""A ``DEPTH_STEPS`` this large bounds no walk: the bench shows what the bound costs."""
+
+LONGEST_CHOSEN = 6
+"""The longest ``DEPTH_STEPS`` the bench may choose; longer ones are scored and shown, never chosen.
+
+A walk's bound is also when the base station starts to miss an explorer gone silent, and the fault handling of the
+real stack is built and tested for this one: with 48, the tests of silent, lost, killed and restarted robots on
+real processes failed, their faults falling inside walks that now ran to the cave's end."""
 
 
 def _floats(text: str) -> list[float]:
@@ -87,7 +95,7 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--decays", type=_floats, default=[0.5, 0.6, 0.7, 0.8, 0.9])
     ap.add_argument("--depth-steps", type=_ints, default=[3, 6, 12, 24, 48, UNBOUNDED],
-                    help=f"DEPTH_STEPS values ({UNBOUNDED}: no bound, shown but never chosen)")
+                    help=f"DEPTH_STEPS values (chosen up to {LONGEST_CHOSEN}; {UNBOUNDED}: no bound)")
     ap.add_argument("--couriers", type=_ints, default=[3, 4, 5, 1000], help="COURIER_STEPS values (1000: never)")
     ap.add_argument("-j", "--jobs", type=int, default=1, help="grid points scored at once, each in its own process")
     ap.add_argument("--json", type=Path, default=_ROOT / "bench" / "results" / "policy.json")
@@ -102,7 +110,7 @@ def main(argv: list[str] | None = None) -> None:
         for _ in concurrent.futures.as_completed(futures):
             bar.advance(task)
         rows = [f.result() for f in futures]  # in grid order
-    best = best_of([r for r in rows if r["depth_steps"] < UNBOUNDED], lambda r: (r["data_step"], r["latency"]))
+    best = best_of([r for r in rows if r["depth_steps"] <= LONGEST_CHOSEN], lambda r: (r["data_step"], r["latency"]))
     table = Table(title="cavex constants on the tuning worlds (mean data step, lower is better; then latency)")
     for col in ("decay", "depth steps", "courier steps", "data step", "latency", "missions", ""):
         table.add_column(col, justify="right")

@@ -73,21 +73,21 @@ CAVEX_DECAY = 0.6
 """``cavex``'s decay: its robots start each cycle at home and share a frontier's forks, so more go to each.
 
 Picked with :data:`DEPTH_STEPS` and :data:`COURIER_STEPS` by the tuning protocol's objective on its worlds
-(``bench/policy.py``); 0.6 to 0.9 tie there, and the first in the grid is chosen."""
+(``bench/policy.py``)."""
 
 DEPTH_SHARE = 0.75
 """``cavex``: the budget's part that grows with depth, as a share of the farthest frontier's moves from the base."""
 
-DEPTH_STEPS = 48
+DEPTH_STEPS = 6
 """``cavex``: the budget's part that does not grow with depth, in multiples of ``exploration_steps``.
 
 A homeward walk ends when it is done, so the budget only bounds the longest one; with the default
-``exploration_steps`` of 10 this part is 480 steps, more than any walk of the tuning worlds takes: a walk
-ends when nothing is left open for it, or when it turns courier. The bound stays finite because it is also
-when the base station starts to miss an explorer that went silent (the schedule's rejoin step). Picked with
-:data:`CAVEX_DECAY` and :data:`COURIER_STEPS` by the tuning protocol's objective (the mean data step) on its
-worlds, never the comparison's (``bench/policy.py``); with the shorter bound of 6 that it picked before the
-share-out's claims were fixed, a team that needed longer came home for a second cycle."""
+``exploration_steps`` of 10 this part is 60 steps. The bound is also when the base station starts to miss an
+explorer gone silent (the schedule's rejoin step), and the fault handling is built and tested for this one.
+Picked with :data:`CAVEX_DECAY` and :data:`COURIER_STEPS` by the tuning protocol's objective (the mean data step)
+on its worlds, never the comparison's, among bounds up to 6 (``bench/policy.py``, which also shows the longer
+ones: they explore large caves in one long cycle while robots wait at home, and delay the missing of a silent
+explorer)."""
 
 COURIER_STEPS = 3
 """``cavex``: after how long a walk an explorer with nothing open for it turns courier, in multiples of ``exploration_steps``.
