@@ -23,8 +23,8 @@ an explorer's label before it suspects it (the schedule's rejoin step), so
 an unbounded walk (``DEPTH_STEPS`` of :data:`UNBOUNDED`) is scored and shown,
 for what the bound costs, but never chosen: a robot lost while exploring
 would hold the next cycle for good. Nor is any bound beyond
-:data:`LONGEST_CHOSEN`, the one the fault handling is tested for. Nothing else of the protocol changes:
-``exploration_steps`` is tuned by ``python -m
+:data:`LONGEST_CHOSEN`, the one the fault handling is tested for. Nothing
+else of the protocol changes: ``exploration_steps`` is tuned by ``python -m
 sim.experiments.tuning`` as for every policy.
 """
 

@@ -111,8 +111,8 @@ def best_of(items: Sequence[T], score: Callable[[T], tuple[float, float]]) -> T:
     """The best of ``items`` (in grid order) by their (data step, latency) ``score``: the protocol's one rule.
 
     The lowest data step wins; every item within :data:`TIE_SHARE` of it ties
-    (a hundredth of a step in 40 missions is no difference worth a worse
-    latency), and among those the lower latency wins, then the first in order.
+    (a hundredth of the mean is no difference worth a worse latency), and
+    among those the lower latency wins, then the first in order.
     """
     scored = [(score(x), i) for i, x in enumerate(items)]
     low = min(s[0] for s, _ in scored)
