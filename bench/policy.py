@@ -39,7 +39,6 @@ if sys.path and Path(sys.path[0] or ".").resolve() == Path(__file__).resolve().p
 
 import argparse
 import concurrent.futures
-import statistics
 import time
 from typing import Any
 
@@ -50,7 +49,7 @@ from rich.table import Table
 from executive.robot import policy
 from planner.files import write_json
 from sim.experiments.baselines.planned import run_planned
-from sim.experiments.candidates import INCOMPLETE_STEPS_PER_LOCATION, TUNING_ROBOTS, TUNING_WORLDS, best_of
+from sim.experiments.candidates import TUNING_ROBOTS, TUNING_WORLDS, best_of, objective
 from sim.scenario import world_for
 
 UNBOUNDED = 1000
@@ -77,18 +76,15 @@ def score(decay: float, depth_steps: int, courier_steps: int) -> dict[str, Any]:
     saved = policy.CAVEX_DECAY, policy.DEPTH_STEPS, policy.COURIER_STEPS
     policy.CAVEX_DECAY, policy.DEPTH_STEPS, policy.COURIER_STEPS = decay, depth_steps, courier_steps
     try:
-        steps, latency = [], []
+        rows = []
         for name, seed in TUNING_WORLDS:
             world = world_for(name, seed)
-            for robots in TUNING_ROBOTS:
-                m = run_planned("cavex", world, robots, seed)
-                steps.append(m.data_step if m.complete else INCOMPLETE_STEPS_PER_LOCATION * m.locations_total)
-                latency.append(statistics.fmean(m.latency) if m.latency else 0.0)
+            rows += [run_planned("cavex", world, robots, seed).row() for robots in TUNING_ROBOTS]
     finally:
         policy.CAVEX_DECAY, policy.DEPTH_STEPS, policy.COURIER_STEPS = saved
+    data_step, latency = objective(rows)
     return {"decay": decay, "depth_steps": depth_steps, "courier_steps": courier_steps,
-            "data_step": round(statistics.fmean(steps), 2), "latency": round(statistics.fmean(latency), 2),
-            "missions": len(steps)}
+            "data_step": round(data_step, 2), "latency": round(latency, 2), "missions": len(rows)}
 
 
 def main(argv: list[str] | None = None) -> None:
