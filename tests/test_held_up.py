@@ -87,8 +87,8 @@ def _watch(rt: RobotRuntime, clock: Clock, until: float, *, heard: tuple[str, ..
         for f in factories:
             rt.on_message(f.position("0", rt.global_step()))
         with rt.lock:
-            for loss in keep_watch(rt):  # vigil decides, the runtime acts
-                rt.lose(set(loss.robots), loss.reason)
+            for decision in keep_watch(rt.sight(), rt.vigil):  # vigil decides, the runtime acts
+                rt.act(decision)
 
 
 def _lost(rt: RobotRuntime) -> set[str]:
@@ -168,7 +168,7 @@ def test_a_replayed_report_is_no_sign_of_life_and_no_word_of_where_a_robot_waits
     rt.on_message(r2.position("0", 35, idle=True))  # then it drove home and said so
     clock.now += 20.0
     rt.on_message(old)  # the rogue's replay of the first (a valid signature: it is a copy)
-    assert rt.reports["r2"][0] == "0"
+    assert rt.teammates.reports["r2"][0] == "0"
     assert rt.vigil.silence("r2", clock.now) >= 20.0
 
 

@@ -30,7 +30,6 @@ from executive.comm.transport import InMemoryNetwork
 from executive.robot.host import RobotHost
 from executive.robot.operations import plan_finished
 from executive.robot.runtime import RobotConfig, RobotRuntime
-from executive.robot.vigil import checked_in
 from last_plan import at_the_check_ins
 from planner.cycle_plan import CyclePlan, Phase, Timing
 from planner.homing import homecoming
@@ -161,7 +160,7 @@ def test_a_base_station_still_up_counts_home_a_robot_that_gave_the_last_plan_up(
         step = rt.global_step()
         r1, r2 = MessageFactory("m1", "r1"), MessageFactory("m1", "r2")
         rt.on_message(r1.info("base", "r1", union_fragments("r1", []).model_dump(mode="json"), step=step))
-        assert checked_in(rt) == {"r1"}
+        assert rt.planning.checked_in() == {"r1"}
         for _ in range(2):  # it gave the plan up and waits at home (its reports since the base station regrouped count)
             rt.on_message(r2.position(world.base, step, idle=True, lost=["base"], gave_up=3))
         assert rt.regroup, "r2 gave the last plan up: so does the base station"

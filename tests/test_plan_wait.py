@@ -62,11 +62,11 @@ def test_a_robot_waiting_counts_its_wait_from_the_last_word_of_the_base_station(
     now = rt.clock()
     rt.vigil.plan_since = now - 1000.0  # a long wait: overdue, unless the base station was heard
     rt.vigil.heard_at["base"] = now - 1000.0
-    assert plan_overdue(rt, now) is not None
+    assert plan_overdue(rt.sight(), rt.vigil) is not None
     rt.vigil.plan_since = now - 1000.0
     rt.on_message(MessageFactory("m1", "base", first_seq=50).position("0", 0, idle=True))  # it is there, planning
     rt.vigil.heard_at["r2"] = now - 1000.0
-    assert plan_overdue(rt, rt.clock()) is None
+    assert plan_overdue(rt.sight(), rt.vigil) is None
 
 
 def test_a_robot_waiting_does_not_count_the_word_of_a_base_station_that_regroups_after_the_cycle_it_finished(waiting) -> None:
@@ -83,13 +83,13 @@ def test_a_robot_waiting_does_not_count_the_word_of_a_base_station_that_regroups
     rt.vigil.plan_since = now - 1000.0  # a long wait
     rt.on_message(base.position("0", 40, idle=False, lost=["r4"], gave_up=2))  # still in cycle 2, regrouping
     assert rt.vigil.silence("base", rt.clock()) < 1.0, "it is heard"
-    assert plan_overdue(rt, rt.clock()) is not None, "but it waits for the survivors, this one too: drive home"
+    assert plan_overdue(rt.sight(), rt.vigil) is not None, "but it waits for the survivors, this one too: drive home"
     rt.vigil.plan_since = now - 1000.0
     rt.on_message(base.position("0", 30, idle=False))  # (a relayed report from before the loss: following the plan)
-    assert plan_overdue(rt, rt.clock()) is not None, "a base station following a plan does not plan this robot's"
+    assert plan_overdue(rt.sight(), rt.vigil) is not None, "a base station following a plan does not plan this robot's"
     rt.vigil.plan_since = now - 1000.0
     rt.on_message(base.position("0", 40, idle=True, lost=["r4"], gave_up=2))  # it plans cycle 3 now
-    assert plan_overdue(rt, rt.clock()) is None, "a base station planning is worth waiting for"
+    assert plan_overdue(rt.sight(), rt.vigil) is None, "a base station planning is worth waiting for"
 
 
 def test_the_base_station_reports_while_it_plans() -> None:

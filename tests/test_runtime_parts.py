@@ -178,7 +178,7 @@ def test_the_heartbeat_reports_once_per_beat_and_again_at_once_after_a_loss() ->
     net = InMemoryNetwork()
     rt = _runtime(world, net=net)
     listener = net.attach("r2", "m1")
-    beat = Heartbeat("r1", rt.config, rt)
+    beat = Heartbeat(rt.config, rt, rt.couriers, rt.transport)
     assert beat.tick(), "time to watch the teammates"
     net.flush()
     assert listener.drain() == [], "but before its first cycle a robot has no numbering: it reports nothing"

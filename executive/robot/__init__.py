@@ -5,20 +5,24 @@ Modules
 executive.robot.runtime
     ``RobotRuntime``: one robot's cycles and messages (the plan and its step, the store, the teammates' reports
     and losses), and the components it is made of.
-executive.robot.driving, executive.robot.planning, executive.robot.recovery, executive.robot.couriers, executive.robot.heartbeat
+executive.robot.driving, executive.robot.planning, executive.robot.recovery, executive.robot.couriers,
+executive.robot.heartbeat, executive.robot.teammates
     the runtime's components, each owning its own state and seeing the runtime through a narrow protocol of its
     module: ``Driver`` (moves and walks, the way home; ``Course``), ``BasePlanning`` (the base station's
     planning; ``Station``), ``Checkpoints`` (the checkpoint, gathered from each component's ``Part``),
-    ``Couriers`` (a courier per cycle, one numbering), ``Heartbeat`` (the pace of reports and of the watch; ``Reporter``).
+    ``Couriers`` (a courier per cycle, one numbering, routing), ``Heartbeat`` (position reports and the pace of
+    the watch; ``Reporter``), ``Teammates`` (what was heard of the teammates, vigil's memory).
 executive.robot.state
     ``RobotConfig``: the settings every component reads.
 executive.robot.context
     ``TaskContext`` (what a user's operation may use of its robot) and ``MissionContext`` (what the mission's own
     use: the cycle, and the driver and planning through the narrow ``Moves`` and ``Planning``), not the whole runtime.
 executive.robot.vigil
-    ``Vigil``: whom a robot still counts on, judged by what crossed the radio against the plan.
+    whom a robot still counts on, judged by what crossed the radio against the plan: rules that read a
+    ``Sight`` (values the runtime gives) and return decisions the runtime acts on; they write no runtime state.
 executive.robot.suspicion
-    the suspicion rule as a state machine (``Vigil``, ``Verdict``) and the ``Loss`` decisions it leads to.
+    the suspicion rule as a state machine (``Vigil``, ``Verdict``) and vigil's decisions (``Suspect``,
+    ``Cleared``, ``Loss``, ``Returned``, ``MissionOver``).
 executive.robot.jobs
     ``MoveJob``, ``ExplorationJob``: what a robot runs on worker threads, logged for a restart.
 executive.robot.operations

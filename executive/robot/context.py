@@ -15,9 +15,9 @@ so the type checker holds every handler to what it declares it uses:
     besides: the cycle's plan and schedule, its messages, the regroup after a
     loss; the driver's moves and, at the base station, the planning, each
     through a narrow view of its component (:class:`Moves`, :class:`Planning`).
-    It is not what :mod:`executive.robot.vigil` reads (its
-    :class:`~executive.robot.vigil.Watcher`): an operation that needs one of
-    vigil's rules asks the component that applies it.
+    Vigil's rules (:mod:`executive.robot.vigil`) read none of it: they read a
+    :class:`~executive.robot.vigil.Sight` the runtime makes, and an operation
+    that needs one of them asks the component that applies it.
 
 ``RobotRuntime`` is both (checked by mypy here, :func:`_runtime_is_both`).
 """

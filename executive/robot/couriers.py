@@ -7,8 +7,8 @@ acknowledged again by the courier of the cycle they belong to. Every courier
 numbers with the same :class:`~executive.comm.messages.MessageFactory`, so a
 robot's sequence numbers grow over the whole mission (and jump after a
 restart, :data:`RESTART_SEQ_GAP`). :class:`Couriers` owns them, the numbering and
-the count of re-sends; the runtime (:class:`~executive.robot.runtime.RobotRuntime`)
-routes each message to the courier of its cycle.
+the count of re-sends, and route each message a teammate sent to the courier of
+its cycle (:meth:`Couriers.route`).
 """
 
 from __future__ import annotations
@@ -28,12 +28,27 @@ if TYPE_CHECKING:
     from executive.comm.transport import Transport
     from executive.robot.state import RobotConfig
 
-__all__ = ["RESTART_SEQ_GAP", "Couriers"]
+__all__ = ["RESTART_SEQ_GAP", "Couriers", "awaited_plan"]
 
 log = logging.getLogger("cavex.robot")
 
 RESTART_SEQ_GAP = 100_000
 """Sequence numbers skipped after a restart: messages sent after the last checkpoint keep theirs."""
+
+
+def awaited_plan(msg: Message, cycle: int) -> bool:
+    """Whether ``msg`` is the plan of ``cycle``, which a robot without a plan waits for, whatever its step.
+
+    A robot that drove home on its own while the base station planned has
+    moved its step on; the plan, planned from where it waited, starts
+    earlier. It is taken (not acknowledged as a finished cycle's re-send and
+    dropped, which left the robot waiting for ever), and found not to start
+    where the robot stands (:func:`executive.robot.operations.off_plan`).
+    """
+    if not isinstance(msg, PlanMessage):
+        return False
+    inner = msg.plan.get("plan")
+    return isinstance(inner, dict) and inner.get("cycle") == cycle
 
 
 class Couriers:
@@ -91,6 +106,34 @@ class Couriers:
     def of_step(self, step: int) -> Courier | None:
         """The kept courier of the finished cycle that covers global step ``step``, if any."""
         return next((c for start, end, c in self.old if start <= step <= end), None)
+
+    def route(self, msg: Message, span: tuple[int, int] | None, *, next_start: int, regroup: bool, cycle: int) -> int | None:
+        """Hand a teammate's message (not a position report) to the courier of the cycle its step belongs to.
+
+        ``span`` is the first and last global step of this robot's current plan
+        (None: it waits for the plan of ``cycle``, which starts at
+        ``next_start``). A message of a finished cycle goes to that cycle's
+        courier, or is acknowledged again; one of a later cycle is not taken (its
+        sender re-sends). Returns the message's step when the current courier
+        took it while the robot waits for a plan (it may bring the plan), else None.
+        """
+        self.heard(msg)  # (something a teammate needs acknowledged)
+        step = msg.step if msg.step is not None else next_start
+        earlier = self.of_step(step)
+        if earlier is not None:
+            earlier.on_message(msg)
+            return None
+        cur = self.current
+        if span is not None and cur is not None and (span[0] <= step <= span[1] or (regroup and step > span[1])):
+            cur.on_message(msg)  # this cycle, also once its last step is behind us (and after, given up:
+            return None          # a teammate hands over from home what it holds, at its own step)
+        if cur is None or (step < next_start and not (span is None and awaited_plan(msg, cycle))):
+            self.ack_finished(msg)
+            return None
+        if span is not None and step > span[1]:
+            return None  # a later cycle: not acknowledged, its sender re-sends
+        cur.on_message(msg)
+        return step if span is None else None
 
     def heard(self, msg: Message) -> None:
         """``msg`` arrived: note when, if a teammate needs it acknowledged (the host lingers for those)."""

@@ -126,11 +126,12 @@ class RobotHost:
     """Longest nap of an idle loop while something is under way: re-sends (every ``resend_interval``) still run."""
 
     QUIET_WAIT = 1.0
-    """Longest nap of a :meth:`RobotRuntime.quiet` robot (waiting for a plan): it checks on its teammates."""
+    """Longest nap of a robot waiting for a plan (the heartbeat says it is ``quiet``): it checks on its teammates."""
 
     def _idle_wait(self) -> float:
         rt = self.runtime
-        cap = min(self.QUIET_WAIT, max(rt.config.poll_seconds, rt.until_heartbeat())) if rt.quiet() else self.IDLE_WAIT
+        beat = rt.heartbeat
+        cap = min(self.QUIET_WAIT, max(rt.config.poll_seconds, beat.until_next())) if beat.quiet() else self.IDLE_WAIT
         due = self.engine.next_due()
         if due is None:
             return cap
@@ -177,19 +178,12 @@ class RobotHost:
                 kind = task.info.get("kind")
                 if kind == "plan":
                     if rt.schedule is not None:
-                        rt.k = rt.received_plan_at or 0
-                        rt.event("plan_received", cycle=rt.cycle, k=rt.k)
-                        progress = {"cycle": rt.cycle, "step": rt.k, "mission_over": rt.mission_over}
-                        changed |= self.engine.complete(task.task_id, progress)
+                        changed |= self.engine.complete(task.task_id, rt.plan_taken())
                 elif kind == "comm":
                     if rt.regroup:
                         changed |= self.engine.complete(task.task_id, {"step": rt.k})
                     elif rt.courier is not None and rt.courier.done:
-                        if rt.courier.current is not None:
-                            for o in rt.courier.current.outgoing:
-                                if (o[0], o[1]) in rt.unplanned:
-                                    continue
-                                rt.sent.append({"cycle": rt.cycle, "k": rt.k, "to": o[0], "info": o[1]})
+                        rt.exchange_done()
                         changed |= self.engine.complete(task.task_id, {"step": rt.k})
                 elif kind == "move":
                     try:
@@ -221,9 +215,7 @@ class RobotHost:
 
     def _body_failed(self, task_id: str, exc: BodyFailure) -> bool:
         """The body failed this task: note why, and leave the task through its BODY_FAILED error boundary."""
-        rt = self.runtime
-        rt.body_failure = str(exc)
-        rt.event("body_failed", error=str(exc))
+        self.runtime.body_failed(str(exc))
         try:
             return self.engine.fail(task_id, "BODY_FAILED", str(exc))
         except ExecutiveError as missing:  # a diagram without the boundary: the robot stops all the same
@@ -256,12 +248,6 @@ class RobotHost:
             driver.start_move(hop, here)
             return True
         fragment = job.result.fragment
-        with rt.lock:
-            assert rt.store is not None
-            rt.collected.append(fragment)
-            rt.store.replace(rt.robot, rt.own_fragment().model_dump(mode="json"), source=rt.robot)
-            rt.schedule = rt.schedule.with_walk(rt.robot, job.result.end)  # a homeward cycle's robot rejoins at once
-            rt.k = rt.schedule.rejoin(rt.robot)
-            driver.end_exploring()
+        rt.walk_rejoins(fragment, job.result.end)
         rt.event("information", label=rt.robot, locations=len(fragment.locations), forks=len(job.result.forks))
         return self.engine.complete(task_id, {"step": rt.k})

@@ -3,9 +3,12 @@ absorbing what came back, regrouping after a loss.
 
 :class:`BasePlanning` owns the base station (:class:`~executive.robot.base_station.BaseStation`, whose decisions
 these are) and when it last planned and absorbed. It reads the robot's cycle, messages and teammates' reports
-through :class:`Station`, the runtime's narrow view (vigil's :class:`~executive.robot.vigil.Watcher` and a few
-more), and changes them only through :meth:`Station.start_at` and :meth:`Station.retime`. Every robot has
-one; only the base station's holds a station (:meth:`BasePlanning.initial_knowledge`).
+through :class:`Station`, the runtime's narrow view, and changes them only through :meth:`Station.start_at` and
+:meth:`Station.retime`. It asks vigil's rules (:mod:`executive.robot.vigil`) whom the team still waits for, with
+the station's :class:`~executive.robot.vigil.Roster`, and acts on what they decide at the base station: a robot
+that returned is taken back (:meth:`BasePlanning.rejoin`), the robots that checked in are done
+(:meth:`BasePlanning.finish`). Every robot has one; only the base station's holds a station
+(:meth:`BasePlanning.initial_knowledge`).
 """
 
 from __future__ import annotations
@@ -15,26 +18,40 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, Protocol
 
-from executive.robot.vigil import Watcher, checked_in, finish, first_step, settled, waiting_since
+from executive.robot.vigil import Returned, Roster, checked_in, first_step, settled, waiting_since
 from planner.problem import MASTER
 from planner.schedule import CycleSchedule
 
 if TYPE_CHECKING:
+    from executive.comm.protocol import Courier
     from executive.comm.store import InformationStore
     from executive.robot.base_station import BaseStation
     from executive.robot.body import Body
     from executive.robot.state import RobotConfig
+    from executive.robot.teammates import Teammates
 
 __all__ = ["BasePlanning", "Station"]
 
 log = logging.getLogger("cavex.robot")
 
 
-class Station(Watcher, Protocol):
+class Station(Protocol):
     """What the base station's planning reads of the robot's cycle and messages, and the two things it changes.
 
     :class:`~executive.robot.runtime.RobotRuntime` is one.
     """
+
+    robot: str
+    cycle: int
+    schedule: CycleSchedule | None
+    lost: set[str]
+    regroup: bool
+    regroup_since: float | None
+
+    @property
+    def courier(self) -> Courier | None: ...
+
+    def event(self, kind: str, **fields: Any) -> None: ...
 
     @property
     def store(self) -> InformationStore | None: ...
@@ -64,9 +81,11 @@ class BasePlanning:
     Its state is its own: the station (None but at the base station) and when it last planned and absorbed.
     """
 
-    def __init__(self, config: RobotConfig, core: Station) -> None:
+    def __init__(self, config: RobotConfig, core: Station, teammates: Teammates) -> None:
         self.config = config
         self.core = core
+        self.teammates = teammates
+        """What the robot heard of its teammates: their reports, vigil's grace (read only)."""
         self.station: BaseStation | None = None
         """The base station's knowledge and decisions (the base station only)."""
         self.absorbed_at = float("-inf")
@@ -90,9 +109,50 @@ class BasePlanning:
         if self.station is not None:
             self.station.lose(robots, cycle, reason)
 
+    def roster(self) -> Roster | None:
+        """The station's team as vigil's rules read it (None but at the base station, once it knows its start)."""
+        station = self.station
+        if station is None:
+            return None
+        return Roster(tuple(station.team), frozenset(station.lost), lambda: frozenset(station.known()[0].ids))
+
+    def rejoin(self, back: Returned, cycle: int) -> None:
+        """A robot given up came back, waiting at ``back.at`` on the station's map: the next plans count on it again."""
+        assert self.station is not None and back.at is not None
+        self.station.rejoin(back.teammate, back.at)
+        self.core.event("rejoined", teammate=back.teammate, at=back.at, step=back.step, cycle=cycle)
+        log.warning("%s: robot %s is back at %s; the next plans count on it again", self.core.robot, back.teammate, back.at)
+
+    def checked_in(self) -> set[str]:
+        """The robots whose check-in of the current last plan reached the base station (vigil's :func:`checked_in`)."""
+        courier = self.core.courier
+        return checked_in(self.core.schedule, self.core.robot, courier.ledger.arrived if courier is not None else None)
+
     def finish(self) -> bool:
-        """At the end of a last plan given up: whether nobody is left to plan home (:func:`~executive.robot.vigil.finish`)."""
-        return finish(self.core)
+        """At the end of a last plan given up: whether nobody is left to plan home.
+
+        The robots that checked in are done (their processes end); the base
+        station plans the others home once more (:meth:`~executive.robot.base_station.BaseStation.finish`).
+        """
+        station = self.station
+        assert station is not None
+        done = self.checked_in()
+        station.finish(done)
+        if done:
+            self.core.event("checked_in", robots=sorted(done), cycle=self.core.cycle)
+        return not station.team
+
+    def _settled(self) -> dict[str, str]:
+        """The survivors of a regroup the base station need not wait for, each where it waits (vigil's :func:`settled`)."""
+        roster = self.roster()
+        assert roster is not None
+        return settled(roster, self.teammates.reports, self.core.regroup_since)
+
+    def _waiting_since(self, since: float) -> dict[str, str]:
+        """The teammates that reported waiting for a plan at ``since`` or later, and where (vigil's :func:`waiting_since`)."""
+        roster = self.roster()
+        assert roster is not None
+        return waiting_since(roster, self.teammates.reports, since)
 
     def left_out(self, schedule: CycleSchedule) -> bool:
         """Whether a teammate the station counts on is not in ``schedule`` (taken back after it was planned)."""
@@ -102,7 +162,8 @@ class BasePlanning:
         """The last global step of a regrouped cycle: ours, or the latest a survivor reported."""
         core = self.core
         assert core.schedule is not None
-        steps = [core.global_step(), core.schedule.end] + [r[1] for r in core.reports.values() if r[1] is not None]
+        reported = [r[1] for r in self.teammates.reports.values() if r[1] is not None]
+        steps = [core.global_step(), core.schedule.end, *reported]
         return max(steps)
 
     def regrouped(self) -> bool:
@@ -116,13 +177,13 @@ class BasePlanning:
         core = self.core
         assert self.station is not None and core.regroup_since is not None
         since = core.regroup_since
-        done = checked_in(core) | set(settled(core))  # finished the last plan at home; wait where the base knows
+        done = self.checked_in() | set(self._settled())  # finished the last plan at home; wait where the base knows
         missing = [r for r in self.station.team if r not in done]
         nobody = not self.station.team and bool(self.station.lost) and not self.station.finished
         if nobody and time.monotonic() - since <= self.config.regroup_timeout:
             return False
         if not missing:
-            core.event("regrouped", cycle=core.cycle, team=list(self.station.team), waiting=settled(core))
+            core.event("regrouped", cycle=core.cycle, team=list(self.station.team), waiting=self._settled())
             return True
         if time.monotonic() - since > self.config.regroup_timeout:
             core.event("regroup_timeout", missing=missing)
@@ -156,8 +217,8 @@ class BasePlanning:
         core = self.core
         assert self.station is not None
         began = time.perf_counter()
-        core.start_at(first_step(core, core.next_start))
-        self.station.wait_at({**self.behind(), **waiting_since(core, self.absorbed_at)})
+        core.start_at(first_step(self.roster(), self.teammates.reports, core.next_start))
+        self.station.wait_at({**self.behind(), **self._waiting_since(self.absorbed_at)})
         cyc = core.reporting(self.station.next_cycle)
         self.planned_at = time.monotonic()
         final = self.station.over
@@ -179,9 +240,8 @@ class BasePlanning:
         So may one whose last word came within a heartbeat and the grace of
         the plan: a report sent just before the plan reached it, still idle.
         """
-        core = self.core
-        waiting = waiting_since(core, self.planned_at + self.config.heartbeat_interval + core.vigil.grace)
-        return {r: at for r, at in waiting.items() if (core.reports[r][1] or 0) < self.absorbed_start}
+        waiting = self._waiting_since(self.planned_at + self.config.heartbeat_interval + self.teammates.vigil.grace)
+        return {r: at for r, at in waiting.items() if (self.teammates.reports[r][1] or 0) < self.absorbed_start}
 
     def walks_told(self) -> CycleSchedule:
         """Base station, homeward cycle: its schedule with the walks the labels that arrived tell (it is kept).
@@ -217,7 +277,7 @@ class BasePlanning:
                 received[label] = frag
         options: dict[str, Any] = {}
         if core.regroup:
-            stay = settled(core)
+            stay = self._settled()
             options = {"positions": {r: stay.get(r, self.station.home) for r in self.station.team},
                        "length": self.regroup_end() - sch.start}
         if sch.homeward and not core.regroup:

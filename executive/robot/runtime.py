@@ -3,9 +3,8 @@
 The runtime itself owns the cycle and its messages: who the robot is, its
 transport and body, what it holds, where it is in the current cycle plan (a
 :class:`~planner.schedule.CycleSchedule`), the couriers of its cycles, and
-what it knows of its teammates (their reports, whom it gave up). Each other
-concern is a component that owns its own state and reaches the runtime only
-through a narrow protocol of its module:
+whom it gave up. Each other concern is a component that owns its own state
+and reaches the runtime only through a narrow protocol of its module (or none):
 
 ``driver`` (:class:`~executive.robot.driving.Driver`, through :class:`~executive.robot.driving.Course`)
     moves and exploration walks on worker threads, the way home;
@@ -14,7 +13,19 @@ through a narrow protocol of its module:
 ``checkpoints`` (:class:`~executive.robot.recovery.Checkpoints`, through :class:`~executive.robot.recovery.Part`)
     the checkpoint, gathered from each component's own part;
 ``heartbeat`` (:class:`~executive.robot.heartbeat.Heartbeat`, through :class:`~executive.robot.heartbeat.Reporter`)
-    the pace of position reports and of the watch over the teammates.
+    position reports (their pace and what they say) and the pace of the watch over the teammates;
+``couriers`` (:class:`~executive.robot.couriers.Couriers`)
+    a courier per cycle, one numbering, each message routed to the courier of its cycle;
+``teammates`` (:class:`~executive.robot.teammates.Teammates`)
+    what it heard of its teammates: their newest messages and reports, vigil's memory.
+
+Vigil decides, the runtime acts: :meth:`RobotRuntime.sight` gives vigil's rules
+(:mod:`executive.robot.vigil`) what they read, as values, and
+:meth:`RobotRuntime.act` does what they decide (log a suspicion, give
+teammates up, take one back, end the mission alone). The host loop tells the
+runtime what happened (:meth:`RobotRuntime.plan_taken`,
+:meth:`~RobotRuntime.exchange_done`, :meth:`~RobotRuntime.walk_rejoins`,
+:meth:`~RobotRuntime.body_failed`) and writes none of its state.
 
 The operations see the runtime only as a :class:`~executive.robot.context.MissionContext`
 (a user's as a :class:`~executive.robot.context.TaskContext`); the loop that
@@ -35,12 +46,7 @@ import threading
 import time
 from typing import TYPE_CHECKING, Any, Callable, TextIO, cast
 
-from cavex.errors import CavexError
-from executive.comm.messages import (
-    Message,
-    PlanMessage,
-    PositionMessage,
-)
+from executive.comm.messages import Message, PositionMessage
 from executive.comm.phases import leaders
 from executive.comm.protocol import Courier
 from executive.comm.store import InformationStore, MapFragment, union_fragments
@@ -52,7 +58,20 @@ from executive.robot.heartbeat import Heartbeat
 from executive.robot.planning import BasePlanning
 from executive.robot.recovery import Checkpoints
 from executive.robot.state import RobotConfig
-from executive.robot.vigil import MissionOver, Vigil, check_ins, handover, hear, keep_watch
+from executive.robot.teammates import Teammates
+from executive.robot.vigil import (
+    Cleared,
+    Decision,
+    MissionOver,
+    Returned,
+    Sight,
+    Suspect,
+    Vigil,
+    check_ins,
+    handover,
+    hear,
+    keep_watch,
+)
 from planner.problem import MASTER
 
 if TYPE_CHECKING:  # a robot loads these when it first needs them: the base station's planning, a cycle plan's models
@@ -60,24 +79,9 @@ if TYPE_CHECKING:  # a robot loads these when it first needs them: the base stat
     from planner.network import Network
     from planner.schedule import CycleSchedule
 
-__all__ = ["RobotConfig", "RobotRuntime", "awaited_plan"]
+__all__ = ["RobotConfig", "RobotRuntime"]
 
 log = logging.getLogger("cavex.robot")
-
-
-def awaited_plan(msg: Message, cycle: int) -> bool:
-    """Whether ``msg`` is the plan of ``cycle``, which a robot without a plan waits for, whatever its step.
-
-    A robot that drove home on its own while the base station planned has
-    moved its step on; the plan, planned from where it waited, starts
-    earlier. It is taken (not acknowledged as a finished cycle's re-send and
-    dropped, which left the robot waiting for ever), and found not to start
-    where the robot stands (:func:`executive.robot.operations.off_plan`).
-    """
-    if not isinstance(msg, PlanMessage):
-        return False
-    inner = msg.plan.get("plan")
-    return isinstance(inner, dict) and inner.get("cycle") == cycle
 
 
 class RobotRuntime:
@@ -124,25 +128,17 @@ class RobotRuntime:
         """Why the robot's body failed (the robot stops then), or None."""
         self.lost: set[str] = set()
         """Teammates given up for lost (:mod:`executive.robot.vigil`)."""
-        self.vigil = Vigil(config.robot, config.team, grace=config.grace_steps * config.step_seconds + config.grace_seconds,
-                           lost_after=config.lost_after, now=clock())
         self.handover: Any = None
         """The message by which this robot, back after it was given up, hands the base station its label."""
         self.unplanned: set[tuple[str, str]] = set()
         """``(receiver, label)`` of this step's messages that are not the plan's (hand-over, check-in): not in ``sent``."""
         self.regroup = False
         """A teammate was lost this cycle: everybody drives home, the base replans without it."""
-        self.newest_seq: dict[str, int] = {}
-        """The newest sequence number heard from each teammate (one numbering per robot for the whole mission)."""
         self.longest_planning = 0.0
         """The longest planning (seconds) of the cycle plans this robot held: the pace of the mission's cycles."""
         self.gave_up: int | None = None
         """The cycle this robot gave up after a loss, until it follows a new plan (its reports say so)."""
         self.regroup_since: float | None = None
-        self.reports: dict[str, tuple[str, int | None, bool, float]] = {}
-        """Teammates' last position reports: location, step, idle (waiting for a plan), when received."""
-        self.base_planning_at: float | None = None
-        """When (on :attr:`clock`) the base station last reported that it plans (waits for a plan): a fresh report."""
         self.last_network: Any = None
         """The map of the last plan this robot held (to find its way home on known locations)."""
         self.home_location: str | None = None
@@ -152,8 +148,9 @@ class RobotRuntime:
         """``(cycle, start)`` of the plan whose start position this robot checked (:func:`executive.robot.operations.off_plan`)."""
         self.couriers = Couriers(config, transport, clock, persist=self.save)
         self.driver = Driver(self.robot, body, transport, self, self.lock, self.wake)
-        self.planning = BasePlanning(config, self)
-        self.heartbeat = Heartbeat(self.robot, config, self)
+        self.teammates = Teammates(config, clock)
+        self.planning = BasePlanning(config, self, self.teammates)
+        self.heartbeat = Heartbeat(config, self, self.couriers, transport)
         self.checkpoints = Checkpoints(self.lock, [self.driver, self.planning, self.couriers, self])  # this one adopts: last
 
     @property
@@ -165,6 +162,11 @@ class RobotRuntime:
     def courier(self) -> Courier | None:
         """The courier of the cycle this robot is in (:class:`~executive.robot.couriers.Couriers`' current one)."""
         return self.couriers.current
+
+    @property
+    def vigil(self) -> Vigil:
+        """Vigil's memory of the teammates (:class:`~executive.robot.teammates.Teammates`' own)."""
+        return self.teammates.vigil
 
     @property
     def moves(self) -> int:
@@ -339,40 +341,47 @@ class RobotRuntime:
         if not isinstance(msg, PositionMessage) or self.regroup:
             self.wake.set()
         with self.lock:
-            now = time.monotonic()
             # news only from a message newer than any of its sender's before: a copy, a late or a replayed one
             # (a rogue replaying a dead robot's reports) is no sign of life and no word of where it waits
-            fresh = msg.seq > self.newest_seq.get(msg.sender, -1)
-            if fresh:
-                self.newest_seq[msg.sender] = msg.seq
-                if isinstance(msg, PositionMessage):
-                    self.reports[msg.sender] = (msg.location, msg.step, msg.idle, now)
-                    if msg.sender == self.config.base_robot and msg.idle:
-                        self.base_planning_at = self.clock()
-                for loss in hear(self, msg):
-                    self.lose(set(loss.robots), loss.reason)
+            if self.teammates.heard(msg):
+                for decision in hear(self.sight(), self.vigil, msg):
+                    self.act(decision)
             if isinstance(msg, PositionMessage):
                 return
-            self.couriers.heard(msg)  # (something a teammate needs acknowledged)
-            step = msg.step if msg.step is not None else self.next_start
-            earlier = self.couriers.of_step(step)
-            if earlier is not None:
-                earlier.on_message(msg)
-                return
             sch = self.schedule
-            end = sch.end_for(self.robot) if sch is not None else 0
-            if sch is not None and self.courier is not None and (sch.start <= step <= end or (self.regroup and step > end)):
-                self.courier.on_message(msg)  # this cycle, also once its last step is behind us (and after, given up:
-                return                        # a teammate hands over from home what it holds, at its own step)
-            if self.courier is None or (step < self.next_start and not (self.schedule is None and awaited_plan(msg, self.cycle))):
-                self.couriers.ack_finished(msg)
-                return
-            if self.schedule is not None and step > self.schedule.end_for(self.robot):
-                return  # a later cycle: not acknowledged, its sender re-sends
-            self.courier.on_message(msg)
-            if self.schedule is None and self.store is not None and self.store.holds(MASTER):
+            span = (sch.start, sch.end_for(self.robot)) if sch is not None else None
+            step = self.couriers.route(msg, span, next_start=self.next_start, regroup=self.regroup, cycle=self.cycle)
+            if step is not None and self.store is not None and self.store.holds(MASTER):  # the plan, maybe
                 self.adopt(self.store.get(MASTER))
                 self.received_plan_at = self.schedule.cycle_step(step) if self.schedule else 0
+
+    def plan_taken(self) -> dict[str, Any]:
+        """The plan received is followed from the step it came at: the Wait for Plan task's result."""
+        self.k = self.received_plan_at or 0
+        self.event("plan_received", cycle=self.cycle, k=self.k)
+        return {"cycle": self.cycle, "step": self.k, "mission_over": self.mission_over}
+
+    def exchange_done(self) -> None:
+        """This step's exchange is done: the plan's messages it sent join the executed trace (hand-overs do not)."""
+        ex = self.courier.current if self.courier is not None else None
+        for to, label, _phase in ex.outgoing if ex is not None else []:
+            if (to, label) not in self.unplanned:
+                self.sent.append({"cycle": self.cycle, "k": self.k, "to": to, "info": label})
+
+    def walk_rejoins(self, fragment: MapFragment, end: int) -> None:
+        """The walk's result rejoins the plan: what it found joins this robot's label, the robot its rejoin step."""
+        with self.lock:
+            assert self.store is not None and self.schedule is not None
+            self.collected.append(fragment)
+            self.store.replace(self.robot, self.own_fragment().model_dump(mode="json"), source=self.robot)
+            self.schedule = self.schedule.with_walk(self.robot, end)  # a homeward cycle's robot rejoins at once
+            self.k = self.schedule.rejoin(self.robot)
+            self.driver.end_exploring()
+
+    def body_failed(self, why: str) -> None:
+        """The body failed: note why (the robot stops; its process exits saying so)."""
+        self.body_failure = why
+        self.event("body_failed", error=why)
 
     def begin_exchange(self) -> None:
         """Start the Communication Action of step k: the schedule's messages, in its positions and leaders."""
@@ -393,11 +402,39 @@ class RobotRuntime:
         """Report where we are over the radio (the heartbeat); judge teammates by the plan (:mod:`executive.robot.vigil`)."""
         if not self.heartbeat.tick():
             return
-        for decision in keep_watch(self):
-            if isinstance(decision, MissionOver):
-                self.end_alone(decision.reason)
-            else:
-                self.lose(set(decision.robots), decision.reason)
+        for decision in keep_watch(self.sight(), self.vigil):
+            self.act(decision)
+
+    def sight(self) -> Sight:
+        """What vigil's rules read of this robot now (:class:`~executive.robot.vigil.Sight`): values, under the lock."""
+        ex = self.courier.current if self.courier is not None else None
+        home = self.home_location
+        return Sight(
+            robot=self.robot, is_base=self.is_base, settings=self.config, now=self.clock(), cycle=self.cycle,
+            schedule=self.schedule, awaited={} if ex is None or ex.done else dict.fromkeys(ex.awaited(), ex.started_at),
+            lost=frozenset(self.lost), regroup=self.regroup, mission_over=self.mission_over,
+            mission_ended=self.mission_ended, numbered=self.courier is not None, longest_planning=self.longest_planning,
+            base_planning_at=self.teammates.base_planning_at, roster=self.planning.roster(),
+            at_home=lambda: home is not None and self.here() == home and not self.walking_home(),
+        )
+
+    def act(self, decision: Decision) -> None:
+        """Do what vigil decided: log a suspicion, give teammates up or take one back, end the mission alone."""
+        if isinstance(decision, Suspect):
+            put_off = {"deferred": True} if decision.deferred else {}
+            self.event("suspect", teammate=decision.teammate, cycle=self.cycle, k=self.k, silent=decision.silent, **put_off)
+        elif isinstance(decision, Cleared):
+            self.event("suspicion_cleared", teammate=decision.teammate, cycle=self.cycle, k=self.k, heard=decision.heard)
+        elif isinstance(decision, Returned):
+            self.lost.discard(decision.teammate)
+            if decision.at is None:
+                self.event("returned", teammate=decision.teammate, cycle=self.cycle)
+            else:  # the base station takes it back where it waits
+                self.planning.rejoin(decision, self.cycle)
+        elif isinstance(decision, MissionOver):
+            self.end_alone(decision.reason)
+        else:
+            self.lose(set(decision.robots), decision.reason)
 
     def end_alone(self, reason: str) -> None:
         """End this robot's mission on its own: home after the mission's last plan, no word of the base station.
@@ -416,44 +453,9 @@ class RobotRuntime:
         """Where this robot stands, as its body last said (without asking it again when it keeps that)."""
         return getattr(self.body, "last_known", None) or self.body.position()
 
-    def report(self) -> None:
-        """Broadcast one position report: where this robot is, whether it waits for a plan, what it gave up."""
-        factory = self.couriers.factory
-        if factory is None:
-            return
-        try:
-            idle = self.schedule is None and not self.walking_home()
-            self.transport.send(factory.position(self.here(), self.global_step(), idle=idle, lost=sorted(self.lost),
-                                                      gave_up=self.gave_up))
-        except CavexError as exc:  # no radio for a moment; the next report will do
-            log.debug("%s: position report not sent: %s", self.robot, exc)
-
-    def numbered(self) -> bool:
-        """Whether this robot can number a message yet (from its first cycle on)."""
-        return self.couriers.factory is not None
-
     def reporting(self, work: Callable[[], Any]) -> Any:
         """``work()`` (the base station's planning) with position reports going out meanwhile (:meth:`Heartbeat.reporting`)."""
         return self.heartbeat.reporting(work)
-
-    def quiet(self) -> bool:
-        """Whether nothing is under way that needs the host loop before the next heartbeat.
-
-        True while the robot waits for a plan with every message acknowledged:
-        no plan being carried out, no regroup, no walk home. Then the loop
-        naps until the next heartbeat (a message that matters wakes it at once).
-        """
-        with self.lock:
-            return (
-                self.schedule is None
-                and not self.regroup
-                and (self.courier is None or self.courier.done)
-                and not self.walking_home()
-            )
-
-    def until_heartbeat(self) -> float:
-        """Seconds until the next position report is due (0 if due now; infinite before the first cycle)."""
-        return self.heartbeat.until_next()
 
     def lose(self, robots: set[str], reason: str) -> None:
         """Teammates given up for lost (none: a teammate gave up the cycle): give up the cycle, drive home, keep the data."""

@@ -45,7 +45,7 @@ class RobotConfig:
     heartbeat_interval: float = 1.0
     """Seconds between position reports broadcast over the radio (heartbeats)."""
     quiet_heartbeat_interval: float = 3.0
-    """Seconds between heartbeats while the robot waits for a plan (:meth:`RobotRuntime.quiet`): nothing it
+    """Seconds between heartbeats while the robot waits for a plan (the heartbeat says it is ``quiet``): nothing it
     reports changes then, and a team of 20 waiting at the base hears a third of the reports (at most
     ``lost_after / 3``, so a teammate still hears it several times before giving it up)."""
     regroup_timeout: float = 120.0

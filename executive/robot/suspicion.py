@@ -1,8 +1,10 @@
 """The suspicion rule over a robot's teammates, as a state machine on one clock: suspect, cleared, lost, put off.
 
 :class:`Vigil` keeps when each teammate was last heard and whom the plan expects now, and judges them
-(:class:`Verdict`); what the robot does about a loss is a :class:`Loss` decision. The rule itself, and
-how a robot's runtime feeds it, is :mod:`executive.robot.vigil` (which re-exports these names).
+(:class:`Verdict`). What the rule decides are values (:data:`Decision`): a teammate :class:`Suspect`,
+:class:`Cleared`, given up (:class:`Loss`), :class:`Returned`, or the mission over (:class:`MissionOver`); the
+runtime acts on them. The rule itself, and what it reads, is :mod:`executive.robot.vigil` (which re-exports
+these names).
 """
 
 from __future__ import annotations
@@ -10,16 +12,16 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
-__all__ = ["Loss", "MissionOver", "Verdict", "Vigil"]
+__all__ = ["Cleared", "Decision", "Loss", "MissionOver", "Returned", "Suspect", "Verdict", "Vigil"]
 
 
 @dataclass(frozen=True)
 class Loss:
     """A decision of vigil's: give the cycle up, and these teammates for lost (none: only the cycle), for ``reason``.
 
-    :func:`keep_watch` and :func:`hear` yield them; the runtime acts on each
-    (:meth:`~executive.robot.runtime.RobotRuntime.lose`) before the rule looks further, so
-    each later judgement sees the state the earlier decision left.
+    :func:`~executive.robot.vigil.keep_watch` and :func:`~executive.robot.vigil.hear` return them; the
+    runtime acts on each (:meth:`~executive.robot.runtime.RobotRuntime.lose`), in order. A later judgement of
+    the same look sees the robot as the loss leaves it (:meth:`~executive.robot.vigil.Sight.after`).
     """
 
     robots: frozenset[str]
@@ -37,6 +39,44 @@ class MissionOver:
     """
 
     reason: str
+
+
+@dataclass(frozen=True)
+class Suspect:
+    """A decision of vigil's: ``teammate`` is suspect, silent ``silent`` seconds while the plan expects it.
+
+    ``deferred``: it would be lost now, but a partner may hold it up, so its loss is put off (:meth:`Vigil.defer`).
+    The runtime logs it.
+    """
+
+    teammate: str
+    silent: float
+    deferred: bool = False
+
+
+@dataclass(frozen=True)
+class Cleared:
+    """A decision of vigil's: ``teammate`` is no longer suspect (``heard``: it was heard; else no longer expected)."""
+
+    teammate: str
+    heard: bool
+
+
+@dataclass(frozen=True)
+class Returned:
+    """A decision of vigil's: ``teammate``, given up, was heard again, and is counted on again.
+
+    At the base station, ``at`` is where it waits for a plan (at ``step``), on the base station's map: it takes
+    it back there (:meth:`~executive.robot.planning.BasePlanning.rejoin`). Elsewhere ``at`` is None.
+    """
+
+    teammate: str
+    at: str | None = None
+    step: int | None = None
+
+
+Decision = Suspect | Cleared | Loss | Returned | MissionOver
+"""What one look at the team decides (:func:`~executive.robot.vigil.keep_watch`), in the order to act on it."""
 
 
 @dataclass

@@ -66,35 +66,49 @@ gave the last plan up is planned home again (those that checked in are done:
 :func:`checked_in`). A robot that gave the last plan up and waits at home
 with no word of the base station for as long as it waits for any plan ends
 its own mission (:func:`home_after_last_plan`): the base station's is over.
+
+The rules read values and return decisions. The runtime gives them a
+:class:`Sight` (the plan and its step's exchange, the clock, whom it gave up,
+the base station's :class:`Roster`) and the robot's :class:`Vigil` (when each
+teammate was heard, who is suspect: the rule's own memory); they give back
+:class:`Suspect`, :class:`Cleared`, :class:`Loss`, :class:`Returned` and
+:class:`MissionOver` decisions, in the order the runtime acts on them
+(:meth:`~executive.robot.runtime.RobotRuntime.act`). The base station's
+planning asks :func:`first_step`, :func:`waiting_since`, :func:`settled` and
+:func:`checked_in` with its team's reports. Nothing here writes the runtime.
 """
 
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable, Iterable, Iterator
-from typing import TYPE_CHECKING, Any, Protocol
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Protocol
 
 from executive.comm.messages import Message, PositionMessage
-from executive.robot.suspicion import Loss, MissionOver, Verdict, Vigil
+from executive.robot.suspicion import Cleared, Decision, Loss, MissionOver, Returned, Suspect, Verdict, Vigil
 from planner.plan import Communication
 from planner.problem import MASTER
 
 if TYPE_CHECKING:  # and planner.check when a plan comes: a robot loads the cycle plan's models with the first plan
-    from executive.comm.protocol import Courier
-    from executive.robot.base_station import BaseStation
     from planner.schedule import CycleSchedule
 
 __all__ = [
+    "Cleared",
+    "Decision",
     "Loss",
     "MissionOver",
     "PlanWait",
+    "Report",
+    "Returned",
+    "Roster",
+    "Sight",
+    "Suspect",
     "Verdict",
     "Vigil",
-    "Watcher",
     "check_ins",
     "checked_in",
     "expectations",
-    "finish",
     "first_step",
     "handover",
     "hear",
@@ -111,9 +125,12 @@ __all__ = [
 
 log = logging.getLogger("cavex.robot")
 
+Report = tuple[str, int | None, bool, float]
+"""A teammate's last position report, as a robot keeps it: location, step, idle (waiting for a plan), when received."""
+
 
 class PlanWait(Protocol):
-    """How long a robot waits for a plan (:func:`plan_overdue`): the settings it reads."""
+    """The settings the rules read (:class:`~executive.robot.state.RobotConfig` is one)."""
 
     base_robot: str
     time_limit: float
@@ -123,106 +140,107 @@ class PlanWait(Protocol):
     regroup_timeout: float
 
 
-class Watcher(Protocol):
-    """What vigil's rules below read of a robot's runtime, and what they ask of it: log (losses are :class:`Loss` decisions).
+@dataclass(frozen=True)
+class Roster:
+    """The base station's count of its team, as the rules read it: whom it plans for, whom it gave up, its map."""
 
-    :class:`~executive.robot.runtime.RobotRuntime` is one; written as a protocol, vigil needs no import of it.
-    The courier and the station are the runtime's components' (read-only here).
-    """
+    team: tuple[str, ...]
+    lost: frozenset[str]
+    mapped: Callable[[], frozenset[str]]
+    """The locations on its map (asked only when a rule needs them: it merges every fragment)."""
+
+
+@dataclass(frozen=True)
+class Sight:
+    """What the rules read of a robot at one look, as values (:meth:`~executive.robot.runtime.RobotRuntime.sight`)."""
 
     robot: str
     is_base: bool
-    clock: Callable[[], float]
-    vigil: Vigil
+    settings: PlanWait
+    now: float
+    """The robot's clock at this look."""
     cycle: int
-    k: int
     schedule: CycleSchedule | None
-    lost: set[str]
+    """The plan it follows (None: it waits for one)."""
+    awaited: Mapping[str, float]
+    """Whom its step's exchange waits for, each since when (empty: no exchange under way, or it is done)."""
+    lost: frozenset[str]
+    """The teammates it gave up."""
+    regroup: bool
     mission_over: bool
     mission_ended: bool
-    home_location: str | None
-    regroup: bool
-    regroup_since: float | None
+    numbered: bool
+    """Whether it began a first cycle (it has a courier): before that it waits for no plan."""
     longest_planning: float
-    reports: dict[str, tuple[str, int | None, bool, float]]
     base_planning_at: float | None
+    """When the base station last reported that it plans (waits for a plan)."""
+    at_home: Callable[[], bool]
+    """Whether it stands at home with no drive home of its own under way (asked only when a rule needs it)."""
+    roster: Roster | None = None
+    """The base station's count of its team (at the base station, once it knows its start)."""
 
-    @property
-    def courier(self) -> Courier | None: ...
-
-    @property
-    def station(self) -> BaseStation | None: ...
-
-    @property
-    def config(self) -> PlanWait: ...
-
-    def event(self, kind: str, **fields: Any) -> None: ...
-
-    def here(self) -> str: ...
-
-    def walking_home(self) -> bool: ...
+    def after(self, loss: Loss) -> Sight:
+        """What the robot looks like once it acted on ``loss``: those robots given up, the cycle with them."""
+        return replace(self, lost=self.lost | loss.robots, regroup=True)
 
 
 # ------------------------------------------------------------------ the runtime's side
-def expectations(rt: Watcher) -> dict[str, float]:
-    """Whom ``rt``'s plan has it wait for now, each since when: the partners of its step's exchange not yet done."""
-    ex = rt.courier.current if rt.courier is not None else None
-    if rt.regroup or rt.schedule is None or ex is None or ex.done:
+def expectations(s: Sight) -> dict[str, float]:
+    """Whom the robot's plan has it wait for now, each since when: the partners of its step's exchange not yet done."""
+    if s.regroup or s.schedule is None:
         return {}
-    return {r: ex.started_at for r in ex.awaited()}
+    return dict(s.awaited)
 
 
-def keep_watch(rt: Watcher) -> Iterator[Loss | MissionOver]:
-    """One look at the team (each turn of the host loop, under the runtime's lock): log suspicions, decide losses.
+def keep_watch(s: Sight, v: Vigil) -> list[Decision]:
+    """One look at the team (each turn of the host loop): suspicions, cleared ones, losses, in the order to act on them.
 
-    A generator: the caller acts on each :class:`Loss` (or :class:`MissionOver`) before the next is judged.
+    Each later judgement sees the robot as the earlier decisions leave it (:meth:`Sight.after`).
     """
-    v = rt.vigil
-    now = rt.clock()
-    v.expect({r: since for r, since in expectations(rt).items() if r not in rt.lost})
+    now = s.now
+    v.expect({r: since for r, since in expectations(s).items() if r not in s.lost})
     verdict = v.judge(now)
-    for r in verdict.suspected:
-        rt.event("suspect", teammate=r, cycle=rt.cycle, k=rt.k, silent=round(now - v.quiet_since(r), 2))
-    for r in verdict.cleared:
-        rt.event("suspicion_cleared", teammate=r, cycle=rt.cycle, k=rt.k, heard=v.silence(r, now) < v.grace)
-    if rt.schedule is not None and v.cycle != rt.cycle:
-        v.cycle = rt.cycle
+    out: list[Decision] = [Suspect(r, round(now - v.quiet_since(r), 2)) for r in verdict.suspected]
+    out += [Cleared(r, heard=v.silence(r, now) < v.grace) for r in verdict.cleared]
+    if s.schedule is not None and v.cycle != s.cycle:
+        v.cycle = s.cycle
         v.new_cycle()
     for r in v.deferred & set(v.suspects):
-        if not held_by(rt, r, now):
+        if not held_by(s, v, r):
             v.release(r, now)
-    lost = [r for r in verdict.lost if not (held_by(rt, r, now) and v.defer(r, now, hold_up(rt, r)))]
-    for r in sorted(set(verdict.lost) - set(lost)):
-        rt.event("suspect", teammate=r, cycle=rt.cycle, k=rt.k, silent=round(now - v.quiet_since(r), 2), deferred=True)
+    lost = [r for r in verdict.lost if not (held_by(s, v, r) and v.defer(r, now, hold_up(s, v, r)))]
+    out += [Suspect(r, round(now - v.quiet_since(r), 2), deferred=True) for r in sorted(set(verdict.lost) - set(lost))]
     if lost:
         why = f"no sign of life over the radio for {v.grace + v.lost_after:g} s while the plan expected contact"
-        yield Loss(frozenset(lost), why)
-    stalled = stalls(rt, now)
+        out.append(loss := Loss(frozenset(lost), why))
+        s = s.after(loss)
+    stalled = stalls(s, v)
     if stalled:
-        yield Loss(frozenset(stalled),
-                   "heard, but the exchange the plan expected with it never completed (the radio may carry one way only)")
-    overdue = plan_overdue(rt, now)
-    if overdue is not None and home_after_last_plan(rt):
-        yield MissionOver(f"{overdue}, home after the mission's last plan: the base station's mission is over")
+        why = "heard, but the exchange the plan expected with it never completed (the radio may carry one way only)"
+        out.append(loss := Loss(frozenset(stalled), why))
+        s = s.after(loss)
+    overdue = plan_overdue(s, v)
+    if overdue is not None and home_after_last_plan(s):
+        out.append(MissionOver(f"{overdue}, home after the mission's last plan: the base station's mission is over"))
     elif overdue is not None:
-        yield Loss(frozenset(), overdue)
+        out.append(Loss(frozenset(), overdue))
+    return out
 
 
-def partners(rt: Watcher, robot: str) -> set[str]:
-    """Whom ``robot`` exchanges messages with in ``rt``'s current cycle plan (whom it may be waiting for)."""
-    sch = rt.schedule
-    if sch is None:
+def partners(schedule: CycleSchedule | None, robot: str) -> set[str]:
+    """Whom ``robot`` exchanges messages with in the cycle plan ``schedule`` (whom it may be waiting for)."""
+    if schedule is None:
         return set()
     out: set[str] = set()
-    for k in range(sch.last + 1):
-        for c in sch.messages(k).communications:
+    for k in range(schedule.last + 1):
+        for c in schedule.messages(k).communications:
             if robot in (c.sender, c.receiver):
                 out |= {c.sender, c.receiver}
     return out - {robot}
 
 
-def stalls(rt: Watcher, now: float) -> set[str]:
-    """Base station ``rt``: the expected teammates it hears, but whose exchange with it has not completed for far too long.
+def stalls(s: Sight, v: Vigil) -> set[str]:
+    """The base station: the expected teammates it hears, but whose exchange with it has not completed for far too long.
 
     Signs of life prove a teammate's radio reaches the base station, not that
     the base station's reaches it: on a link that carries one way only (or
@@ -236,36 +254,36 @@ def stalls(rt: Watcher, now: float) -> set[str]:
     judges so: its reports end the cycle for whoever hears them, and a
     robot's wrong verdict would be taken over on its word.
     """
-    v = rt.vigil
-    if not rt.is_base:
+    if not s.is_base:
         return set()
+    now = s.now
     return {r for r, since in v.expected.items()
-            if r not in rt.lost and v.silence(r, now) < v.grace and now - since >= v.grace + v.lost_after + hold_up(rt, r)}
+            if r not in s.lost and v.silence(r, now) < v.grace and now - since >= v.grace + v.lost_after + hold_up(s, v, r)}
 
 
-def held_by(rt: Watcher, robot: str, now: float, lost: Iterable[str] = (), *, silent: bool = True,
+def held_by(s: Sight, v: Vigil, robot: str, lost: Iterable[str] = (), *, silent: bool = True,
             _seen: frozenset[str] = frozenset()) -> set[str]:
-    """The teammates that may hold ``robot`` up, to ``rt``'s knowledge: its partners in the plan given up, or silent.
+    """The teammates that may hold ``robot`` up, to the robot's knowledge: its partners in the plan given up, or silent.
 
-    Given up by ``rt`` or in ``lost`` (a report that names them), or, with
-    ``silent``, silent to ``rt`` for the grace: ``robot`` may be waiting for
-    one of them at an exchange of its own, out of ``rt``'s range, and then
+    Given up by the robot or in ``lost`` (a report that names them), or, with
+    ``silent``, silent to it for the grace: ``robot`` may be waiting for
+    one of them at an exchange of its own, out of range, and then
     give it up and drive home. A partner held up in turn holds it up too
     (CI: r3 waited for r1, which waited for r2, killed; the base station heard
     r1 and gave r3 up while it was on its way home).
     """
-    v = rt.vigil
-    gone = set(rt.lost) | set(lost)
+    gone = set(s.lost) | set(lost)
     seen = _seen | {robot}  # a chain of waits never loops back: who waits for robot does not hold it up
-    return {r for r in partners(rt, robot) - seen - {rt.robot}
-            if r in gone or (silent and v.silence(r, now) >= v.grace) or held_by(rt, r, now, lost, silent=silent, _seen=seen)}
+    return {r for r in partners(s.schedule, robot) - seen - {s.robot}
+            if r in gone or (silent and v.silence(r, s.now) >= v.grace)
+            or held_by(s, v, r, lost, silent=silent, _seen=seen)}
 
 
-def hold_up(rt: Watcher, robot: str) -> float:
-    """Seconds by which ``rt`` puts off the loss of a teammate that a partner may hold up (:func:`held_by`).
+def hold_up(s: Sight, v: Vigil, robot: str) -> float:
+    """Seconds by which the robot puts off the loss of a teammate that a partner may hold up (:func:`held_by`).
 
     A robot gives it the grace and ``lost_after`` again: the time it needs to
-    give that partner up, after which it leaves the exchange with ``rt`` (a
+    give that partner up, after which it leaves the exchange (a
     wrong verdict of a robot costs a cycle, and its teammates take it over only
     on evidence of their own). The base station, whose verdict is the
     mission's (``lost_data``), gives it what it gives every survivor of a loss
@@ -275,14 +293,13 @@ def hold_up(rt: Watcher, robot: str) -> float:
     its drive home takes what the world's pace makes of it (many seconds on
     a loaded machine). Once nobody holds it up, ``lost_after`` more (:meth:`Vigil.release`).
     """
-    v = rt.vigil
-    if rt.is_base:
-        return max(rt.config.regroup_timeout, v.grace + v.lost_after)
+    if s.is_base:
+        return max(s.settings.regroup_timeout, v.grace + v.lost_after)
     return v.grace + v.lost_after
 
 
-def plan_overdue(rt: Watcher, now: float) -> str | None:
-    """Why ``rt`` gives up waiting for the next cycle's plan (None: it holds one, or may still wait).
+def plan_overdue(s: Sight, v: Vigil) -> str | None:
+    """Why the robot gives up waiting for the next cycle's plan (None: it holds one, or may still wait).
 
     Waiting for a plan is never suspicious: the base station may plan cycles
     without a parked robot. But a robot whose relay is gone would wait for
@@ -303,26 +320,26 @@ def plan_overdue(rt: Watcher, now: float) -> str | None:
     plan the wait counts on during a drive home of its own, so that, home, the
     robot ends its mission once no word comes (:func:`home_after_last_plan`).
     """
-    v, cfg = rt.vigil, rt.config
-    if rt.schedule is not None or (rt.regroup and not rt.mission_over) or rt.is_base or rt.courier is None:
+    cfg, now = s.settings, s.now
+    if s.schedule is not None or (s.regroup and not s.mission_over) or s.is_base or not s.numbered:
         v.plan_since = None
         return None
     if v.plan_since is None:
         v.plan_since = now
-    planning = min(cfg.time_limit, 2 * rt.longest_planning)  # what planning took so far, with a margin
+    planning = min(cfg.time_limit, 2 * s.longest_planning)  # what planning took so far, with a margin
     due = cfg.plan_wait_cycles * (planning + cfg.plan_wait_steps * cfg.step_seconds) + v.grace + v.lost_after
     # the base station is there, planning; home after the last plan, any word of it will do: it may count this robot
     # in or plan it home again whatever it does meanwhile (regroup after another loss, say)
-    there = v.heard_at.get(cfg.base_robot) if home_after_last_plan(rt) else rt.base_planning_at
+    there = v.heard_at.get(cfg.base_robot) if home_after_last_plan(s) else s.base_planning_at
     since = max(v.plan_since, there if there is not None else v.plan_since)
     if now - since < due:
         return None
     v.plan_since = None
-    return f"no plan for cycle {rt.cycle} within {due:.3g} s of waiting"
+    return f"no plan for cycle {s.cycle} within {due:.3g} s of waiting"
 
 
-def home_after_last_plan(rt: Watcher) -> bool:
-    """Whether ``rt`` waits for a plan at home after the mission's last plan: once its wait is overdue, its mission ends.
+def home_after_last_plan(s: Sight) -> bool:
+    """Whether the robot waits for a plan at home after the mission's last plan: once its wait is overdue, its mission ends.
 
     A robot waits for a plan after the mission's last one only if it gave
     that plan up (a loss, or the base station silent at its check-in). It has
@@ -337,87 +354,77 @@ def home_after_last_plan(rt: Watcher) -> bool:
     and waited for ever). Nothing is left to wait for: it ends its own
     (:class:`MissionOver`).
     """
-    home = rt.home_location
-    return (not rt.is_base and rt.mission_over and rt.schedule is None and home is not None and rt.here() == home
-            and not rt.walking_home())
+    return not s.is_base and s.mission_over and s.schedule is None and s.at_home()
 
 
-def hear(rt: Watcher, msg: Message) -> Iterator[Loss]:
-    """A message the radio forwarded (under the runtime's lock): a sign of life of its sender, maybe news of a loss.
-
-    A generator: the caller acts on the :class:`Loss` it may yield.
-    """
-    now = rt.clock()
-    rt.vigil.heard(msg.sender, now)
-    if msg.sender in rt.lost:
-        _returned(rt, msg)
-    if isinstance(msg, PositionMessage) and msg.gave_up is not None and msg.gave_up == rt.cycle and _this_plan(rt, msg):
-        silent = {r for r in msg.lost if r != rt.robot and r not in rt.lost and _taken_over(rt, r, msg, now)}
+def hear(s: Sight, v: Vigil, msg: Message) -> list[Returned | Loss]:
+    """A fresh message the radio forwarded: a sign of life of its sender, maybe its return, maybe news of a loss."""
+    v.heard(msg.sender, s.now)
+    out: list[Returned | Loss] = []
+    back = _returned(s, msg) if msg.sender in s.lost else None
+    if back is not None:
+        out.append(back)
+        s = replace(s, lost=s.lost - {back.teammate})
+    if isinstance(msg, PositionMessage) and msg.gave_up is not None and msg.gave_up == s.cycle and _this_plan(s, msg):
+        silent = {r for r in msg.lost if r != s.robot and r not in s.lost and _taken_over(s, v, r, msg)}
         if silent:
-            why = f"given up by {msg.sender}, and silent to {rt.robot} for over {rt.vigil.lost_after:g} s"
-            yield Loss(frozenset(silent), why)
-        elif not rt.regroup:
-            yield Loss(frozenset(), f"{msg.sender} gave cycle {msg.gave_up} up")
+            out.append(Loss(frozenset(silent), f"given up by {msg.sender}, and silent to {s.robot} for over {v.lost_after:g} s"))
+        elif not s.regroup:
+            out.append(Loss(frozenset(), f"{msg.sender} gave cycle {msg.gave_up} up"))
+    return out
 
 
-def _taken_over(rt: Watcher, robot: str, msg: PositionMessage, now: float) -> bool:
-    """Whether ``rt`` takes over the loss of ``robot`` that ``msg``'s sender reports: silent to ``rt`` too, long enough.
+def _taken_over(s: Sight, v: Vigil, robot: str, msg: PositionMessage) -> bool:
+    """Whether the robot takes over the loss of ``robot`` that ``msg``'s sender reports: silent to it too, long enough.
 
     For ``lost_after``; but a robot whose partner in the plan is given up too
-    (by ``rt``, or in the same report: :func:`held_by`) may only have been
-    held up by it, out of ``rt``'s range as planned, and be driving home: it
+    (by this robot, or in the same report: :func:`held_by`) may only have been
+    held up by it, out of range as planned, and be driving home: it
     is taken over once its silence outlasts the time it needs for that
     (:func:`hold_up`). The report is one partner's view of a partner.
     """
-    silence = rt.vigil.silence(robot, now)
-    if silence < rt.vigil.lost_after:
+    silence = v.silence(robot, s.now)
+    if silence < v.lost_after:
         return False
-    held = held_by(rt, robot, now, msg.lost, silent=False) - {msg.sender}
-    return not held or silence >= hold_up(rt, robot)
+    held = held_by(s, v, robot, msg.lost, silent=False) - {msg.sender}
+    return not held or silence >= hold_up(s, v, robot)
 
 
-def _this_plan(rt: Watcher, msg: PositionMessage) -> bool:
-    """Whether a report of a cycle given up is about the plan ``rt`` holds, not an earlier plan of the same number.
+def _this_plan(s: Sight, msg: PositionMessage) -> bool:
+    """Whether a report of a cycle given up is about the plan the robot holds, not an earlier plan of the same number.
 
     A give-up of the plan held comes from a step of it; a report from before
     its start is about an earlier plan (a last plan made again takes the next
     number, :meth:`~executive.robot.base_station.BaseStation.next_cycle`, but a
     robot restored from its checkpoint may hold a plan of the number it had).
     """
-    sch = rt.schedule
+    sch = s.schedule
     return sch is None or msg.step is None or msg.step >= sch.start
 
 
-def _returned(rt: Watcher, msg: Message) -> None:
+def _returned(s: Sight, msg: Message) -> Returned | None:
     """A teammate given up was heard again; the base station takes it back once it waits at a known location."""
-    robot = msg.sender
-    station = rt.station
-    if station is None:
-        rt.lost.discard(robot)
-        rt.event("returned", teammate=robot, cycle=rt.cycle)
-        return
-    if not isinstance(msg, PositionMessage) or not msg.idle or robot not in station.lost:
-        return  # judged when it reports waiting for a plan (it may still be driving home)
-    if rt.mission_ended:
-        return  # too late: the mission is over, and it stays lost (the launcher ends its process)
-    if msg.location not in station.known()[0].ids:
-        log.warning("%s: %s is back but waits at %s, which is not on the map yet", rt.robot, robot, msg.location)
-        return
-    rt.lost.discard(robot)
-    station.rejoin(robot, msg.location)
-    rt.event("rejoined", teammate=robot, at=msg.location, step=msg.step, cycle=rt.cycle)
-    log.warning("%s: robot %s is back at %s; the next plans count on it again", rt.robot, robot, msg.location)
+    robot, roster = msg.sender, s.roster
+    if roster is None:
+        return Returned(robot)
+    if not isinstance(msg, PositionMessage) or not msg.idle or robot not in roster.lost:
+        return None  # judged when it reports waiting for a plan (it may still be driving home)
+    if s.mission_ended:
+        return None  # too late: the mission is over, and it stays lost (the launcher ends its process)
+    if msg.location not in roster.mapped():
+        log.warning("%s: %s is back but waits at %s, which is not on the map yet", s.robot, robot, msg.location)
+        return None
+    return Returned(robot, at=msg.location, step=msg.step)
 
 
-def first_step(rt: Watcher, start: int) -> int:
+def first_step(roster: Roster | None, reports: Mapping[str, Report], start: int) -> int:
     """The step at which the base station's next cycle may start: not before a teammate waiting for it stands.
 
     A robot that came back drove home on its own clock; its next plan must not
     start at a step before the one it waits at.
     """
-    station = rt.station
-    team = set(station.team) if station is not None else set()
-    waiting = [step for r, (_at, step, idle, _when) in rt.reports.items() if r in team and idle and step is not None]
+    team = set(roster.team) if roster is not None else set()
+    waiting = [step for r, (_at, step, idle, _when) in reports.items() if r in team and idle and step is not None]
     return max([start, *waiting])
 
 
@@ -473,49 +480,35 @@ def check_ins(schedule: CycleSchedule, base: str) -> list[Communication]:
     ]
 
 
-def checked_in(rt: Watcher) -> set[str]:
-    """The robots whose check-in (:func:`check_ins`) of the current last plan reached the base station ``rt``."""
-    sch = rt.schedule
-    if sch is None or rt.courier is None or not sch.final:
-        return set()
-    step = sch.global_step(sch.last)
-    return {c.sender for c in check_ins(sch, rt.robot) if rt.courier.ledger.arrived(step, c.sender, c.info)}
+def checked_in(schedule: CycleSchedule | None, base: str, arrived: Callable[[int, str, str], bool] | None) -> set[str]:
+    """The robots whose check-in (:func:`check_ins`) of the last plan ``schedule`` reached ``base``.
 
-
-def finish(rt: Watcher) -> bool:
-    """The base station ``rt`` at the end of a last plan given up: whether nobody is left to plan home.
-
-    The robots that checked in are done (their processes end); the base
-    station plans the others home once more (:meth:`~executive.robot.base_station.BaseStation.finish`).
+    ``arrived(step, sender, label)`` says whether a message reached the base
+    station (its courier's ledger; None before its first cycle).
     """
-    station = rt.station
-    assert station is not None
-    done = checked_in(rt)
-    station.finish(done)
-    if done:
-        rt.event("checked_in", robots=sorted(done), cycle=rt.cycle)
-    return not station.team
+    if schedule is None or arrived is None or not schedule.final:
+        return set()
+    step = schedule.global_step(schedule.last)
+    return {c.sender for c in check_ins(schedule, base) if arrived(step, c.sender, c.info)}
 
 
-def waiting_since(rt: Watcher, since: float) -> dict[str, str]:
-    """Base station ``rt``: the teammates that reported, at ``since`` (monotonic) or later, waiting for a plan, and where.
+def waiting_since(roster: Roster, reports: Mapping[str, Report], since: float) -> dict[str, str]:
+    """The base station: the teammates that reported, at ``since`` (monotonic) or later, waiting for a plan, and where.
 
     A robot that gave up waiting drove home on its own: the next plan starts
     it where it says it waits.
     """
-    station = rt.station
-    assert station is not None
-    known = station.known()[0].ids
+    known = roster.mapped()
     out: dict[str, str] = {}
-    for r in station.team:
-        at, _step, idle, when = rt.reports.get(r, ("", None, False, float("-inf")))
+    for r in roster.team:
+        at, _step, idle, when = reports.get(r, ("", None, False, float("-inf")))
         if idle and when >= since and at in known:
             out[r] = at
     return out
 
 
-def settled(rt: Watcher) -> dict[str, str]:
-    """Base station ``rt`` regrouping: the survivors it need not wait for any more, each where it waits.
+def settled(roster: Roster, reports: Mapping[str, Report], regroup_since: float | None) -> dict[str, str]:
+    """The base station regrouping since ``regroup_since``: the survivors it need not wait for any more, each where it waits.
 
     Those that reported, since the cycle was given up, that they wait for a
     plan at a location of the base station's map (:func:`waiting_since`). A
@@ -523,6 +516,6 @@ def settled(rt: Watcher) -> dict[str, str]:
     range, or waiting at the end of the plan without having heard of the loss,
     drives home once its plan is overdue (:func:`plan_overdue`).
     """
-    if rt.regroup_since is None:
+    if regroup_since is None:
         return {}
-    return waiting_since(rt, rt.regroup_since)
+    return waiting_since(roster, reports, regroup_since)
