@@ -1,7 +1,10 @@
 """The mission monitor: each robot's BPMN task, the cave map and the radio, live or replayed, in the browser.
 
-monitor.logs
-    a log folder (``cavex run``'s) read into the mission model and one timeline of events.
+monitor.logs, monitor.lines
+    a log folder (``cavex run``'s) read into the mission model and one timeline of events; one log line
+    taken in, or the reason it is left out (the monitor trusts nothing in a log).
+monitor.activity
+    what each robot did over time, in the activities of :mod:`sim.activity`.
 monitor.reducer
     the one state reducer: events in, the mission's state at a time out.
 monitor.timeline
@@ -12,8 +15,9 @@ monitor.live
     a read-only Zenoh subscriber on ``cavex/<mission>/**`` that feeds a timeline.
 monitor.diagram
     the diagram drawn as SVG from its own BPMN DI (when bpmn-js is not installed).
-monitor.server
-    the Starlette app: the page, the JSON endpoints and a server-sent event stream.
+monitor.server, monitor.guard
+    the Starlette app: the page, the JSON endpoints and a server-sent event stream; what it checks of
+    every request, and the security headers of every answer.
 monitor.command
     ``cavex monitor`` and ``cavex run --monitor``.
 monitor.browser

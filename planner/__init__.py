@@ -1,5 +1,22 @@
 """The planner: network, problem and plan models, the MILP, the independent checker.
 
+Modules
+-------
+planner.network, planner.problem, planner.plan, planner.validation, planner.files
+    the models of the spec (network, problem, plan), their path-named errors and their files.
+planner.check, planner.assembly
+    the independent checker of spec section 3; a plan put together from trajectories and messages.
+planner.milp, planner.reach, planner.heuristics, planner.durations
+    the MILP (its formulation, solvers and horizon search), the safe pruning of the time-expanded graph,
+    the quick trajectories (MIP starts and fallback), moves that take several steps.
+planner.cycle, planner.cycle_plan, planner.phases, planner.schedule, planner.homing
+    one mission cycle: its file formats, the two problems it poses, the one schedule it is executed by,
+    the last plan home.
+planner.clustering
+    large caves: small local problems patched into whole-network plans.
+planner.draw
+    pictures of networks and plans.
+
 Offers
 ------
 Network, Problem, Plan and their parts

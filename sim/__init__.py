@@ -11,7 +11,13 @@ Modules besides the names below: ``sim.radio`` (the simulated radio medium) and 
 ``sim.mission`` (a whole mission in one process, discrete time), ``sim.result``
 (its ``cavex-mission/1`` result), ``sim.record`` (its step-by-step trace),
 ``sim.sightings``, ``sim.team``, ``sim.animation``, ``sim.log_folder``,
-``sim.positions`` and ``sim.timers``.
+``sim.positions`` and ``sim.timers``; ``sim.sensing`` (ground-truth sensing:
+what a simulated robot sees), ``sim.field`` and ``sim.rounds`` (the
+explorers' in-field swaps, in the simulator and on the real stack's radio),
+``sim.radio_model`` (a world's radio models), ``sim.subt`` (DARPA SubT
+worlds imported), ``sim.activity`` and ``sim.figures`` (what every robot does
+at every step, and what the experiments' figures share) and ``sim.standin``
+(a stand-in ROS 2 robot).
 
 Offers
 ------

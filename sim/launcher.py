@@ -12,6 +12,7 @@ writes the ``cavex-mission/1`` result.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -27,12 +28,11 @@ from typing import Any
 from cavex.errors import BodyFailure, CavexError, ExecutiveError, TransportError
 from executive.robot.base_station import mission_seconds
 from planner.cycle_plan import CyclePlan
-from planner.network import location_order
 from planner.files import write_json
+from planner.network import location_order
 from sim.log_folder import LogManifest, describe
 from sim.result import LostData, MissionResult, plan_summaries
 from sim.scenario import Scenario, check_diagrams, resolve_world
-import contextlib
 
 __all__ = ["keep_diagrams", "mission_result", "run_scenario"]
 
@@ -110,7 +110,8 @@ def mission_result(
     last = {r: _last_runtime(log_dir, r, mission) for r in sorted(gone, key=location_order)} if log_dir is not None else {}
     lost = [_lost_report(r, gone[r], known_ids, saved) for r, saved in last.items()]
     survivors = {r: s for r, s in summaries.items() if r not in gone}
-    lost += [LostData(label=r, reason=s.get("error") or "robot did not finish") for r, s in survivors.items() if not s.get("completed")]
+    lost += [LostData(label=r, reason=s.get("error") or "robot did not finish")
+             for r, s in survivors.items() if not s.get("completed")]
     for rid in scenario.team():
         if rid not in summaries and rid not in gone:
             lost.append(LostData(label=rid, reason="robot process wrote no summary"))
@@ -372,8 +373,8 @@ def run_scenario(
     before any robot starts: ``cavex run --monitor`` starts the monitor there,
     so that it sees the mission from its first event.
     """
-    from executive.workflow.diagram import default_diagram
     from executive.comm.zenoh_config import free_port, local_endpoint
+    from executive.workflow.diagram import default_diagram
     from sim.hub import connect_when_up
     from sim.world_service import wait_for_world
 

@@ -68,23 +68,23 @@ from typing import IO, Any, Literal
 
 from cavex import defaults
 from cavex.errors import ExecutiveError, FieldError, InvalidInput, InvalidPlan, Violation
+from executive.comm.store import MapFragment, union_fragments
 from executive.robot.base_station import BaseStation, mission_seconds, plan_moves
 from executive.robot.exploration import Exploration, explore
-from sim.field import explore_together
-from sim.sensing import WorldSensing
 from executive.robot.policy import POLICIES, Policy
-from executive.comm.store import MapFragment, union_fragments
 from planner.check import holdings
-from planner.cycle_plan import CyclePlan
 from planner.cycle import check_cycle, plan_cycle
+from planner.cycle_plan import CyclePlan
 from planner.network import Network
 from planner.plan import Plan
-from planner.schedule import CycleSchedule
 from planner.problem import MASTER, Problem
+from planner.schedule import CycleSchedule
+from sim.field import explore_together
 from sim.record import BASE_ROBOT, CycleRecord, MissionProgress, MissionTrace, robot_ids
 from sim.result import LostData, MissionResult, PlanSummary, plan_summaries
-from sim.sightings import note_arrivals, note_sightings
 from sim.scenario import Scenario
+from sim.sensing import WorldSensing
+from sim.sightings import note_arrivals, note_sightings
 from sim.world import World
 
 __all__ = [
@@ -192,7 +192,7 @@ class Mission:
         """The last cycle as it was executed (a homeward cycle's walks in it)."""
 
     @classmethod
-    def from_scenario(cls, scenario: Scenario, world: World, **options: Any) -> "Mission":
+    def from_scenario(cls, scenario: Scenario, world: World, **options: Any) -> Mission:
         """The mission ``cavex run`` would run for ``scenario`` (its faults aside: no radio here)."""
         return cls(
             world,

@@ -188,3 +188,15 @@ def test_every_error_of_the_tree_is_defined_in_cavex_errors() -> None:
                     bad.append(f"{path.relative_to(ROOT)}:{node.lineno} class {node.name}({', '.join(sorted(bases))})")
     assert not bad, "\n".join(bad)
     assert "BrowserError" in (cavex.errors.__doc__ or "") and "Rejected" in (cavex.errors.__doc__ or "")
+
+
+def test_the_layout_page_names_every_layer_and_every_package() -> None:
+    """docs/architecture.md's Layout (what the README points a reader to) has a row for each layer of :data:`LAYERS`."""
+    page = (ROOT / "docs" / "architecture.md").read_text(encoding="utf-8")
+    layout = page.split("\n## Layout\n", 1)[1].split("\n## ", 1)[0]
+    rows = [line for line in layout.splitlines() if line.startswith("| `")]
+    named = {name.rstrip("/") for row in rows for name in row.split("|")[1].replace("`", "").replace(",", " ").split()}
+    layers = {name.replace(".", "/") for layer in LAYERS for name in layer if not name.endswith("__main__")}
+    missing = sorted(name for name in layers | set(PACKAGES)
+                     if name not in named and not any(n.startswith(name + "/") for n in named))
+    assert not missing, f"no row of the Layout names {missing}"

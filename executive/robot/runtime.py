@@ -44,7 +44,8 @@ import json
 import logging
 import threading
 import time
-from typing import TYPE_CHECKING, Any, Callable, TextIO, cast
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, TextIO, cast
 
 from executive.comm.messages import Message, PositionMessage
 from executive.comm.phases import leaders
@@ -119,7 +120,7 @@ class RobotRuntime:
         self.mission_ended = False
         """Whether this robot ended its mission (the base station: the last plan done, nobody left to plan home)."""
         self.ended_alone: str | None = None
-        """Why this robot ended its mission without the base station's word (:func:`~executive.robot.vigil.home_after_last_plan`)."""
+        """Why this robot ended its mission without the base station's word (vigil's :func:`home_after_last_plan`)."""
         self.trace: list[dict[str, Any]] = []
         self.sent: list[dict[str, Any]] = []
         self.collected: list[MapFragment] = []
@@ -145,7 +146,7 @@ class RobotRuntime:
         self.handing_home: float | None = None
         """When (on :attr:`clock`) this robot, home after giving a cycle up, began to hand over what it holds."""
         self.start_checked: tuple[int, int] | None = None
-        """``(cycle, start)`` of the plan whose start position this robot checked (:func:`executive.robot.operations.off_plan`)."""
+        """``(cycle, start)`` of the plan whose start position this robot checked (the operations' :func:`off_plan`)."""
         self.couriers = Couriers(config, transport, clock, persist=self.save)
         self.driver = Driver(self.robot, body, transport, self, self.lock, self.wake)
         self.teammates = Teammates(config, clock)
@@ -155,7 +156,7 @@ class RobotRuntime:
 
     @property
     def station(self) -> BaseStation | None:
-        """The base station's knowledge and decisions (the base station only; :class:`~executive.robot.planning.BasePlanning`'s)."""
+        """The base station's knowledge and decisions (the base station only; the planning component's)."""
         return self.planning.station
 
     @property

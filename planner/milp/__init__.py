@@ -42,7 +42,10 @@ collisions and symmetry :mod:`planner.milp.placement`.
 
 The node-level solution is turned into robot-level, leader-to-leader messages
 by :mod:`planner.milp.extract`, and the result is verified by the independent
-checker before it is returned.
+checker before it is returned. The entry points (build the model at a
+horizon, or search the horizon and solve) are :mod:`planner.milp.horizon`;
+the solvers it drives through pulp (HiGHS with MIP starts, CBC) are
+:mod:`planner.milp.solvers`.
 """
 
 from planner.milp.horizon import build_model, solve
