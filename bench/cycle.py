@@ -47,6 +47,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from cavex import defaults
 from planner import clustering
 from planner.cycle import check_cycle, plan_cycle
 from planner.cycle_plan import CyclePlan, MissionState, StateFrontier, StateRobot
@@ -261,7 +262,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="only four cases (30x5, 60x10, 100x10, 100x20)")
     parser.add_argument("--only", default=None, help="comma-separated case names, e.g. cave30-5r,cave100-20r")
     parser.add_argument("--clusters", default="auto", help="auto, off or a number of clusters (default auto)")
-    parser.add_argument("--time-limit", type=float, default=10.0, help="seconds per solver call (default 10)")
+    parser.add_argument("--time-limit", type=float, default=defaults.TIME_LIMIT,
+                        help=f"seconds per solver call (default {defaults.TIME_LIMIT:g})")
     parser.add_argument("--reference-limit", type=float, default=120.0, help="seconds per unclustered solver call (default 120)")
     parser.add_argument("--reference-max-size", type=int, default=30000,
                         help="plan the unclustered reference only up to this size estimate (default 30000)")

@@ -47,6 +47,7 @@ from rich.console import Console
 from rich.table import Table
 
 from bench.cycle import known_cave
+from cavex import defaults
 from planner.cycle import check_cycle, plan_cycle
 from planner.files import write_json
 from sim.cave import generate_cave
@@ -156,7 +157,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--robots", type=int, default=20, help="mobile robots (default 20)")
     parser.add_argument("--seeds", default="0-2", help="cave seeds, e.g. 0-2 or 0,5 (default 0-2)")
     parser.add_argument("--variants", default=",".join(VARIANTS), help=f"which of {', '.join(VARIANTS)} (default all)")
-    parser.add_argument("--time-limit", type=float, default=10.0, help="seconds per solver call (default 10)")
+    parser.add_argument("--time-limit", type=float, default=defaults.TIME_LIMIT,
+                        help=f"seconds per solver call (default {defaults.TIME_LIMIT:g})")
     parser.add_argument("--repeats", type=int, default=3, help="plan each cycle this many times, the fastest counts (default 3)")
     parser.add_argument("--json", type=Path, default=Path("bench/results/durations.json"), help="where to write the results")
     args = parser.parse_args(argv)

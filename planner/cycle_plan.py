@@ -10,6 +10,7 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
+from cavex import defaults
 from cavex.errors import FieldError
 from planner.check import holdings
 from planner.network import Network
@@ -58,7 +59,7 @@ class MissionState(Strict):
     robots: list[StateRobot] = Field(min_length=1)
     frontiers: list[StateFrontier] = Field(default_factory=list)
     collision: Collision | None = None
-    exploration_steps: int = Field(default=10, ge=0)
+    exploration_steps: int = Field(default=defaults.EXPLORATION_STEPS, ge=0)
     """Steps each explorer spends beyond its frontier, out and back."""
     max_horizon: int = Field(default=24, ge=1)
     """Longest pre- or post-exploration horizon the planner will pose."""
