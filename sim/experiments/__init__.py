@@ -15,6 +15,8 @@ sim.experiments.compare
     ``cavex compare``: every policy on the same worlds, team sizes and seeds.
 sim.experiments.executors
     where the missions run: a local process pool, or a Dask cluster.
+sim.experiments.candidates
+    the tuning protocol's worlds, team sizes and objective, and ``best_of``: which candidate wins, written once.
 sim.experiments.tuning
     one tuning protocol for every policy: grid search on caves the comparison does not use.
 sim.experiments.timeline

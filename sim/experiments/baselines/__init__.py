@@ -14,6 +14,19 @@ policy_label
     how tables name a policy (the oracle marked as the bound it is).
 run_policy
     one mission of any policy, measured (:class:`sim.experiments.metrics.MissionMetrics`).
+
+Modules
+-------
+sim.experiments.baselines.knowledge
+    what a plan-less robot knows: its merged map, the claims it heard, what it has delivered.
+sim.experiments.baselines.runner
+    ``BaselineMission``: the discrete-time loop every plan-less policy runs in, maps merged over the radio.
+sim.experiments.baselines.sneakernet, sim.experiments.baselines.relay_chain, sim.experiments.baselines.rendezvous
+    the three baselines.
+sim.experiments.baselines.oracle
+    the ``oracle``: a centralised schedule that reads the whole cave, a bound and not a baseline.
+sim.experiments.baselines.planned
+    ``paper`` and ``cavex`` through the simulator, measured like the baselines.
 """
 
 from __future__ import annotations
