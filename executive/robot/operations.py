@@ -91,7 +91,9 @@ def should_explore(ctx: MissionContext, step: int) -> dict[str, Any]:
     ctx.driver.start_exploring(job)
     # The Exploration Timer lasts the budget's nominal time; when it ends the exploration action, the
     # walk (which keeps to its budget and ends at the frontier) finishes during Transit to Return Node.
-    seconds = a.steps * ctx.config.step_seconds
+    # A homeward walk ends when it is done, not when a timer fires: its timer ends the action at once, and
+    # Transit to Return Node waits for the walk (a timer of the budget's length would hold a walk that is done).
+    seconds = 0.0 if sch.homeward else a.steps * ctx.config.step_seconds
     return {"exploration_timer": f"PT{seconds:.3f}S", "step": ctx.k}
 
 
