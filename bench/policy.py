@@ -55,12 +55,16 @@ from sim.scenario import world_for
 UNBOUNDED = 1000
 """A ``DEPTH_STEPS`` this large bounds no walk: the bench shows what the bound costs."""
 
-LONGEST_CHOSEN = 6
+LONGEST_CHOSEN = 12
 """The longest ``DEPTH_STEPS`` the bench may choose; longer ones are scored and shown, never chosen.
 
 A walk's bound is also when the base station starts to miss an explorer gone silent, and the fault handling of the
-real stack is built and tested for this one: with 48, the tests of silent, lost, killed and restarted robots on
-real processes failed, their faults falling inside walks that now ran to the cave's end."""
+real stack is built and tested for this one. Until 2026-12-25 it was 6: with 48, the tests of silent, lost, killed
+and restarted robots on real processes failed, their faults falling inside walks that ran to the cave's end while
+an explorer done with its walk waited for an Exploration Timer of the whole budget. A homeward walk's timer is 0 s
+now (:func:`executive.robot.operations.should_explore`), and with 12 the whole suite passes (one test's premise
+moved to another robot). 24 ties with 12 on the tuning worlds and loses on latency, so the cap binds only against
+48 and no bound."""
 
 
 def _floats(text: str) -> list[float]:

@@ -19,11 +19,18 @@ pytestmark = pytest.mark.slow
 CAVEX = Path(sys.executable).with_name("cavex")
 
 
+LOST = "r3"
+"""The robot killed for good: on cave20, seed 3, 4 robots, budget 1, it senses new locations in cycle 2's walk (r2 then
+finds its share explored by teammates and turns courier without sensing anything: a crash on its first sensing never
+comes)."""
+SURVIVORS = ("base", "r1", "r2", "r4")
+
+
 def test_a_robot_killed_for_good_is_reported_and_the_others_complete_the_mission(tmp_path: Path) -> None:
     scenario = {
         "format": "cavex-scenario/1", "name": "lossy-team", "world": "cave20", "seed": 3, "robots": 4, "exploration_steps": 1,
         "time_scale": 0.02, "planner": {"time_limit": 30}, "limits": {"max_wall_seconds": 240, "lost_after": 5},
-        "crashes": [{"robot": "r2", "cycle": 2, "on": "explored", "after": 0.0, "restart": False}],
+        "crashes": [{"robot": LOST, "cycle": 2, "on": "explored", "after": 0.0, "restart": False}],
     }
     f = tmp_path / "s.json"
     f.write_text(json.dumps(scenario))
@@ -34,25 +41,25 @@ def test_a_robot_killed_for_good_is_reported_and_the_others_complete_the_mission
     assert r.returncode == 0, r.stdout + r.stderr
     assert result.complete and result.robots_home and result.locations_known_at_base == 20
 
-    # exactly one loss is reported: r2's, with the cycle and the locations only it had sensed
+    # exactly one loss is reported: the killed robot's, with the cycle and the locations only it had sensed
     (lost,) = result.lost_data
-    assert lost.label == "r2" and "lost for good in cycle 2" in lost.reason
+    assert lost.label == LOST and "lost for good in cycle 2" in lost.reason
     listed = re.search(r"explored never reached the base station from it: ([0-9, ]+)", lost.reason)
     assert listed, lost.reason
     only = set(listed.group(1).replace(" ", "").split(","))
-    r2 = events(logs / "r2.jsonl")
-    last_plan = max(i for i, e in enumerate(r2) if e["kind"] == "plan_received")
-    walked = {e["at"] for e in r2[last_plan:] if e["kind"] == "explored"}
-    assert only and only <= walked | {a.frontier for a in _cycles(logs)[1].exploration if a.robot == "r2"}
+    gone = events(logs / f"{LOST}.jsonl")
+    last_plan = max(i for i, e in enumerate(gone) if e["kind"] == "plan_received")
+    walked = {e["at"] for e in gone[last_plan:] if e["kind"] == "explored"}
+    assert only and only <= walked | {a.frontier for a in _cycles(logs)[1].exploration if a.robot == LOST}
 
-    # the team noticed by the plan (executive/robot/vigil.py): the base station gave up r2 and nobody else (a robot
+    # the team noticed by the plan (executive/robot/vigil.py): the base station gave up the killed robot and nobody else (a robot
     # may give up a partner that left to regroup, but the base station hears that one), cycle 2 was given up,
-    # and later plans leave r2 out
-    assert {e["teammate"] for e in events(logs / "base.jsonl") if e["kind"] == "lost"} == {"r2"}
-    gave_up = {e["robot"] for r in ("base", "r1", "r3", "r4") for e in events(logs / f"{r}.jsonl") if e["kind"] == "regroup"}
+    # and later plans leave it out
+    assert {e["teammate"] for e in events(logs / "base.jsonl") if e["kind"] == "lost"} == {LOST}
+    gave_up = {e["robot"] for r in SURVIVORS for e in events(logs / f"{r}.jsonl") if e["kind"] == "regroup"}
     assert "base" in gave_up, gave_up  # a survivor gives it up too if it heard so before its own part was done
     later = [*(c for c in _cycles(logs) if c.cycle > 2), _homing(logs)]  # the survivors may have mapped the rest in cycle 2
-    assert all("r2" not in {x.id for x in c.pre.problem.robots} for c in later)
+    assert all(LOST not in {x.id for x in c.pre.problem.robots} for c in later)
     leftover = subprocess.run(["pgrep", "-f", "--", f"--out-dir {logs}"], capture_output=True, text=True)
     assert leftover.stdout.strip() == ""
 

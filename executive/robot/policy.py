@@ -78,16 +78,16 @@ Picked with :data:`DEPTH_STEPS` and :data:`COURIER_STEPS` by the tuning protocol
 DEPTH_SHARE = 0.75
 """``cavex``: the budget's part that grows with depth, as a share of the farthest frontier's moves from the base."""
 
-DEPTH_STEPS = 6
+DEPTH_STEPS = 12
 """``cavex``: the budget's part that does not grow with depth, in multiples of ``exploration_steps``.
 
 A homeward walk ends when it is done, so the budget only bounds the longest one; with the default
-``exploration_steps`` of 10 this part is 60 steps. The bound is also when the base station starts to miss an
+``exploration_steps`` of 10 this part is 120 steps. The bound is also when the base station starts to miss an
 explorer gone silent (the schedule's rejoin step), and the fault handling is built and tested for this one.
 Picked with :data:`CAVEX_DECAY` and :data:`COURIER_STEPS` by the tuning protocol's objective (the mean data step)
-on its worlds, never the comparison's, among bounds up to 6 (``bench/policy.py``, which also shows the longer
-ones: they explore large caves in one long cycle while robots wait at home, and delay the missing of a silent
-explorer)."""
+on its worlds, never the comparison's, among bounds up to 12 (``bench/policy.py``, which also shows the longer
+ones: 24 ties and loses on latency; 48 and no bound explore large caves in one long cycle while robots wait at
+home, and delay the missing of a silent explorer)."""
 
 COURIER_STEPS = 3
 """``cavex``: after how long a walk an explorer with nothing open for it turns courier, in multiples of ``exploration_steps``.
