@@ -14,6 +14,7 @@ receives the robot's runtime as a :class:`~executive.robot.context.MissionContex
 ``transition``         Pending while the robot drives this step's mobility edge
 ``plan_finished``      OK after the cycle's last step, else EBE (next step)
 ``explore``            Pending: Algorithm 1 beyond the frontier, until the timer or budget
+                       (a homeward walk's timer is 0 s: its end, not a clock, ends it)
 ``return_to_frontier`` Pending: drive back to the frontier over known locations
 ``store_information``  Pending for the whole mission (the background information store)
 =====================  ===================================================================
