@@ -29,6 +29,7 @@ from sim.body import SimulatedBody
 from sim.cave import generate_cave
 
 TEAM = ("base", "r1")
+WORLD = generate_cave(12, seed=3)
 
 
 def _steps(host: RobotHost, until, seconds: float = 20.0) -> None:
@@ -40,16 +41,15 @@ def _steps(host: RobotHost, until, seconds: float = 20.0) -> None:
 
 
 def _explorer(tmp_path: Path, net: InMemoryNetwork, policy: Policy) -> tuple[RobotHost, RobotConfig, dict[str, str]]:
-    """r1 with a checkpoint, holding the real planner's first plan under ``policy``, in which it explores."""
-    world = generate_cave(12, seed=3)
+    """r1 on :data:`WORLD` with a checkpoint, holding the real planner's first plan under ``policy``, in which it explores."""
     base = RobotRuntime(RobotConfig(robot="base", mission="m1", team=TEAM, policy=policy), net.attach("base", "m1"),
-                        SimulatedBody(world.network, "base", world.base))
+                        SimulatedBody(WORLD.network, "base", WORLD.base))
     base.planning.initial_knowledge(list(TEAM))
     base.new_cycle(1, 0)
     payload = base.planning.plan()
     positions: dict[str, str] = {}
     cfg = RobotConfig(robot="r1", mission="m1", team=TEAM, step_seconds=0.05, policy=policy)  # a timer of budget x 50 ms
-    rt = RobotRuntime(cfg, net.attach("r1", "m1"), SimulatedBody(world.network, "r1", world.base, positions=positions))
+    rt = RobotRuntime(cfg, net.attach("r1", "m1"), SimulatedBody(WORLD.network, "r1", WORLD.base, positions=positions))
     host = RobotHost(rt, checkpoint=CheckpointFile(tmp_path, "r1", "m1"))
     host.start()
     _steps(host, lambda: any(t.info.get("kind") == "plan" for t in host.engine.pending()))
@@ -80,7 +80,7 @@ def test_a_robot_restarted_between_the_end_of_its_walk_and_its_timer_returns_to_
     net = InMemoryNetwork()
     try:
         host, cfg, positions = _explorer(tmp_path, net, "paper")  # the paper's cycle: the timer lasts the budget
-        rt, world = host.runtime, generate_cave(12, seed=3)
+        rt = host.runtime
         body = rt.body
 
         def walked() -> bool:  # the walk is over, the workflow waits for the Exploration Timer
@@ -92,7 +92,7 @@ def test_a_robot_restarted_between_the_end_of_its_walk_and_its_timer_returns_to_
         assert collected == 0 and body.position() == frontier
         # killed here; the restarted process builds its runtime afresh and resumes from the checkpoint
         rt.transport.close()
-        again = RobotRuntime(cfg, net.attach("r1", "m1"), SimulatedBody(world.network, "r1", frontier, positions=positions))
+        again = RobotRuntime(cfg, net.attach("r1", "m1"), SimulatedBody(WORLD.network, "r1", frontier, positions=positions))
         host2 = RobotHost(again, checkpoint=CheckpointFile(tmp_path, "r1", "m1"))
         _steps(host2, lambda: len(again.collected) == 1)
         assert again.collected[0].locations, "what the walk found is stored under its label"
