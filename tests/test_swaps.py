@@ -8,6 +8,7 @@ from collections import Counter
 from typing import Any
 
 from executive.robot.exploration import Explorer
+from executive.robot.policy import courier_after
 from executive.robot.swaps import Swap, news
 from hand_made import TREE
 from hand_made import entrance as _entrance
@@ -74,6 +75,25 @@ def test_robots_in_earshot_share_out_and_a_claim_out_of_earshot_keeps_a_robot_ou
     assert you.step() == "a1"
 
 
+def test_a_robot_alone_takes_the_branch_its_index_picks_so_one_that_comes_after_it_takes_another() -> None:
+    world = _world(TREE)
+    sensing = WorldSensing(world)
+
+    def alone(index: int, moves: int) -> list[str]:
+        """The first ``moves`` locations of a walk that never hears anybody."""
+        me = Explorer("r1", "1", index, 30, _entrance(world), ["1"], swaps=True)
+        for _ in range(moves):
+            me.see(sensing.sense(me.position))
+            me.hear([])
+            me.step()
+        return me.path
+
+    # at 2 the nearest open locations are a1, b1, c1; at x2 they are x3, x4: index i takes the (i mod c)-th, so
+    # a second explorer of frontier 1 that comes this way out of earshot of the first starts in another branch
+    assert [alone(i, 4)[2:] for i in range(4)] == [["a1", "a2", "a3"], ["b1", "b2", "b4"],
+                                                    ["c1", "c2", "c3"], ["a1", "a2", "a4"]]
+
+
 def test_a_walk_that_hears_the_news_of_each_round_walks_as_one_that_heard_the_round() -> None:
     world = generate_cave(60, seed=2)
     net = world.network
@@ -126,9 +146,10 @@ def test_swaps_cover_a_generated_cave_in_fewer_steps_than_walking_alone() -> Non
                     mobility_edges=[e for e in net.mobility_edges if {e.u, e.v} == {"0", "1"}])
     team = [Assignment(robot=f"r{i + 1}", frontier="1", index=i, start=0, steps=200) for i in range(4)]
     args = (WorldSensing(world), net, team, known, ["1"], {a.robot: 4 for a in team})
-    together = explore_together(*args)
+    together = explore_together(*args, courier_after=courier_after("cavex", 10))  # as the default policy runs them
     alone = explore_together(*args, swaps=False)
-    assert all(not w.fragment.frontiers for w in together), "everything is explored, and each knows it"
+    carried = set().union(*(w.fragment.explored for w in together))
+    assert carried | {"0"} == set(net.ids), "the team carries home the whole cave (the base station sensed 0)"
     assert max(w.end for w in together) < max(w.end for w in alone)
 
 

@@ -67,7 +67,7 @@ def test_tuning_runs_every_candidate_and_chooses_the_lowest_objective(tmp_path: 
     assert "**chosen**" in (tmp_path / "tuning.md").read_text()
 
 
-def test_compare_best_tuned_reports_each_baseline_at_its_best_grid_value_on_each_mission(tmp_path: Path) -> None:
+def test_compare_best_tuned_reports_each_baseline_at_its_best_grid_value_for_each_world_and_team(tmp_path: Path) -> None:
     args = ["compare", "--world", "cave12", "--robots", "2,4", "--seeds", "1-2", "--policies", "sneakernet,oracle",
             "--out", str(tmp_path), "--best-tuned"]
     run = CliRunner().invoke(app, args)
@@ -78,10 +78,17 @@ def test_compare_best_tuned_reports_each_baseline_at_its_best_grid_value_on_each
     assert len([r for r in rows if r["policy"] == "sneakernet"]) == trials * 4  # the tuned value's row is one of them
     best = best_tuned_rows(rows, ["sneakernet", "oracle"])
     assert {r["policy"] for r in best} == {"sneakernet" + BEST_SUFFIX} and len(best) == 4
-    for b in best:
-        mine = [r for r in rows if r["policy"] == "sneakernet" and (r["seed"], r["robots"]) == (b["seed"], b["robots"])]
-        assert objective([b]) == min(objective([r]) for r in mine)
-        assert b["params"] in {r["params"] for r in mine} | {params_text(DEFAULTS["sneakernet"])}
+    for n in ("2", "4"):  # one grid value for both seeds, the best of the grid by the objective over them
+        mine = [b for b in best if b["robots"] == n]
+        assert sorted(b["seed"] for b in mine) == ["1", "2"] and len({b["params"] for b in mine}) == 1
+        given = params_text(DEFAULTS["sneakernet"])
+        trials: dict[str, list[dict[str, str]]] = {}
+        for r in rows:
+            if r["policy"] == "sneakernet" and r["robots"] == n:
+                trials.setdefault(r["params"] or given, []).append(r)
+        assert mine[0]["params"] in trials
+        assert objective(mine) == objective(trials[mine[0]["params"]])
+        assert objective(mine)[0] <= min(objective(t)[0] for t in trials.values()) * 1.01
     summary = (tmp_path / "summary.md").read_text()
     assert "sneakernet (best here) data_step / latency" in summary and "sneakernet data_step / latency" in summary
     assert "oracle (bound: knows the cave)" in summary

@@ -66,7 +66,12 @@ claim of every robot it knows of) and takes in theirs (:meth:`Explorer.hear`).
 The robots heard together then know the same, so each computes the same
 share-out (:meth:`Explorer.step`): over the open locations (known, not
 explored) that no robot out of earshot claims, the closest pair of a robot
-and a location first, then the next closest of the rest. Each claims its
+and a location first, then the next closest of the rest. A robot that hears
+nobody takes, of the ``c`` open locations nearest to it, the ``index mod
+c``-th, as the fork rule does: two explorers of one frontier that enter the
+same tunnels one after the other, out of earshot, take different branches
+first, instead of the second walking behind the first through what it has
+explored, and they meet where their walks cross. Each claims its
 location and heads there, and records the claims the split gives the
 others: a robot that leaves earshot with the move it decides then is never
 heard claiming, yet its claim stands. A robot left without one heads for the
@@ -381,7 +386,11 @@ class Explorer:
         computes the same split: over the open locations that no robot out of
         earshot claims (and is not yet due at), take the closest pair of a
         robot and a location, then the next closest of the rest, and so on
-        (ties by robot, then location, order). Each records every claim of
+        (ties by robot, then location, order). A robot alone takes the
+        ``index mod c``-th of the ``c`` nearest (in location order), as the
+        fork rule does: a teammate that comes after it into the same tunnels,
+        out of earshot, takes another branch first instead of walking behind
+        it through what it has explored. Each records every claim of
         the split, its teammates' too: a teammate that leaves earshot with
         the move it decides now is never heard claiming, yet its claim keeps
         the others out. A robot left without one heads
@@ -406,6 +415,9 @@ class Explorer:
                 ((d[x], location_order(r), location_order(x), r, x) for r, d in reach.items() for x in free
                  if x in d and (r != self.robot or d[x] + home.get(x, left + 1) <= left)),
             )
+            if len(reach) == 1 and pairs:  # alone: its index picks among the nearest, as the fork rule does
+                nearest = [p for p in pairs if p[0] == pairs[0][0]]
+                pairs = [nearest[self.index % len(nearest)]]
             busy: set[str] = set()
             for _, _, _, r, x in pairs:
                 if r in busy or x in done:

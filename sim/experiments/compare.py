@@ -23,15 +23,15 @@ cave, a bound and not a baseline; every table and figure names it so.
 With ``best_tuned`` (``cavex compare --best-tuned``) each baseline also runs at
 every value of its tuning grid (:mod:`sim.experiments.tuning`) on every comparison
 mission, and the tables and figures add, beside the baseline as tuned
-elsewhere, the baseline at its best value on each mission (world, seed and
-team size) by the tuning protocol's objective (``POLICY@best``, labelled
+elsewhere, the baseline at its best value for each world and team size (one
+value for all the world's seeds, as a user tuning it for that deployment
+would set it) by the tuning protocol's objective (``POLICY@best``, labelled
 "best here"): a policy that beats that does not win by the baselines' luck.
 """
 
 from __future__ import annotations
 
 import statistics
-from collections import Counter
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -202,33 +202,46 @@ def main_rows(rows: list[dict[str, str]], jobs: Sequence[Job]) -> list[dict[str,
 def best_tuned_rows(
     rows: list[dict[str, str]], policies: Sequence[str], params: dict[str, dict[str, int]] | None = None,
 ) -> list[dict[str, str]]:
-    """Each baseline's row at its best grid value on each mission (world, seed, team size), as ``POLICY@best``.
+    """Each baseline's rows at its best grid value on each world and team size, as ``POLICY@best``.
 
-    The best is the tuning protocol's (:func:`sim.experiments.candidates.objective` and
-    :func:`~sim.experiments.candidates.best_of`: the lower data step, an
-    incomplete mission counting as the step limit, within 1 % a tie broken by
-    the lower latency, then by the earlier grid value); the row's ``params``
-    says which value it is.
+    A baseline tuned at its best for a deployment: for each world and team
+    size, the grid value whose missions (one per seed) score best by the
+    tuning protocol's objective (:func:`sim.experiments.candidates.objective`
+    and :func:`~sim.experiments.candidates.best_of`: the lower mean data
+    step, an incomplete mission counting as the step limit, within 1 % a tie
+    broken by the lower mean latency, then by the earlier grid value), and
+    that value's row for every seed; the rows' ``params`` say which value it
+    is. One value for all the seeds, as a user would set it: not each seed's
+    own best, picked with hindsight.
     """
+    from sim.experiments.candidates import best_of, objective
+
+    out = []
+    for trials in _trials(rows, policies, params).values():
+        out += [{**r, "policy": r["policy"] + BEST_SUFFIX} for r in best_of(list(trials.values()), objective)]
+    return out
+
+
+def _trials(
+    rows: list[dict[str, str]], policies: Sequence[str], params: dict[str, dict[str, int]] | None,
+) -> dict[tuple[str, str, str], dict[str, list[dict[str, str]]]]:
+    """Each baseline's grid trials per (policy, world, team size): its rows by grid value, in grid order."""
     from sim.experiments.baselines import BASELINES, DEFAULTS
-    from sim.experiments.candidates import best_of, candidates, objective, params_text
+    from sim.experiments.candidates import candidates, params_text
 
     params = params or {}
-    out = []
+    out: dict[tuple[str, str, str], dict[str, list[dict[str, str]]]] = {}
     for p in policies:
         if p not in BASELINES:
             continue
         main, given = params_text(params.get(p, {})), params_text({**DEFAULTS[p], **params.get(p, {})})
         order = {params_text(c): i for i, c in enumerate(candidates(p))}
-        missions: dict[tuple[str, str, str], list[dict[str, str]]] = {}
-        for r in rows:
-            if r["policy"] == p:  # the row at the given parameters is the grid's candidate of those values
-                text = given if r["params"] == main else r["params"]
-                missions.setdefault((r["world"], r["seed"], r["robots"]), []).append({**r, "params": text})
-        for group in missions.values():
-            group.sort(key=lambda r: order.get(r["params"], len(order)))
-            best = best_of(group, lambda r: objective([r]))
-            out.append({**best, "policy": p + BEST_SUFFIX})
+        groups: dict[tuple[str, str, str], dict[str, list[dict[str, str]]]] = {}
+        for r in sorted((r for r in rows if r["policy"] == p), key=lambda r: int(r["seed"])):
+            text = given if r["params"] == main else r["params"]  # the row at the given values is the grid's candidate
+            groups.setdefault((p, r["world"], r["robots"]), {}).setdefault(text, []).append({**r, "params": text})
+        for key, trials in groups.items():
+            out[key] = dict(sorted(trials.items(), key=lambda kv: order.get(kv[0], len(order))))
     return out
 
 
@@ -290,8 +303,8 @@ def summary_table(rows: list[dict[str, str]]) -> str:
     best = [p for p in policies if p.endswith(BEST_SUFFIX)]
     if best:
         lines.append("A baseline without a mark runs as tuned elsewhere (sim.experiments.tuning); "
-                     "\"(best here)\" is the same baseline at its best grid value on each mission "
-                     "(world, seed and team size), by the tuning objective.")
+                     "\"(best here)\" is the same baseline at its best grid value for each world and team "
+                     "size (one value for all its seeds), by the tuning objective.")
     lines += ["", head, "|" + "---|" * (len(policies) + 1)]
     for n in sizes:
         cells = []
@@ -306,8 +319,8 @@ def summary_table(rows: list[dict[str, str]]) -> str:
             cells.append(f"{d:.0f} / {lat:.1f}" + (f" ({bad} incomplete)" if bad else ""))
         lines.append(f"| {n} | " + " | ".join(cells) + " |")
     for p in best:
-        chosen = Counter(r["params"] for g in groups[p].values() for r in g)
-        lines += ["", f"{label(p)}: " + ", ".join(f"{v} in {c} mission(s)" for v, c in chosen.most_common())]
+        chosen = {n: ", ".join(dict.fromkeys(r["params"] for r in g)) for n, g in sorted(groups[p].items())}
+        lines += ["", f"{label(p)}: " + "; ".join(f"{n} robots {v}" for n, v in chosen.items())]
     return "\n".join(lines) + "\n"
 
 
