@@ -63,8 +63,10 @@ real stack is built and tested for this one. Until 2026-12-25 it was 6: with 48,
 and restarted robots on real processes failed, their faults falling inside walks that ran to the cave's end while
 an explorer done with its walk waited for an Exploration Timer of the whole budget. A homeward walk's timer is 0 s
 now (:func:`executive.robot.operations.should_explore`), and with 12 the whole suite passes (one test's premise
-moved to another robot). 24 ties with 12 on the tuning worlds and loses on latency, so the cap binds only against
-48 and no bound."""
+moved to another robot). On the tuning worlds (2026-12-25, after followers began to take other branches than
+the teammate they follow) 24 scores 3.6 % worse than 12 at the chosen couriers; the cap binds only against
+longer bounds with explorers that never turn courier (24, 48 or no bound with couriers at 1000: 81.60 against
+83.62, latency 59.4 against 43.8)."""
 
 
 def _floats(text: str) -> list[float]:

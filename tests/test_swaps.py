@@ -139,18 +139,27 @@ def test_without_swaps_the_field_is_plain_algorithm_1() -> None:
     assert [w.path for w in plain] != [w.path for w in _walks(world, 3, 14).values()]
 
 
-def test_swaps_cover_a_generated_cave_in_fewer_steps_than_walking_alone() -> None:
-    world = generate_cave(60, seed=2)
-    net = world.network
-    known = Network(locations=[loc for loc in net.locations if loc.id in ("0", "1")],
-                    mobility_edges=[e for e in net.mobility_edges if {e.u, e.v} == {"0", "1"}])
-    team = [Assignment(robot=f"r{i + 1}", frontier="1", index=i, start=0, steps=200) for i in range(4)]
-    args = (WorldSensing(world), net, team, known, ["1"], {a.robot: 4 for a in team})
-    together = explore_together(*args, courier_after=courier_after("cavex", 10))  # as the default policy runs them
-    alone = explore_together(*args, swaps=False)
-    carried = set().union(*(w.fragment.explored for w in together))
-    assert carried | {"0"} == set(net.ids), "the team carries home the whole cave (the base station sensed 0)"
-    assert max(w.end for w in together) < max(w.end for w in alone)
+def _covered(walks: list[Any], ids: list[str]) -> int:
+    """The step by which the walks that have ended carry every location but the base home: when the data is in."""
+    return max(min(w.end for w in walks if x in w.fragment.explored) for x in ids if x != "0")
+
+
+def test_swaps_bring_a_generated_cave_home_sooner_than_walking_alone() -> None:
+    together, alone = [], []
+    for seed in range(1, 11):
+        world = generate_cave(60, seed=seed)
+        net = world.network
+        known = Network(locations=[loc for loc in net.locations if loc.id in ("0", "1")],
+                        mobility_edges=[e for e in net.mobility_edges if {e.u, e.v} == {"0", "1"}])
+        team = [Assignment(robot=f"r{i + 1}", frontier="1", index=i, start=0, steps=200) for i in range(4)]
+        args = (WorldSensing(world), net, team, known, ["1"], {a.robot: 4 for a in team})
+        walks = explore_together(*args, courier_after=courier_after("cavex", 10))  # as the default policy runs them
+        carried = set().union(*(w.fragment.explored for w in walks))
+        assert carried | {"0"} == set(net.ids), f"cave60 seed {seed}: the team carries home the whole cave"
+        together.append(_covered(walks, net.ids))
+        alone.append(_covered(explore_together(*args, swaps=False), net.ids))
+    assert sum(together) < sum(alone), (together, alone)
+    assert sum(t < a for t, a in zip(together, alone, strict=True)) >= 7, (together, alone)
 
 
 # ------------------------------------------------------------------ the world's rounds
