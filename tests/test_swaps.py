@@ -256,6 +256,25 @@ def test_a_robot_left_with_nothing_open_follows_its_teammates_until_it_turns_cou
     assert all(x.path[x.end] == "1" for x in turned.values()), "every walk still ends at its frontier"
 
 
+def test_past_its_deadline_a_follower_of_a_larger_group_leaves_what_it_finds_behind_a_teammate() -> None:
+    world = _world(TREE)
+    sensing = WorldSensing(world)
+
+    def decision_at_2(group: int, heard_at_2: bool) -> str:
+        """r2 follows r1 from 1 to 2 (the share-out gave r1 the only open location, 2), then decides there."""
+        me = Explorer("r2", "1", 0, 30, _entrance(world), ["1"], group=group, swaps=True, courier_after=1)
+        me.see(sensing.sense("1"))
+        me.hear([Swap("r1", "1", me.swap().known, {})])
+        assert me.step() == "2", "left with nothing, it follows r1 to its claim"
+        me.see(sensing.sense("2"))
+        me.hear([Swap("r1", "2", me.swap().known, {})] if heard_at_2 else [])
+        return me.step()
+
+    assert decision_at_2(3, heard_at_2=False) == "1", "a branch it finds behind r1 is likely r1's work: it goes home"
+    assert decision_at_2(2, heard_at_2=False) == "a1", "in a pair, r1 has the rest of the cave to do: it helps"
+    assert decision_at_2(3, heard_at_2=True) in {"a1", "b1", "c1"}, "hearing r1, it knows what r1 did: it takes a share"
+
+
 def test_a_claim_the_share_out_gave_a_teammate_keeps_the_others_out_after_it_left_earshot() -> None:
     world = _world(TREE)
     team = [Assignment(robot=f"r{i + 1}", frontier="1", index=i, start=0, steps=30) for i in range(4)]

@@ -78,7 +78,13 @@ heard claiming, yet its claim stands. A robot left without one heads for the
 nearest location another claims, where new ones open, for the first ``courier_after``
 steps of its walk; after that, or with nothing open, it goes back to its
 frontier, its walk ends, and it carries home what it knows (a *courier*: the
-data of robots still exploring comes home early). A claim heard from a robot
+data of robots still exploring comes home early). What a follower finds
+is most likely behind the teammate it follows, explored already but not
+known to it: in a group of more than two sent to one frontier, a robot that
+has followed since it last heard anybody also stops taking the open
+locations it finds once its walk has taken ``courier_after`` steps, and
+goes home (in a pair, the one it follows has the rest of the cave to do,
+and the follower goes on helping). A claim heard from a robot
 out of earshot keeps others away until it is due (the claimant would stand
 there by then), and is taken as explored after that. A robot carries home what it heard as
 well as what it saw: its fragment is the map it knows. Groups and the fork
@@ -245,6 +251,8 @@ class Explorer:
         self._swaps = swaps
         self._start = start
         self._courier_after = courier_after
+        self._trailing = False
+        """Under swaps: whether it has followed a teammate since it last heard one (what it finds is likely behind them)."""
         self._claims: dict[str, Claim] = {}
         """Each robot's latest claim that this one knows of, its own among them."""
         self._team: dict[str, str] = {self.robot: frontier}
@@ -398,6 +406,9 @@ class Explorer:
         where new ones are likely to open, until its walk has taken
         ``courier_after`` steps; after that, or with nothing open at all, it
         heads back to its frontier (and then home, a courier of what it knows).
+        A robot that has followed since it last heard anybody, of a group of
+        more than two, also stops taking what it finds past ``courier_after``
+        steps: behind a teammate, it is most likely explored already.
         """
         world, here, now = self._map, self.position, self._start + self.t
         left = self.steps - self.t
@@ -409,6 +420,10 @@ class Explorer:
         free = [x for x in open_ if x not in taken]
         mine: str | None = None
         done: set[str] = set()
+        if len(self._team) > 1:
+            self._trailing = False
+        if self._trailing and self._group > 2 and self._courier_after is not None and self.t >= self._courier_after:
+            free = []  # behind a teammate of a larger group, past the deadline: likely explored already; home
         if free:
             reach = {r: world.distances_from(at) for r, at in sorted(self._team.items(), key=lambda kv: location_order(kv[0]))}
             pairs = sorted(
@@ -442,6 +457,7 @@ class Explorer:
         follow = sorted((dist[x], location_order(x), x) for x in mates
                         if x in dist and x != here and dist[x] + home.get(x, left + 1) <= left)
         if follow and (self._courier_after is None or self.t < self._courier_after):
+            self._trailing = True
             return self._towards(follow[0][2])
         return here if here == self.frontier else self._towards(self.frontier)
 
