@@ -64,9 +64,9 @@ and restarted robots on real processes failed, their faults falling inside walks
 an explorer done with its walk waited for an Exploration Timer of the whole budget. A homeward walk's timer is 0 s
 now (:func:`executive.robot.operations.should_explore`), and with 12 the whole suite passes (one test's premise
 moved to another robot). On the tuning worlds (2026-12-25, after followers began to take other branches than
-the teammate they follow) 24 scores 3.6 % worse than 12 at the chosen couriers; the cap binds only against
-longer bounds with explorers that never turn courier (24, 48 or no bound with couriers at 1000: 81.60 against
-83.62, latency 59.4 against 43.8)."""
+the teammate they follow and to leave what they find behind it) 24 scores 3.9 % worse than 12 at the chosen
+couriers; the cap binds only against longer bounds with explorers that never turn courier (24, 48 or no bound
+with couriers at 1000: 81.60 against 85.58, latency 59.4 against 38.7)."""
 
 
 def _floats(text: str) -> list[float]:

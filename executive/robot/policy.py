@@ -89,14 +89,14 @@ on its worlds, never the comparison's, among bounds up to 12 (``bench/policy.py`
 ones: 24 ties and loses on latency; 48 and no bound explore large caves in one long cycle while robots wait at
 home, and delay the missing of a silent explorer)."""
 
-COURIER_STEPS = 5
+COURIER_STEPS = 4
 """``cavex``: after how long a walk an explorer with nothing open for it turns courier, in multiples of ``exploration_steps``.
 
 Before that it follows its teammates (new locations open where they work); after it, it carries home what it
-knows and heard. With the default ``exploration_steps`` of 10: 50 steps. Picked with :data:`CAVEX_DECAY` and
-:data:`DEPTH_STEPS` by the tuning protocol's objective on its worlds (``bench/policy.py``): 3 until 2026-12-25,
-when a follower that enters a teammate's tunnels out of earshot began to take other branches than the teammate
-(:mod:`executive.robot.exploration`, *Swaps*), so following pays for longer."""
+knows and heard, and a follower of a group of more than two leaves what it finds behind a teammate
+(:mod:`executive.robot.exploration`, *Swaps*). With the default ``exploration_steps`` of 10: 40 steps. Picked with
+:data:`CAVEX_DECAY` and :data:`DEPTH_STEPS` by the tuning protocol's objective on its worlds (``bench/policy.py``):
+3 until 2026-12-25, when followers began to take other branches than the teammate they follow."""
 
 
 def _farthest(network: Network, home: str, frontiers: Iterable[str], weight: str | None) -> float:
