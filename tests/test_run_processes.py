@@ -78,9 +78,9 @@ def test_mission_over_zenoh_gives_the_simulator_s_result(tmp_path: Path, policy:
 
 def test_clustered_cycles_through_the_robot_runtime_give_the_simulator_s_result(tmp_path: Path,
                                                                                monkeypatch: pytest.MonkeyPatch) -> None:
-    # cave40 and six robots, up to three clusters: a cycle planned in clusters, as cave100 with ten robots gives
+    # cave40 (seed 4) and six robots, up to three clusters: a cycle planned in clusters, as cave100 with ten robots gives
     # (in the simulator both plan their one cycle in two clusters), with 8 processes instead of 12
-    r, result = _run(tmp_path, "clustered", world="cave40", seed=1, robots=6, time_scale=0.005,
+    r, result = _run(tmp_path, "clustered", world="cave40", seed=4, robots=6, time_scale=0.005,
                      planner={"time_limit": 30, "clusters": 3})
     assert r.returncode == 0, r.stdout + r.stderr
     assert result is not None and result.complete and result.robots_home
