@@ -86,8 +86,8 @@ A homeward walk ends when it is done, so the budget only bounds the longest one;
 explorer gone silent (the schedule's rejoin step), and the fault handling is built and tested for this one.
 Picked with :data:`CAVEX_DECAY` and :data:`COURIER_STEPS` by the tuning protocol's objective (the mean data step)
 on its worlds, never the comparison's, among bounds up to 12 (``bench/policy.py``, which also shows the longer
-ones: 24 ties and loses on latency; 48 and no bound explore large caves in one long cycle while robots wait at
-home, and delay the missing of a silent explorer)."""
+ones: 24 scores worse; 48 and no bound explore large caves in one long cycle while robots wait at home, and
+delay the missing of a silent explorer)."""
 
 COURIER_STEPS = 4
 """``cavex``: after how long a walk an explorer with nothing open for it turns courier, in multiples of ``exploration_steps``.
