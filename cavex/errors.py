@@ -36,7 +36,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 __all__ = [
     "BodyFailure",
@@ -68,6 +68,23 @@ class CavexError(Exception):
     """Base class of every error cavex raises on purpose."""
 
     exit_code: int = 1
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        """Pickle as the same class, message and fields, whatever its ``__init__`` takes.
+
+        A mission run in a worker process (``cavex compare -j``, Dask) raises
+        its error in the caller intact; the default pickling calls the class
+        with the message alone, which most of the tree does not accept.
+        """
+        return _rebuilt, (type(self), self.args, dict(self.__dict__))
+
+
+def _rebuilt(cls: type[CavexError], args: tuple[Any, ...], fields: dict[str, Any]) -> CavexError:
+    """A pickled error back (:meth:`CavexError.__reduce__`), without calling its ``__init__``."""
+    error = cls.__new__(cls)
+    error.args = args
+    error.__dict__.update(fields)
+    return error
 
 
 @dataclass(frozen=True)
