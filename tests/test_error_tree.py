@@ -42,13 +42,12 @@ def test_every_error_pickles_as_itself(error: CavexError) -> None:
     assert back.exit_code == error.exit_code
 
 
-def _bad_world(seed: int) -> None:
-    from sim.scenario import world_for
-
-    world_for("cave90", seed)  # seed 25 cannot place 90 locations
+def _refuse(robots: int) -> None:
+    raise InvalidInput("scenario.json", [FieldError("robots", f"must be >= 1 (got {robots})")])
 
 
 def test_an_error_raised_in_a_worker_process_reaches_the_caller_with_its_fields() -> None:
     with concurrent.futures.ProcessPoolExecutor(1) as pool, pytest.raises(InvalidInput) as info:
-        pool.submit(_bad_world, 25).result()
-    assert any("could not place 90 locations" in e.message for e in info.value.errors)
+        pool.submit(_refuse, 0).result()
+    assert info.value.source == "scenario.json"
+    assert info.value.errors == [FieldError("robots", "must be >= 1 (got 0)")]

@@ -14,7 +14,6 @@ from hand_made import TREE
 from hand_made import entrance as _entrance
 from hand_made import world as _world
 from planner.cycle_plan import Assignment
-from planner.network import Network
 from sim.cave import generate_cave
 from sim.field import explore_together
 from sim.positions import PositionHistory
@@ -96,9 +95,7 @@ def test_a_robot_alone_takes_the_branch_its_index_picks_so_one_that_comes_after_
 
 def test_a_walk_that_hears_the_news_of_each_round_walks_as_one_that_heard_the_round() -> None:
     world = generate_cave(60, seed=2)
-    net = world.network
-    known = Network(locations=[loc for loc in net.locations if loc.id in ("0", "1")],
-                    mobility_edges=[e for e in net.mobility_edges if {e.u, e.v} == {"0", "1"}])
+    known = _entrance(world)
     sensing = WorldSensing(world)
     team = {r: Explorer(r, "1", i, 200, known, ["1"], swaps=True) for i, r in enumerate(("r1", "r2", "r3"))}
     twin = Explorer("r1", "1", 0, 200, known, ["1"], swaps=True)  # r1 again, fed each round's news only
@@ -149,8 +146,7 @@ def test_swaps_bring_a_generated_cave_home_sooner_than_walking_alone() -> None:
     for seed in range(1, 11):
         world = generate_cave(60, seed=seed)
         net = world.network
-        known = Network(locations=[loc for loc in net.locations if loc.id in ("0", "1")],
-                        mobility_edges=[e for e in net.mobility_edges if {e.u, e.v} == {"0", "1"}])
+        known = _entrance(world)
         team = [Assignment(robot=f"r{i + 1}", frontier="1", index=i, start=0, steps=200) for i in range(4)]
         args = (WorldSensing(world), net, team, known, ["1"], {a.robot: 4 for a in team})
         walks = explore_together(*args, courier_after=courier_after("cavex", 10))  # as the default policy runs them
