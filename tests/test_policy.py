@@ -10,12 +10,14 @@ from cavex.errors import InvalidInput
 from executive.comm.store import MapFragment
 from executive.robot.base_station import BaseStation
 from executive.robot.policy import (
+    COURIER_GROUP,
     COURIER_STEPS,
     DEPTH_SHARE,
     DEPTH_STEPS,
     FRONTIER_MARGIN,
     FRONTIER_REWARD,
     courier_after,
+    courier_after_in_group,
     exploration_budget,
     frontier_decay,
     frontier_reward,
@@ -95,6 +97,17 @@ def test_only_cavex_explorers_turn_courier() -> None:
     assert courier_after("cavex", 10) == COURIER_STEPS * 10
     assert courier_after("paper", 10) is None, "the paper's explorers do not swap, so they have no teammates to follow"
     assert courier_after("cavex", 0) is None
+
+
+def test_a_smaller_group_follows_longer_before_its_robots_turn_courier() -> None:
+    after = courier_after("cavex", 10)
+    assert after is not None
+    assert courier_after_in_group(after, COURIER_GROUP) == after
+    assert courier_after_in_group(after, 3 * COURIER_GROUP) == after, "a larger group keeps the cycle's deadline"
+    for group in range(1, COURIER_GROUP):
+        assert courier_after_in_group(after, group) == after * COURIER_GROUP // group > after, "fewer robots, more work each"
+    assert courier_after_in_group(after, 0) == after, "without a group"
+    assert courier_after_in_group(None, 2) is None, "without couriers (the paper's cycle)"
 
 
 def test_an_unknown_policy_is_named() -> None:

@@ -8,7 +8,7 @@ from collections import Counter
 from typing import Any
 
 from executive.robot.exploration import Explorer
-from executive.robot.policy import courier_after
+from executive.robot.policy import COURIER_GROUP, courier_after
 from executive.robot.swaps import Swap, news
 from hand_made import TREE
 from hand_made import entrance as _entrance
@@ -266,9 +266,29 @@ def test_past_its_deadline_a_follower_of_a_larger_group_leaves_what_it_finds_beh
         me.hear([Swap("r1", "2", me.swap().known, {})] if heard_at_2 else [])
         return me.step()
 
-    assert decision_at_2(3, heard_at_2=False) == "1", "a branch it finds behind r1 is likely r1's work: it goes home"
+    # a group of COURIER_GROUP keeps the deadline of 1 (a smaller one's follow longer: the next test)
+    assert decision_at_2(COURIER_GROUP, heard_at_2=False) == "1", "a branch it finds behind r1 is likely r1's work: it goes home"
     assert decision_at_2(2, heard_at_2=False) == "a1", "in a pair, r1 has the rest of the cave to do: it helps"
-    assert decision_at_2(3, heard_at_2=True) in {"a1", "b1", "c1"}, "hearing r1, it knows what r1 did: it takes a share"
+    heard = decision_at_2(COURIER_GROUP, heard_at_2=True)
+    assert heard in {"a1", "b1", "c1"}, "hearing r1, it knows what r1 did: it takes a share"
+
+
+def test_a_follower_of_a_smaller_group_helps_for_longer() -> None:
+    world = _world(TREE)
+    sensing = WorldSensing(world)
+
+    def decision_at_2(group: int) -> str:
+        """As above, with the cycle's courier_after of 1, and r1 out of earshot at 2."""
+        me = Explorer("r2", "1", 0, 30, _entrance(world), ["1"], group=group, swaps=True, courier_after=1)
+        me.see(sensing.sense("1"))
+        me.hear([Swap("r1", "1", me.swap().known, {})])
+        assert me.step() == "2"
+        me.see(sensing.sense("2"))
+        me.hear([])
+        return me.step()
+
+    assert decision_at_2(COURIER_GROUP) == "1", "a group of COURIER_GROUP: at step 1 it is past the deadline"
+    assert decision_at_2(COURIER_GROUP // 2) == "a1", "a group half as large: the deadline is twice as long, it helps"
 
 
 def test_a_claim_the_share_out_gave_a_teammate_keeps_the_others_out_after_it_left_earshot() -> None:

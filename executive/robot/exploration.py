@@ -76,7 +76,9 @@ location and heads there, and records the claims the split gives the
 others: a robot that leaves earshot with the move it decides then is never
 heard claiming, yet its claim stands. A robot left without one heads for the
 nearest location another claims, where new ones open, for the first ``courier_after``
-steps of its walk; after that, or with nothing open, it goes back to its
+steps of its walk (longer in a group of fewer than
+:data:`~executive.robot.policy.COURIER_GROUP`, whose robots each have more
+to do: :func:`~executive.robot.policy.courier_after_in_group`); after that, or with nothing open, it goes back to its
 frontier, its walk ends, and it carries home what it knows (a *courier*: the
 data of robots still exploring comes home early). What a follower finds
 is most likely behind the teammate it follows, explored already but not
@@ -105,6 +107,7 @@ from typing import Protocol, runtime_checkable
 
 from cavex.errors import ExecutiveError, FieldError, InvalidInput
 from executive.comm.store import MapFragment
+from executive.robot.policy import courier_after_in_group
 from executive.robot.swaps import Claim, Swap
 from executive.robot.walk_map import Sighting, WalkMap
 from planner.network import Network, location_order, shortest_way
@@ -198,9 +201,12 @@ class Explorer:
         The cycle step at which the walk begins: the clock of its claims.
     courier_after
         Under swaps: for how many steps of its walk the robot, left with
-        nothing open for it, follows its teammates; after that it goes back
-        to its frontier and home with what it knows. ``None``: it follows to
-        the budget's end.
+        nothing open for it, follows its teammates, in a group of
+        :data:`~executive.robot.policy.COURIER_GROUP` or more (a smaller
+        group's robots follow longer:
+        :func:`~executive.robot.policy.courier_after_in_group`); after that it
+        goes back to its frontier and home with what it knows. ``None``: it
+        follows to the budget's end.
 
     Raises
     ------
@@ -250,7 +256,7 @@ class Explorer:
         """Successors that a sibling of the group took at a fork (with ``group``): never this robot's choice."""
         self._swaps = swaps
         self._start = start
-        self._courier_after = courier_after
+        self._courier_after = courier_after_in_group(courier_after, group)
         self._trailing = False
         """Under swaps: whether it has followed a teammate since it last heard one (what it finds is likely behind them)."""
         self._claims: dict[str, Claim] = {}

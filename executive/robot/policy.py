@@ -17,7 +17,8 @@ so ``cavex run`` and ``cavex sim`` decide alike):
   open locations, and each carries home what it heard
   (:mod:`executive.robot.exploration`, *Swaps*). An explorer left with
   nothing open for it follows its teammates, where new locations open, only
-  for the first :func:`courier_after` steps of its walk; after that it is a
+  for the first :func:`courier_after` steps of its walk (longer in a
+  small group, :func:`courier_after_in_group`); after that it is a
   *courier*: it carries home what it knows, so the data of robots still
   exploring comes home early. The next cycle starts when the last robot is
   home. The budget is only the longest a walk may take:
@@ -39,6 +40,7 @@ from planner.network import Network
 
 __all__ = [
     "CAVEX_DECAY",
+    "COURIER_GROUP",
     "COURIER_STEPS",
     "DEPTH_SHARE",
     "DEPTH_STEPS",
@@ -48,6 +50,7 @@ __all__ = [
     "POLICIES",
     "Policy",
     "courier_after",
+    "courier_after_in_group",
     "exploration_budget",
     "frontier_decay",
     "frontier_reward",
@@ -94,9 +97,31 @@ COURIER_STEPS = 4
 
 Before that it follows its teammates (new locations open where they work); after it, it carries home what it
 knows and heard, and a follower of a group of more than two leaves what it finds behind a teammate
-(:mod:`executive.robot.exploration`, *Swaps*). With the default ``exploration_steps`` of 10: 40 steps. Picked with
-:data:`CAVEX_DECAY` and :data:`DEPTH_STEPS` by the tuning protocol's objective on its worlds (``bench/policy.py``):
-3 until 2026-12-25, when followers began to take other branches than the teammate they follow."""
+(:mod:`executive.robot.exploration`, *Swaps*). With the default ``exploration_steps`` of 10: 40 steps. This is the
+deadline in a group of :data:`COURIER_GROUP` or more robots sent to one frontier; a smaller group's is longer
+(:func:`courier_after_in_group`). Picked with :data:`CAVEX_DECAY` and :data:`DEPTH_STEPS` by the tuning protocol's
+objective on its worlds (``bench/policy.py``): 3 until 2026-12-25, when followers began to take other branches than
+the teammate they follow."""
+
+COURIER_GROUP = 5
+"""``cavex``: the smallest group whose followers turn courier at :data:`COURIER_STEPS`; a smaller one's wait longer.
+
+A group shares its frontier's work, so the fewer robots it has, the longer each one's share takes, and a follower's
+help is worth more: the deadline of a group of ``g`` is ``COURIER_GROUP / g`` times as long (a pair: 2.5 times),
+so that it falls when the group has spent the same robot-steps. Chosen among 4-8 by the tuning protocol's rule
+(mean data step, within 1 % a tie that the lower latency breaks) over its worlds and 60 caves that neither it nor
+the comparison uses (docs/experiments.md)."""
+
+
+def courier_after_in_group(after: int | None, group: int) -> int | None:
+    """When an explorer of a group of ``group`` turns courier, given the cycle's ``after`` (:func:`courier_after`).
+
+    ``after * COURIER_GROUP / group`` (rounded down) for a group smaller than :data:`COURIER_GROUP`;
+    ``after`` itself for a larger one, without a group (``group = 0``), or without couriers (``None``).
+    """
+    if after is None or not 0 < group < COURIER_GROUP:
+        return after
+    return after * COURIER_GROUP // group
 
 
 def _farthest(network: Network, home: str, frontiers: Iterable[str], weight: str | None) -> float:
