@@ -10,7 +10,8 @@ mission: ``CAVEX_DECAY`` (how a frontier's reward falls with each further
 robot), ``DEPTH_STEPS`` (how long a homeward walk may take beyond 3/4 of
 the depth) and ``COURIER_STEPS`` (after how long a walk an explorer with
 nothing open for it carries its data home instead of following its
-teammates), both in multiples of ``exploration_steps``. This bench runs every
+teammates, in a group of ``COURIER_GROUP`` or more), both in multiples of
+``exploration_steps``. This bench runs every
 triple of the grid on the tuning protocol's worlds and teams
 (:data:`sim.experiments.candidates.TUNING_WORLDS`, ``TUNING_ROBOTS``: never
 cave100, the comparison's world) with the default budget, and scores each by
@@ -63,10 +64,9 @@ real stack is built and tested for this one. Until 2026-12-25 it was 6: with 48,
 and restarted robots on real processes failed, their faults falling inside walks that ran to the cave's end while
 an explorer done with its walk waited for an Exploration Timer of the whole budget. A homeward walk's timer is 0 s
 now (:func:`executive.robot.operations.should_explore`), and with 12 the whole suite passes (one test's premise
-moved to another robot). On the tuning worlds (2026-12-25, after followers began to take other branches than
-the teammate they follow and to leave what they find behind it) 24 scores 3.9 % worse than 12 at the chosen
-couriers; the cap binds only against longer bounds with explorers that never turn courier (24, 48 or no bound
-with couriers at 1000: 81.60 against 85.58, latency 59.4 against 38.7)."""
+moved to another robot). On the tuning worlds (2026-12-25, after followers of small groups began to follow longer)
+the cap binds: at the chosen decay and couriers, 24 scores 3.3 % and 48 4.6 % better than 12 (81.72 and 80.65
+against 84.53), at a latency 10 % higher (43.9 and 44.0 against 39.8)."""
 
 
 def _floats(text: str) -> list[float]:

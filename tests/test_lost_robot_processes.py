@@ -19,11 +19,11 @@ pytestmark = pytest.mark.slow
 CAVEX = Path(sys.executable).with_name("cavex")
 
 
-LOST = "r3"
-"""The robot killed for good: on cave20, seed 3, 4 robots, budget 1, it senses new locations in cycle 2's walk (r2 then
-finds its share explored by teammates and turns courier without sensing anything: a crash on its first sensing never
-comes)."""
-SURVIVORS = ("base", "r1", "r2", "r4")
+LOST = "r4"
+"""The robot killed for good: on cave20, seed 3, 4 robots, budget 1, it senses new locations in cycle 2's walk, alone
+at its frontier. It was r3 until 2026-12-25, when followers of small groups began to follow longer: cycle 2 now
+gives r3 a walk of no step, and killed on its first sensing it takes no data with it."""
+SURVIVORS = ("base", "r1", "r2", "r3")
 
 
 def test_a_robot_killed_for_good_is_reported_and_the_others_complete_the_mission(tmp_path: Path) -> None:

@@ -89,8 +89,9 @@ A homeward walk ends when it is done, so the budget only bounds the longest one;
 explorer gone silent (the schedule's rejoin step), and the fault handling is built and tested for this one.
 Picked with :data:`CAVEX_DECAY` and :data:`COURIER_STEPS` by the tuning protocol's objective (the mean data step)
 on its worlds, never the comparison's, among bounds up to 12 (``bench/policy.py``, which also shows the longer
-ones: 24 scores worse; 48 and no bound explore large caves in one long cycle while robots wait at home, and
-delay the missing of a silent explorer)."""
+ones: on its worlds 24 and 48 score 3-5 % better, at a latency 10 % higher, but they delay the missing of a
+silent explorer, which the fault handling is tested for at 12; on large caves 48 and no bound explore in one long
+cycle while robots wait at home)."""
 
 COURIER_STEPS = 4
 """``cavex``: after how long a walk an explorer with nothing open for it turns courier, in multiples of ``exploration_steps``.
