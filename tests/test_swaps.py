@@ -277,18 +277,18 @@ def test_a_follower_of_a_smaller_group_helps_for_longer() -> None:
     world = _world(TREE)
     sensing = WorldSensing(world)
 
-    def decision_at_2(group: int) -> str:
-        """As above, with the cycle's courier_after of 1, and r1 out of earshot at 2."""
-        me = Explorer("r2", "1", 0, 30, _entrance(world), ["1"], group=group, swaps=True, courier_after=1)
+    def left_without_a_branch(group: int) -> str:
+        """r9 follows r1 to 2, where it hears r1, r2 and r3 take the three branches at step 1 (courier_after 1)."""
+        me = Explorer("r9", "1", 0, 30, _entrance(world), ["1"], group=group, swaps=True, courier_after=1)
         me.see(sensing.sense("1"))
         me.hear([Swap("r1", "1", me.swap().known, {})])
-        assert me.step() == "2"
+        assert me.step() == "2", "r1 takes 2, the one open location; r9 follows it"
         me.see(sensing.sense("2"))
-        me.hear([])
+        me.hear([Swap(r, "2", me.swap().known, {}) for r in ("r1", "r2", "r3")])
         return me.step()
 
-    assert decision_at_2(COURIER_GROUP) == "1", "a group of COURIER_GROUP: at step 1 it is past the deadline"
-    assert decision_at_2(COURIER_GROUP // 2) == "a1", "a group half as large: the deadline is twice as long, it helps"
+    assert left_without_a_branch(COURIER_GROUP) == "1", "a group of COURIER_GROUP: past the deadline of 1, it goes home"
+    assert left_without_a_branch(2) == "a1", "a pair's deadline is 1 * COURIER_GROUP // 2 = 2: it follows r1 into a"
 
 
 def test_a_claim_the_share_out_gave_a_teammate_keeps_the_others_out_after_it_left_earshot() -> None:
