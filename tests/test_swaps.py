@@ -252,17 +252,21 @@ def test_a_robot_left_with_nothing_open_follows_its_teammates_until_it_turns_cou
     assert all(x.path[x.end] == "1" for x in turned.values()), "every walk still ends at its frontier"
 
 
-def test_past_its_deadline_a_follower_of_a_larger_group_leaves_what_it_finds_behind_a_teammate() -> None:
+def _behind_r1_at_2(robot: str, group: int) -> Explorer:
+    """``robot`` of a group of ``group`` (courier_after 1) follows r1 from 1 to 2, the one open location r1 took."""
     world = _world(TREE)
     sensing = WorldSensing(world)
+    me = Explorer(robot, "1", 0, 30, _entrance(world), ["1"], group=group, swaps=True, courier_after=1)
+    me.see(sensing.sense("1"))
+    me.hear([Swap("r1", "1", me.swap().known, {})])
+    assert me.step() == "2", "left with nothing, it follows r1 to its claim"
+    me.see(sensing.sense("2"))
+    return me
 
+
+def test_past_its_deadline_a_follower_of_a_larger_group_leaves_what_it_finds_behind_a_teammate() -> None:
     def decision_at_2(group: int, heard_at_2: bool) -> str:
-        """r2 follows r1 from 1 to 2 (the share-out gave r1 the only open location, 2), then decides there."""
-        me = Explorer("r2", "1", 0, 30, _entrance(world), ["1"], group=group, swaps=True, courier_after=1)
-        me.see(sensing.sense("1"))
-        me.hear([Swap("r1", "1", me.swap().known, {})])
-        assert me.step() == "2", "left with nothing, it follows r1 to its claim"
-        me.see(sensing.sense("2"))
+        me = _behind_r1_at_2("r2", group)
         me.hear([Swap("r1", "2", me.swap().known, {})] if heard_at_2 else [])
         return me.step()
 
@@ -274,16 +278,9 @@ def test_past_its_deadline_a_follower_of_a_larger_group_leaves_what_it_finds_beh
 
 
 def test_a_follower_of_a_smaller_group_helps_for_longer() -> None:
-    world = _world(TREE)
-    sensing = WorldSensing(world)
-
     def left_without_a_branch(group: int) -> str:
-        """r9 follows r1 to 2, where it hears r1, r2 and r3 take the three branches at step 1 (courier_after 1)."""
-        me = Explorer("r9", "1", 0, 30, _entrance(world), ["1"], group=group, swaps=True, courier_after=1)
-        me.see(sensing.sense("1"))
-        me.hear([Swap("r1", "1", me.swap().known, {})])
-        assert me.step() == "2", "r1 takes 2, the one open location; r9 follows it"
-        me.see(sensing.sense("2"))
+        """At 2 (step 1) r9 hears r1, r2 and r3 take the three branches."""
+        me = _behind_r1_at_2("r9", group)
         me.hear([Swap(r, "2", me.swap().known, {}) for r in ("r1", "r2", "r3")])
         return me.step()
 

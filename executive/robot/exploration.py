@@ -428,7 +428,7 @@ class Explorer:
         done: set[str] = set()
         if len(self._team) > 1:
             self._trailing = False
-        if self._trailing and self._group > 2 and self._courier_after is not None and self.t >= self._courier_after:
+        if self._trailing and self._group > 2 and self._couriering:
             free = []  # behind a teammate of a larger group, past the deadline: likely explored already; home
         if free:
             reach = {r: world.distances_from(at) for r, at in sorted(self._team.items(), key=lambda kv: location_order(kv[0]))}
@@ -462,10 +462,15 @@ class Explorer:
         dist = world.distances_from(here)
         follow = sorted((dist[x], location_order(x), x) for x in mates
                         if x in dist and x != here and dist[x] + home.get(x, left + 1) <= left)
-        if follow and (self._courier_after is None or self.t < self._courier_after):
+        if follow and not self._couriering:
             self._trailing = True
             return self._towards(follow[0][2])
         return here if here == self.frontier else self._towards(self.frontier)
+
+    @property
+    def _couriering(self) -> bool:
+        """Whether the walk is past its courier deadline: from then on, left with nothing open, it goes home."""
+        return self._courier_after is not None and self.t >= self._courier_after
 
     def _towards(self, target: str) -> str:
         way = shortest_way(self._map.succ, self._map.pred, self.position, target, self._map.steps)
